@@ -1,0 +1,151 @@
+//! `chanmix run`: simulate with a progress bar, then print the diagnostics
+//! and the state hash.
+
+use super::{thread_pool, ConfigArgs};
+use crate::config::RunConfig;
+use crate::sim::{Diagnostics, Simulation};
+use anyhow::{bail, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::time::Instant;
+
+/// Options of `chanmix run`.
+#[derive(Args, Debug, Clone, Default)]
+pub struct RunArgs {
+    /// Configuration source and overrides.
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    /// Number of DEM steps.
+    #[arg(long, conflicts_with = "until")]
+    pub steps: Option<u64>,
+    /// Simulated time to reach [s] (default: one transit L_x/<u_s>).
+    #[arg(long)]
+    pub until: Option<f64>,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Output format of the final diagnostics.
+    #[arg(long, default_value = "text", value_parser = ["text", "json"])]
+    pub format: String,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Number of steps requested by --steps / --until (default one transit).
+pub fn steps_for(cfg: &RunConfig, steps: Option<u64>, until: Option<f64>) -> Result<u64> {
+    let dt = cfg.numerics.dt;
+    match (steps, until) {
+        (Some(n), _) => Ok(n),
+        (None, Some(t)) => {
+            if !(t.is_finite() && t >= 0.0) {
+                bail!("--until = {t} is out of range: must be a finite time >= 0 s");
+            }
+            Ok((t / dt).round() as u64)
+        }
+        (None, None) => Ok((cfg.domain.lx / cfg.derived().mean_velocity / dt).ceil() as u64),
+    }
+}
+
+/// A progress bar over `n` steps (hidden when quiet or not a terminal).
+pub fn progress(n: u64, quiet: bool, what: &str) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::new(n);
+    pb.set_style(
+        ProgressStyle::with_template(&format!(
+            "{what} [{{elapsed_precise}}] {{bar:40}} {{pos}}/{{len}} steps ({{per_sec}}, ETA {{eta}})"
+        ))
+        .expect("valid template"),
+    );
+    pb
+}
+
+/// The result of a finished run.
+pub struct Outcome {
+    /// Final diagnostics.
+    pub diagnostics: Diagnostics,
+    /// Wall time [s].
+    pub seconds: f64,
+    /// Steps run.
+    pub steps: u64,
+}
+
+/// Runs `cfg` for `n` steps in dimension D.
+pub fn simulate<const D: usize>(cfg: &RunConfig, n: u64, pb: &ProgressBar) -> Result<Outcome> {
+    let mut sim = Simulation::<D>::new(cfg)?;
+    let t0 = Instant::now();
+    let chunk = 1000u64;
+    let mut done = 0;
+    while done < n {
+        let k = chunk.min(n - done);
+        sim.run(k)?;
+        done += k;
+        pb.set_position(done);
+    }
+    pb.finish_and_clear();
+    let seconds = t0.elapsed().as_secs_f64();
+    Ok(Outcome {
+        diagnostics: sim.diagnostics(),
+        seconds,
+        steps: n,
+    })
+}
+
+/// Prints diagnostics in text form.
+pub fn print_diagnostics(d: &Diagnostics, radius: f64) {
+    let c = &d.counters;
+    println!("step                  {}", d.step);
+    println!("time                  {:.6e} s", d.time);
+    println!(
+        "particles             {} (species 1: {}, species 2: {})",
+        d.species[0] + d.species[1],
+        d.species[0],
+        d.species[1]
+    );
+    println!("inserted              {}", c.inserted);
+    println!("removed               {}", c.removed);
+    println!("wall hits             {}", c.wall_hits);
+    println!("insertion failures    {}", c.insert_failures);
+    println!("contacts now          {}", c.contacts_now);
+    println!("contact pair-steps    {}", c.contact_pair_steps);
+    println!(
+        "max overlap           {:.4e} m ({:.4} r)",
+        c.overlap_max(),
+        c.overlap_max() / radius
+    );
+    println!(
+        "mean overlap          {:.4e} m ({:.4} r)",
+        c.overlap_mean(),
+        c.overlap_mean() / radius
+    );
+    println!("kinetic energy        {:.6e} J", d.kinetic_energy);
+    println!("state_hash={}", d.state_hash);
+}
+
+/// Runs `chanmix run`.
+pub fn run(a: RunArgs) -> Result<()> {
+    let cfg = a.config.load()?;
+    let n = steps_for(&cfg, a.steps, a.until)?;
+    let pool = thread_pool(a.threads)?;
+    let pb = progress(n, a.quiet, "run");
+    let out = pool.install(|| match cfg.dim {
+        2 => simulate::<2>(&cfg, n, &pb),
+        _ => simulate::<3>(&cfg, n, &pb),
+    })?;
+    if a.format == "json" {
+        println!("{}", serde_json::to_string_pretty(&out.diagnostics)?);
+        return Ok(());
+    }
+    let np = (out.diagnostics.species[0] + out.diagnostics.species[1]) as f64;
+    eprintln!(
+        "{} steps in {:.2} s ({:.3e} steps/s, ~{:.3e} particle-steps/s at the final N)",
+        out.steps,
+        out.seconds,
+        out.steps as f64 / out.seconds,
+        out.steps as f64 * np / out.seconds
+    );
+    print_diagnostics(&out.diagnostics, cfg.material.radius);
+    Ok(())
+}

@@ -1,0 +1,30 @@
+//! Vectors generic over the dimension, and the few facts that differ
+//! between 2D and 3D.
+//!
+//! One code serves both dimensions through const generics (`D = 2` or `3`);
+//! the dimension is chosen once at the top (`match dim { 2 => .., 3 => .. }`).
+
+/// A D-dimensional vector of f64 (nalgebra, stack allocated).
+pub type Vector<const D: usize> = nalgebra::SVector<f64, D>;
+
+/// Volume of one sphere of radius `r`: 2D is a monolayer of spheres, so the
+/// mass is always that of a sphere (physics-notes §4).
+pub fn sphere_volume(r: f64) -> f64 {
+    4.0 / 3.0 * std::f64::consts::PI * r * r * r
+}
+
+/// The "occupied measure" of one particle used by the volume fraction
+/// rho_v: the disk area pi r^2 in 2D, the sphere volume in 3D.
+pub fn particle_measure(dim: usize, r: f64) -> f64 {
+    if dim == 2 {
+        std::f64::consts::PI * r * r
+    } else {
+        sphere_volume(r)
+    }
+}
+
+/// Euclidean norm through `libm::sqrt` (identical bits everywhere).
+#[inline]
+pub fn norm<const D: usize>(v: &Vector<D>) -> f64 {
+    libm::sqrt(v.dot(v))
+}

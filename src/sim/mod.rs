@@ -1,0 +1,640 @@
+//! The simulation core: state, forces, updaters and the step loop. No I/O.
+//!
+//! The order of one step, fixed here and nowhere else:
+//! 1. tracers: every `tracer_every` steps the pool advances by h (updater);
+//! 2. integrator, first half: v += a dt/2, x += v dt (velocity Verlet);
+//! 3. boundaries: reflect at the side walls (new tracer), remove past the
+//!    outlet (updater);
+//! 4. inflow: insert the particles owed to the inlet (updater);
+//! 5. neighbour maintenance (derived data only);
+//! 6. forces: contacts (fixed point) and drag toward <u_s> + u_t of the
+//!    assigned tracer, both at the half-step velocity;
+//! 7. integrator, second half: v += a dt/2; step += 1.
+
+pub mod boundary;
+pub mod contact;
+pub mod drag;
+pub mod neighbor;
+pub mod setup;
+pub mod state;
+pub mod turbulence;
+
+use crate::config::{Initial, RunConfig};
+use crate::math::Vector;
+use contact::{FixedForce, OVERLAP_SCALE};
+use neighbor::{CellGrid, VerletList};
+use rayon::prelude::*;
+pub use setup::Setup;
+pub use state::{Counters, Particles, State};
+use thiserror::Error;
+use turbulence::TracerPool;
+
+/// A run that cannot go on.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum SimError {
+    /// A particle's state became NaN/infinite or left the domain.
+    #[error("simulation blew up at step {step}: particle {id} {what}")]
+    BlowUp {
+        /// Step at which it was detected.
+        step: u64,
+        /// Particle id.
+        id: u64,
+        /// What went wrong.
+        what: String,
+    },
+    /// The initial fill could not place all particles.
+    #[error("initial fill failed: placed {placed} of {wanted} particles without overlap (rho_v too high for random placement)")]
+    FillFailed {
+        /// Particles placed.
+        placed: usize,
+        /// Particles wanted.
+        wanted: usize,
+    },
+}
+
+/// Work data derived from the state; never serialised, never changes a result.
+#[derive(Debug)]
+struct Work<const D: usize> {
+    grid: CellGrid<D>,
+    list: VerletList,
+    /// Whether `grid`/`list`/`ref_pos` describe the current particles.
+    valid: bool,
+    /// Particles in `grid` (indices below; later ones were inserted since).
+    n_grid: usize,
+    /// Reference positions in the co-moving frame of the last rebuild.
+    ref_pos: Vec<Vector<D>>,
+    /// Time index (in steps) of the positions at the last rebuild.
+    ref_time: u64,
+    /// Time index of the current positions (step + 1 after the drift).
+    pos_time: u64,
+    /// Alive flags (removal is lazy until the next compaction).
+    alive: Vec<bool>,
+    dead: usize,
+    /// Largest squared co-moving displacement since the rebuild.
+    max_disp2: f64,
+    rebuilds: u64,
+    /// Whether `vel` holds v_{n-1/2}: the second half kick v += a dt/2 of
+    /// the last step is still owed (applied by the next drift pass or by
+    /// `canonical`, with the same floating-point operations either way).
+    pending_kick: bool,
+}
+
+impl<const D: usize> Default for Work<D> {
+    fn default() -> Self {
+        Work {
+            grid: CellGrid::default(),
+            list: VerletList::default(),
+            valid: false,
+            n_grid: 0,
+            ref_pos: Vec::new(),
+            ref_time: 0,
+            pos_time: 0,
+            alive: Vec::new(),
+            dead: 0,
+            max_disp2: 0.0,
+            rebuilds: 0,
+            pending_kick: false,
+        }
+    }
+}
+
+/// Per-step contact statistics (order-independent reductions).
+#[derive(Clone, Copy, Debug, Default)]
+struct ContactStats {
+    pairs: u64,
+    overlap_sum: u128,
+    overlap_max: f64,
+}
+
+impl ContactStats {
+    fn merge(a: Self, b: Self) -> Self {
+        ContactStats {
+            pairs: a.pairs + b.pairs,
+            overlap_sum: a.overlap_sum + b.overlap_sum,
+            overlap_max: a.overlap_max.max(b.overlap_max),
+        }
+    }
+}
+
+/// Outcome of the drift pass over a chunk.
+#[derive(Clone, Copy, Default)]
+struct DriftOut {
+    walls: u64,
+    removed: u64,
+    disp2: f64,
+    /// First (lowest id) particle that blew up, and how (1: left through a wall, 2: non-finite).
+    bad: Option<(u64, u8)>,
+}
+
+impl DriftOut {
+    fn merge(a: Self, b: Self) -> Self {
+        DriftOut {
+            walls: a.walls + b.walls,
+            removed: a.removed + b.removed,
+            disp2: a.disp2.max(b.disp2),
+            bad: match (a.bad, b.bad) {
+                (Some(x), Some(y)) => Some(if x.0 <= y.0 { x } else { y }),
+                (x, y) => x.or(y),
+            },
+        }
+    }
+}
+
+/// A running simulation: constants, state, and derived work data.
+pub struct Simulation<const D: usize> {
+    /// Constants.
+    pub setup: Setup<D>,
+    /// The complete state (canonical once `canonical()` has been called).
+    state: State<D>,
+    work: Work<D>,
+}
+
+/// Particles per rayon task.
+const CHUNK: usize = 2048;
+
+impl<const D: usize> Simulation<D> {
+    /// A new run from a validated configuration: tracer pool from the
+    /// stationary law and burnt in, particles empty or pre-filled, initial
+    /// accelerations computed.
+    pub fn new(cfg: &RunConfig) -> Result<Self, SimError> {
+        Self::with_setup(cfg, Setup::<D>::new(cfg))
+    }
+
+    /// As `new`, with a setup compiled (and possibly adjusted) by the caller.
+    pub fn with_setup(cfg: &RunConfig, setup: Setup<D>) -> Result<Self, SimError> {
+        let mut tracers = match &setup.turbulence {
+            Some(p) => TracerPool::stationary(setup.pool_size, p, setup.seed),
+            None => TracerPool::stationary(0, &dummy_params(), setup.seed),
+        };
+        if let Some(p) = &setup.turbulence {
+            let h = setup.tracer_h();
+            for _ in 0..setup.burn_in_steps {
+                tracers.step(p, setup.seed, h);
+            }
+        }
+        let mut state = State {
+            step: 0,
+            particles: Particles::default(),
+            tracers,
+            inflow_debt: 0.0,
+            next_id: 0,
+            counters: Counters::default(),
+        };
+        if cfg.particles.initial == Initial::Filled {
+            let n = cfg.expected_particles().round() as usize;
+            boundary::fill(&setup, &mut state, n)?;
+        }
+        let mut sim = Self::from_state(setup, state);
+        // Initial accelerations from the initial forces (velocity Verlet needs a_0).
+        sim.forces(false);
+        Ok(sim)
+    }
+
+    /// Wraps an existing state (e.g. from a checkpoint). Accelerations are
+    /// part of the state, so nothing is recomputed.
+    pub fn from_state(setup: Setup<D>, state: State<D>) -> Self {
+        let mut sim = Simulation {
+            setup,
+            state,
+            work: Work::default(),
+        };
+        sim.work.alive = vec![true; sim.state.particles.len()];
+        sim.work.pos_time = sim.state.step;
+        sim
+    }
+
+    /// The state in canonical form: dead particles dropped (id order kept),
+    /// the owed half kick applied, so velocities are at the full step.
+    pub fn state(&mut self) -> &State<D> {
+        self.canonical();
+        &self.state
+    }
+
+    /// Consumes the simulation, returning its canonical state.
+    pub fn into_state(mut self) -> State<D> {
+        self.canonical();
+        self.state
+    }
+
+    /// Particles in the box (alive).
+    pub fn particle_count(&self) -> usize {
+        self.state.particles.len() - self.work.dead
+    }
+
+    /// Current step.
+    pub fn step_index(&self) -> u64 {
+        self.state.step
+    }
+
+    /// Simulated time step * dt [s].
+    pub fn time(&self) -> f64 {
+        self.state.step as f64 * self.setup.dt
+    }
+
+    /// Neighbour-list rebuilds so far (a performance figure).
+    pub fn rebuilds(&self) -> u64 {
+        self.work.rebuilds
+    }
+
+    /// The state hash of the current step (see `State::hash_hex`).
+    pub fn state_hash(&mut self) -> String {
+        self.state().hash_hex()
+    }
+
+    fn canonical(&mut self) {
+        self.compact();
+        if self.work.pending_kick {
+            let h = 0.5 * self.setup.dt;
+            let p = &mut self.state.particles;
+            p.vel
+                .par_iter_mut()
+                .zip(p.acc.par_iter())
+                .with_min_len(CHUNK)
+                .for_each(|(v, a)| *v += *a * h);
+            self.work.pending_kick = false;
+        }
+    }
+
+    fn compact(&mut self) {
+        if self.work.dead > 0 {
+            self.state.particles.retain(&self.work.alive);
+            self.work.alive.clear();
+            self.work.alive.resize(self.state.particles.len(), true);
+            self.work.dead = 0;
+            self.work.valid = false;
+        }
+    }
+
+    fn rebuild(&mut self) {
+        self.compact();
+        let s = &self.setup;
+        let cutoff = 2.0 * s.radius + s.skin;
+        if self.work.grid.start.is_empty() {
+            self.work.grid = CellGrid::new(s.lengths, cutoff);
+        }
+        let pos = &self.state.particles.pos;
+        self.work.grid.fill(pos);
+        self.work.list.build(&self.work.grid, pos, cutoff);
+        self.work.ref_pos.clear();
+        self.work.ref_pos.extend_from_slice(pos);
+        self.work.ref_time = self.work.pos_time;
+        self.work.n_grid = pos.len();
+        self.work.max_disp2 = 0.0;
+        self.work.valid = true;
+        self.work.rebuilds += 1;
+    }
+
+    /// The co-moving shift U (t - t_ref) along x of the reference frame.
+    fn frame_shift(&self) -> f64 {
+        self.setup.mean_velocity * (self.work.pos_time - self.work.ref_time) as f64 * self.setup.dt
+    }
+
+    /// Advances `n` steps.
+    pub fn run(&mut self, n: u64) -> Result<(), SimError> {
+        for _ in 0..n {
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    /// One step (see the module doc for the order).
+    pub fn step(&mut self) -> Result<(), SimError> {
+        let step = self.state.step;
+        // 1. tracers
+        if let Some(p) = &self.setup.turbulence {
+            if step.is_multiple_of(self.setup.tracer_every) {
+                self.state
+                    .tracers
+                    .step(p, self.setup.seed, self.setup.tracer_h());
+            }
+        }
+        // 2-3. (owed half kick,) half kick, drift, walls, outflow
+        self.drift()?;
+        // 4. inflow
+        boundary::inflow(self);
+        // 5. neighbours
+        if self.setup.contact.is_some() {
+            let half_skin = 0.5 * self.setup.skin;
+            let new = self.state.particles.len() - self.work.n_grid.min(self.state.particles.len());
+            if !self.work.valid || self.work.max_disp2 > half_skin * half_skin || new > 512 {
+                self.rebuild();
+            }
+        }
+        // 6. forces (the second half kick is owed to the next drift)
+        self.forces(true);
+        self.work.pending_kick = true;
+        self.state.step += 1;
+        Ok(())
+    }
+
+    fn drift(&mut self) -> Result<(), SimError> {
+        let s = &self.setup;
+        let dt = s.dt;
+        let half = 0.5 * dt;
+        let lx = s.lengths[0];
+        let seed = s.seed;
+        let step = self.state.step;
+        let pool = self.state.tracers.len() as u64;
+        let owed = self.work.pending_kick;
+        self.work.pos_time = step + 1;
+        let track = self.work.valid;
+        let shift = if track { self.frame_shift() } else { 0.0 };
+        let lengths = s.lengths;
+        let p = &mut self.state.particles;
+        let (ids, acc) = (&p.id, &p.acc);
+        let ref_pos = &self.work.ref_pos;
+        let out = p
+            .pos
+            .par_chunks_mut(CHUNK)
+            .zip(p.vel.par_chunks_mut(CHUNK))
+            .zip(p.tracer.par_chunks_mut(CHUNK))
+            .zip(self.work.alive.par_chunks_mut(CHUNK))
+            .enumerate()
+            .map(|(c, (((xs, vs), trs), alives))| {
+                let mut o = DriftOut::default();
+                let base = c * CHUNK;
+                for k in 0..xs.len() {
+                    if !alives[k] {
+                        continue;
+                    }
+                    let i = base + k;
+                    let (x, v) = (&mut xs[k], &mut vs[k]);
+                    let a = acc[i];
+                    if owed {
+                        *v += a * half;
+                    }
+                    *v += a * half;
+                    *x += *v * dt;
+                    let mut hit = false;
+                    for d in 1..D {
+                        let l = lengths[d];
+                        if x[d] < 0.0 {
+                            x[d] = -x[d];
+                            v[d] = -v[d];
+                            hit = true;
+                        } else if x[d] > l {
+                            x[d] = 2.0 * l - x[d];
+                            v[d] = -v[d];
+                            hit = true;
+                        }
+                    }
+                    let finite = x.iter().all(|c| c.is_finite()) && v.iter().all(|c| c.is_finite());
+                    if !finite || (1..D).any(|d| !(x[d] >= 0.0 && x[d] <= lengths[d])) {
+                        let kind = if finite { 1 } else { 2 };
+                        if o.bad.is_none_or(|(id, _)| ids[i] < id) {
+                            o.bad = Some((ids[i], kind));
+                        }
+                        continue;
+                    }
+                    if hit {
+                        o.walls += 1;
+                        if pool > 0 {
+                            let mut r = crate::rng::Stream::new(
+                                seed,
+                                crate::rng::Purpose::WallTracer,
+                                ids[i],
+                                step,
+                            );
+                            trs[k] = r.below(pool) as u32;
+                        }
+                    }
+                    if x[0] > lx || x[0] < 0.0 {
+                        // Removed: parked at +inf so that no pair test
+                        // can touch it until the next compaction.
+                        alives[k] = false;
+                        x[0] = f64::INFINITY;
+                        o.removed += 1;
+                        continue;
+                    }
+                    if track {
+                        let mut dx = *x - ref_pos[i];
+                        dx[0] -= shift;
+                        o.disp2 = o.disp2.max(dx.dot(&dx));
+                    }
+                }
+                o
+            })
+            .reduce(DriftOut::default, DriftOut::merge);
+        self.work.pending_kick = false;
+        if let Some((id, kind)) = out.bad {
+            return Err(SimError::BlowUp {
+                step,
+                id,
+                what: if kind == 1 {
+                    "left the domain through a side wall (moved more than the box width in one step)".into()
+                } else {
+                    "has a non-finite position or velocity".into()
+                },
+            });
+        }
+        self.state.counters.wall_hits += out.walls;
+        self.state.counters.removed += out.removed;
+        self.work.dead += out.removed as usize;
+        self.work.max_disp2 = self.work.max_disp2.max(out.disp2);
+        Ok(())
+    }
+
+    /// Step 6: accelerations at (x_{n+1}, v_{n+1/2}): contacts summed in
+    /// fixed point over the Verlet row, plus drag. `count` adds the
+    /// contact statistics to the counters.
+    fn forces(&mut self, count: bool) {
+        if self.setup.contact.is_some() && !self.work.valid {
+            self.rebuild();
+        }
+        let s = &self.setup;
+        let inv_m = 1.0 / s.mass;
+        let mut mean = Vector::<D>::zeros();
+        mean[0] = s.mean_velocity;
+        let use_tracer = s.turbulence.is_some();
+        let tvel = &self.state.tracers.vel;
+        let drag = s.drag;
+        let law = s.contact;
+        let sigma2 = law.map_or(0.0, |l| l.sigma * l.sigma);
+        let alive = &self.work.alive;
+        let list = &self.work.list;
+        let p = &mut self.state.particles;
+        let (pos, vel, ids, tracer) = (&p.pos, &p.vel, &p.id, &p.tracer);
+        let stats = p
+            .acc
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .map(|(c, accs)| {
+                let mut st = ContactStats::default();
+                let base = c * CHUNK;
+                for k in 0..accs.len() {
+                    let i = base + k;
+                    if !alive[i] {
+                        continue;
+                    }
+                    let (xi, vi) = (pos[i], vel[i]);
+                    let u = if use_tracer {
+                        mean + tvel[tracer[i] as usize]
+                    } else {
+                        mean
+                    };
+                    let mut a = drag.accel(&u, &vi);
+                    if let Some(law) = law {
+                        let mut sum = FixedForce::<D>::default();
+                        let mut touched = false;
+                        for &j in list.row(i) {
+                            let j = j as usize;
+                            // Dead particles sit at x = +inf: never touching.
+                            let xj = pos[j];
+                            let dx = xi - xj;
+                            if dx.dot(&dx) >= sigma2 {
+                                continue;
+                            }
+                            let sign = if ids[i] < ids[j] { 1.0 } else { -1.0 };
+                            if let Some(pf) = law.pair(&xi, &xj, &vi, &vel[j], sign) {
+                                sum.add(&pf.f);
+                                touched = true;
+                                if i < j {
+                                    st.pairs += 1;
+                                    st.overlap_sum += (pf.overlap * OVERLAP_SCALE) as u128;
+                                    st.overlap_max = st.overlap_max.max(pf.overlap);
+                                }
+                            }
+                        }
+                        if touched {
+                            a += sum.value() * inv_m;
+                        }
+                    }
+                    accs[k] = a;
+                }
+                st
+            })
+            .reduce(ContactStats::default, ContactStats::merge);
+        if count {
+            let c = &mut self.state.counters;
+            c.contact_pair_steps += stats.pairs;
+            c.contacts_now = stats.pairs;
+            c.overlap_sum_fixed += stats.overlap_sum;
+            if stats.overlap_max > c.overlap_max() {
+                c.overlap_max_bits = stats.overlap_max.to_bits();
+            }
+        }
+    }
+
+    /// Registers particle `i` (just appended by the inflow) in the
+    /// neighbour list: its reference is its position carried back to the
+    /// rebuild's frame, and it is paired with every particle whose
+    /// reference lies within the list cutoff, exactly as a rebuild would.
+    pub(crate) fn register_new(&mut self, i: usize) {
+        self.work.alive.push(true);
+        if !self.work.valid {
+            return;
+        }
+        let mut probe = self.state.particles.pos[i];
+        probe[0] -= self.frame_shift();
+        let s = &self.setup;
+        let cutoff = 2.0 * s.radius + s.skin;
+        let c2 = cutoff * cutoff;
+        let w = &mut self.work;
+        w.ref_pos.push(probe);
+        w.list.push_row();
+        let mut partners: Vec<u32> = Vec::new();
+        let ref_pos = &w.ref_pos;
+        w.grid.for_each_near(&probe, |j| {
+            let d = probe - ref_pos[j as usize];
+            if d.dot(&d) < c2 {
+                partners.push(j);
+            }
+        });
+        for j in w.n_grid..i {
+            let d = probe - ref_pos[j];
+            if d.dot(&d) < c2 {
+                partners.push(j as u32);
+            }
+        }
+        for j in partners {
+            if !(w.list.add(i, j) && w.list.add(j as usize, i as u32)) {
+                w.valid = false;
+                return;
+            }
+        }
+    }
+
+    /// Diagnostics of the current step.
+    pub fn diagnostics(&mut self) -> Diagnostics {
+        let (mass, dt) = (self.setup.mass, self.setup.dt);
+        let st = self.state();
+        Diagnostics {
+            step: st.step,
+            time: st.step as f64 * dt,
+            species: st.species_counts(),
+            counters: st.counters.clone(),
+            kinetic_energy: st.kinetic_energy(mass),
+            state_hash: st.hash_hex(),
+        }
+    }
+
+    // Accessors for the updaters in `boundary`.
+    pub(crate) fn parts_mut(&mut self) -> (&Setup<D>, &mut State<D>) {
+        (&self.setup, &mut self.state)
+    }
+
+    /// Calls `f(j)` for every alive particle that may lie within a list
+    /// cutoff of `x` at the current step (gridded ones looked up through
+    /// the co-moving frame, later ones by brute force).
+    pub(crate) fn for_each_candidate(&self, x: &Vector<D>, mut f: impl FnMut(usize)) {
+        let n = self.state.particles.len();
+        let alive = &self.work.alive;
+        if self.work.valid {
+            let mut probe = *x;
+            probe[0] -= self.frame_shift();
+            self.work.grid.for_each_near(&probe, |j| {
+                if alive[j as usize] {
+                    f(j as usize)
+                }
+            });
+            for j in self.work.n_grid.min(n)..n {
+                if alive[j] {
+                    f(j)
+                }
+            }
+        } else {
+            for j in 0..n {
+                if alive[j] {
+                    f(j)
+                }
+            }
+        }
+    }
+
+    /// Tracers in the pool (0 when the stochastic velocity is off).
+    pub(crate) fn raw_particles_pool(&self) -> usize {
+        self.state.tracers.len()
+    }
+
+    /// Read access to the (possibly non-canonical) particles, for updaters.
+    pub(crate) fn raw_particles(&self) -> &Particles<D> {
+        &self.state.particles
+    }
+}
+
+fn dummy_params() -> turbulence::TurbulenceParams {
+    turbulence::TurbulenceParams {
+        sigma_u2: 0.0,
+        mean_eps: 1.0,
+        nu: 1.0,
+        sigma_chi2: 0.0,
+        t_chi: 1.0,
+    }
+}
+
+/// What `run` prints at the end and `/diagnostics` records.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
+pub struct Diagnostics {
+    /// Step.
+    pub step: u64,
+    /// Simulated time [s].
+    pub time: f64,
+    /// Particles of species 1 and 2.
+    pub species: [u64; 2],
+    /// Cumulative counters.
+    pub counters: Counters,
+    /// Kinetic energy [J].
+    pub kinetic_energy: f64,
+    /// State hash.
+    pub state_hash: String,
+}

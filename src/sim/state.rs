@@ -1,0 +1,222 @@
+//! The complete simulation state: everything the next step depends on, and
+//! nothing derived (neighbour lists are rebuilt on demand and cannot change
+//! a result, see `neighbor`). Serialisable, and hashed over its exact bits.
+
+use super::turbulence::TracerPool;
+use crate::math::Vector;
+use serde::{Deserialize, Serialize};
+
+/// Version of the state layout; part of the hash and of every checkpoint.
+pub const STATE_FORMAT_VERSION: u32 = 1;
+
+/// The particles, in increasing `id` order (new particles are appended,
+/// removal preserves order), so storage order is canonical.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct Particles<const D: usize> {
+    /// Unique id, the insertion number (entity of the particle's random streams).
+    pub id: Vec<u64>,
+    /// Species 1 (entered in y < L_y/2) or 2.
+    pub species: Vec<u8>,
+    /// Index of the assigned tracer in the pool.
+    pub tracer: Vec<u32>,
+    /// Centre positions [m].
+    pub pos: Vec<Vector<D>>,
+    /// Velocities [m/s] at the full step.
+    pub vel: Vec<Vector<D>>,
+    /// Accelerations [m/s^2] from the last force evaluation (velocity Verlet needs them).
+    pub acc: Vec<Vector<D>>,
+}
+
+impl<const D: usize> Particles<D> {
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.id.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.id.is_empty()
+    }
+
+    /// Appends one particle.
+    pub fn push(&mut self, id: u64, species: u8, tracer: u32, pos: Vector<D>, vel: Vector<D>) {
+        self.id.push(id);
+        self.species.push(species);
+        self.tracer.push(tracer);
+        self.pos.push(pos);
+        self.vel.push(vel);
+        self.acc.push(Vector::<D>::zeros());
+    }
+
+    /// Keeps the particles whose flag is true, preserving order.
+    pub fn retain(&mut self, keep: &[bool]) {
+        fn r<T: Copy>(v: &mut Vec<T>, keep: &[bool]) {
+            let mut k = 0;
+            for i in 0..v.len() {
+                if keep[i] {
+                    v[k] = v[i];
+                    k += 1;
+                }
+            }
+            v.truncate(k);
+        }
+        r(&mut self.id, keep);
+        r(&mut self.species, keep);
+        r(&mut self.tracer, keep);
+        r(&mut self.pos, keep);
+        r(&mut self.vel, keep);
+        r(&mut self.acc, keep);
+    }
+}
+
+/// Cumulative counters since the start of the run.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+pub struct Counters {
+    /// Particles inserted by the inflow (or the initial fill).
+    pub inserted: u64,
+    /// Particles removed at the outflow (x > L_x) or behind the inlet (x < 0).
+    pub removed: u64,
+    /// Reflections at the side walls.
+    pub wall_hits: u64,
+    /// Insertion attempts that found no free spot (retried next step).
+    pub insert_failures: u64,
+    /// Sum over steps of the number of touching pairs.
+    pub contact_pair_steps: u64,
+    /// Sum over steps and touching pairs of the overlap, in units of 2^-80 m
+    /// (fixed point, so that the sum is independent of thread count).
+    pub overlap_sum_fixed: u128,
+    /// Touching pairs at the last step.
+    pub contacts_now: u64,
+    /// Largest overlap seen, as the bits of a non-negative f64 [m].
+    pub overlap_max_bits: u64,
+}
+
+impl Counters {
+    /// Largest overlap seen [m].
+    pub fn overlap_max(&self) -> f64 {
+        f64::from_bits(self.overlap_max_bits)
+    }
+
+    /// Mean overlap over all contact-pair-steps [m].
+    pub fn overlap_mean(&self) -> f64 {
+        if self.contact_pair_steps == 0 {
+            0.0
+        } else {
+            (self.overlap_sum_fixed as f64) * OVERLAP_UNIT / self.contact_pair_steps as f64
+        }
+    }
+}
+
+/// Fixed-point unit of overlap sums [m] (2^-80).
+pub const OVERLAP_UNIT: f64 = 1.0 / (1u128 << 80) as f64;
+
+/// The whole state of a run at one step.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct State<const D: usize> {
+    /// Steps taken; simulated time is `step * dt`.
+    pub step: u64,
+    /// The particles.
+    pub particles: Particles<D>,
+    /// The tracer pool.
+    pub tracers: TracerPool<D>,
+    /// Fractional inflow accumulator (particles owed to the inlet).
+    pub inflow_debt: f64,
+    /// Next particle id.
+    pub next_id: u64,
+    /// Cumulative counters.
+    pub counters: Counters,
+}
+
+/// Feeds the exact bits of values into a BLAKE3 hasher.
+struct BitHasher(blake3::Hasher);
+
+impl BitHasher {
+    fn u64(&mut self, x: u64) {
+        self.0.update(&x.to_le_bytes());
+    }
+    fn f64(&mut self, x: f64) {
+        self.u64(x.to_bits());
+    }
+    fn tag(&mut self, t: &str) {
+        self.0.update(t.as_bytes());
+    }
+}
+
+impl<const D: usize> State<D> {
+    /// The documented state hash: BLAKE3 over, in order, the format
+    /// version, D, the step, the inflow debt, next id, the counters, then per
+    /// particle (id order) id, species, tracer, pos, vel, acc, then the tracer
+    /// pool (step count, then per tracer chi, acc, vel), every number as its
+    /// little-endian bits. Printed as the first 16 bytes in hex.
+    pub fn hash_hex(&self) -> String {
+        let mut h = BitHasher(blake3::Hasher::new());
+        h.tag("chanmix-state");
+        h.u64(STATE_FORMAT_VERSION as u64);
+        h.u64(D as u64);
+        h.u64(self.step);
+        h.f64(self.inflow_debt);
+        h.u64(self.next_id);
+        let c = &self.counters;
+        for x in [
+            c.inserted,
+            c.removed,
+            c.wall_hits,
+            c.insert_failures,
+            c.contact_pair_steps,
+        ] {
+            h.u64(x);
+        }
+        h.0.update(&c.overlap_sum_fixed.to_le_bytes());
+        h.u64(c.contacts_now);
+        h.u64(c.overlap_max_bits);
+        h.tag("particles");
+        let p = &self.particles;
+        h.u64(p.len() as u64);
+        for i in 0..p.len() {
+            h.u64(p.id[i]);
+            h.u64(p.species[i] as u64);
+            h.u64(p.tracer[i] as u64);
+            for v in [&p.pos[i], &p.vel[i], &p.acc[i]] {
+                for d in 0..D {
+                    h.f64(v[d]);
+                }
+            }
+        }
+        h.tag("tracers");
+        let t = &self.tracers;
+        h.u64(t.steps);
+        h.u64(t.len() as u64);
+        for k in 0..t.len() {
+            h.f64(t.chi[k]);
+            for d in 0..D {
+                h.f64(t.acc[k][d]);
+            }
+            for d in 0..D {
+                h.f64(t.vel[k][d]);
+            }
+        }
+        let out = h.0.finalize();
+        out.as_bytes()[..16]
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
+    }
+
+    /// Kinetic energy sum (1/2) m v^2 in id order [J].
+    pub fn kinetic_energy(&self, mass: f64) -> f64 {
+        let mut e = 0.0;
+        for v in &self.particles.vel {
+            e += v.dot(v);
+        }
+        0.5 * mass * e
+    }
+
+    /// Particles per species (1, 2).
+    pub fn species_counts(&self) -> [u64; 2] {
+        let mut c = [0u64; 2];
+        for &s in &self.particles.species {
+            c[(s as usize).clamp(1, 2) - 1] += 1;
+        }
+        c
+    }
+}
