@@ -127,6 +127,9 @@ pub struct PhysicsConfig {
     /// The drag law.
     #[serde(default = "quadratic")]
     pub drag: DragLaw,
+    /// Inflow at x = 0 on or off (off: a closed population, for controls and tests).
+    #[serde(default = "yes")]
+    pub inflow: bool,
 }
 
 impl Default for PhysicsConfig {
@@ -134,6 +137,7 @@ impl Default for PhysicsConfig {
         PhysicsConfig {
             contacts: true,
             drag: DragLaw::Quadratic,
+            inflow: true,
         }
     }
 }
@@ -165,6 +169,122 @@ fn skin() -> f64 {
     0.4
 }
 
+/// What a recording contains and how often (all in DEM steps).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RecordConfig {
+    /// `/particles` frames every this many steps.
+    #[serde(default = "d_frame")]
+    pub frame_every: u64,
+    /// `/tracers` frames every this many steps.
+    #[serde(default = "d_frame")]
+    pub tracer_every: u64,
+    /// `/slices` and `/diagnostics` once per window of this many steps.
+    #[serde(default = "d_window")]
+    pub slice_window: u64,
+    /// Base-grid counts sampled every this many steps.
+    #[serde(default = "d_sample")]
+    pub sample_every: u64,
+    /// `/checkpoint` every this many steps (a multiple of `slice_window`,
+    /// so that no accumulator is ever half full at a checkpoint).
+    #[serde(default = "d_frame")]
+    pub checkpoint_every: u64,
+    /// Base grid of the slice counts: boxes along x, y (and z in 3D).
+    #[serde(default = "d_grid")]
+    pub grid: Vec<u32>,
+}
+
+fn d_frame() -> u64 {
+    10_000
+}
+fn d_window() -> u64 {
+    1_000
+}
+fn d_sample() -> u64 {
+    10
+}
+fn d_grid() -> Vec<u32> {
+    vec![50, 20, 4]
+}
+
+impl Default for RecordConfig {
+    fn default() -> Self {
+        RecordConfig {
+            frame_every: d_frame(),
+            tracer_every: d_frame(),
+            slice_window: d_window(),
+            sample_every: d_sample(),
+            checkpoint_every: d_frame(),
+            grid: d_grid(),
+        }
+    }
+}
+
+impl RecordConfig {
+    /// Checks cadences and the grid for dimension `dim`.
+    pub fn validate(&self, dim: usize) -> Result<(), ConfigError> {
+        for (f, v) in [
+            ("record.frame_every", self.frame_every),
+            ("record.tracer_every", self.tracer_every),
+            ("record.slice_window", self.slice_window),
+            ("record.sample_every", self.sample_every),
+            ("record.checkpoint_every", self.checkpoint_every),
+        ] {
+            if v == 0 {
+                return Err(range_err(f, v, "must be >= 1"));
+            }
+        }
+        if self.slice_window % self.sample_every != 0 {
+            return Err(range_err(
+                "record.slice_window",
+                self.slice_window,
+                format!(
+                    "must be a multiple of record.sample_every = {}",
+                    self.sample_every
+                ),
+            ));
+        }
+        if self.checkpoint_every % self.slice_window != 0 {
+            return Err(range_err(
+                "record.checkpoint_every",
+                self.checkpoint_every,
+                format!(
+                    "must be a multiple of record.slice_window = {}",
+                    self.slice_window
+                ),
+            ));
+        }
+        if self.grid.len() < dim {
+            return Err(range_err(
+                "record.grid",
+                format!("{:?}", self.grid),
+                format!(
+                    "needs {dim} entries (boxes along x, y{})",
+                    if dim == 3 { ", z" } else { "" }
+                ),
+            ));
+        }
+        for (k, &g) in self.grid.iter().take(dim).enumerate() {
+            if g == 0 || g > 100_000 {
+                return Err(range_err(
+                    &format!("record.grid[{k}]"),
+                    g,
+                    "must be in [1, 100000]",
+                ));
+            }
+        }
+        let boxes: u64 = self.grid.iter().take(dim).map(|&g| g as u64).product();
+        if boxes > 10_000_000 {
+            return Err(range_err(
+                "record.grid",
+                format!("{:?}", self.grid),
+                "at most 1e7 boxes",
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// A complete run configuration.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -187,6 +307,9 @@ pub struct RunConfig {
     pub physics: PhysicsConfig,
     /// Numerics.
     pub numerics: NumericsConfig,
+    /// Recording cadences (used by `record`, ignored by `run`).
+    #[serde(default)]
+    pub record: RecordConfig,
 }
 
 /// Parses a `--set` value: a TOML literal if it is one (number, bool,
@@ -267,6 +390,16 @@ impl RunConfig {
     /// Parameters derived from R_lambda.
     pub fn derived(&self) -> Derived {
         Derived::new(self.turbulence.reynolds, &self.material)
+    }
+
+    /// BLAKE3 of the canonical TOML of the configuration (hex, 16 bytes):
+    /// recordings carry it, and resume compares it.
+    pub fn hash_hex(&self) -> String {
+        let h = blake3::hash(self.to_toml().as_bytes());
+        h.as_bytes()[..16]
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
     }
 
     /// Box volume (2D: area) Lx Ly [Lz].
@@ -445,6 +578,7 @@ impl RunConfig {
                 }
             }
         }
+        self.record.validate(self.dim)?;
         let n = self.expected_particles();
         if let Some(p) = self.turbulence.pool_size {
             if (p as f64) < 2.0 * n {

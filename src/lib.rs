@@ -10,5 +10,7 @@ pub mod cli;
 pub mod config;
 pub mod math;
 pub mod params;
+pub mod record;
+pub mod replay;
 pub mod rng;
 pub mod sim;

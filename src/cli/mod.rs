@@ -3,7 +3,12 @@
 
 pub mod bench;
 pub mod demo;
+pub mod info;
 pub mod params;
+pub mod record;
+pub mod recover;
+pub mod replay;
+pub mod resume;
 pub mod run;
 
 use crate::config::RunConfig;
@@ -27,6 +32,16 @@ pub enum Command {
     Params(params::ParamsArgs),
     /// Run a simulation and print its diagnostics and state hash.
     Run(run::RunArgs),
+    /// Run and write an MCAP recording with periodic checkpoints.
+    Record(record::RecordArgs),
+    /// Continue a recording from its last (or a chosen) checkpoint.
+    Resume(resume::ResumeArgs),
+    /// Re-simulate a recording and check it bit for bit.
+    Replay(replay::ReplayArgs),
+    /// Show what a recording holds.
+    Info(info::InfoArgs),
+    /// Rewrite a truncated recording as a valid one.
+    Recover(recover::RecoverArgs),
     /// Measure particle-steps per second on the paper's systems.
     Bench(bench::BenchArgs),
     /// A guided tour on the built-in quick-2d preset.
@@ -38,6 +53,11 @@ pub fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Params(a) => params::run(a),
         Command::Run(a) => run::run(a),
+        Command::Record(a) => record::run(a),
+        Command::Resume(a) => resume::run(a),
+        Command::Replay(a) => replay::run(a),
+        Command::Info(a) => info::run(a),
+        Command::Recover(a) => recover::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Demo(a) => demo::run(a),
     }

@@ -203,6 +203,13 @@ impl<const D: usize> Simulation<D> {
         sim
     }
 
+    /// Recomputes the accelerations from the current positions and
+    /// velocities (for a hand-built state whose `acc` is not yet known).
+    pub fn initialize_forces(&mut self) {
+        self.canonical();
+        self.forces(false);
+    }
+
     /// The state in canonical form: dead particles dropped (id order kept),
     /// the owed half kick applied, so velocities are at the full step.
     pub fn state(&mut self) -> &State<D> {
@@ -597,6 +604,17 @@ impl<const D: usize> Simulation<D> {
                 if alive[j] {
                     f(j)
                 }
+            }
+        }
+    }
+
+    /// Calls `f(species, position)` for every particle in the box, in
+    /// storage order, without compacting (observers sample often).
+    pub fn for_each_alive(&self, mut f: impl FnMut(u8, &Vector<D>)) {
+        let p = &self.state.particles;
+        for i in 0..p.len() {
+            if self.work.alive[i] {
+                f(p.species[i], &p.pos[i]);
             }
         }
     }

@@ -90,11 +90,12 @@ impl<const D: usize> Setup<D> {
             tracer_every,
             pool_size: cfg.pool_size(),
             burn_in_steps,
-            inflow_per_step: cfg.particles.volume_fraction
-                * cfg.cross_section()
-                * derived.mean_velocity
-                * dt
-                / particle_measure(D, m.radius),
+            inflow_per_step: if !cfg.physics.inflow {
+                0.0
+            } else {
+                cfg.particles.volume_fraction * cfg.cross_section() * derived.mean_velocity * dt
+                    / particle_measure(D, m.radius)
+            },
             skin: cfg.numerics.skin * m.radius,
             derived,
         }

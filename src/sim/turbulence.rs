@@ -10,7 +10,7 @@
 //!    with T_L, t_eta frozen at the old eps = <eps> e^chi, solved exactly: the mean by the matrix
 //!    exponential (Sylvester form with `expm1`, stable when T_L ~ t_eta) and the noise covariance
 //!    Sigma(h) = Sigma_inf - M Sigma_inf M^T, Sigma_inf = diag(sigma_u^2, sigma_u^2/(T_L t_eta))
-//!    (for h (1/T_L + 1/t_eta) <= 0.5 summed as a Taylor series instead, since that
+//!    (for h (1/T_L + 1/t_eta) <= 0.05 summed as a Taylor series instead, since that
 //!    difference cancels catastrophically for small h).
 //! 3. The term sigma^-1 dsigma/dt a dt as the Stratonovich rescale
 //!    a <- a exp(3/4 (chi' - chi)), since sigma_{a|eps} ~ eps^(3/4).
@@ -96,10 +96,12 @@ fn expm1_over_x(x: f64) -> f64 {
 /// Below this x = h (1/T_L + 1/t_eta) the noise covariance comes from its
 /// Taylor series. In the scaled variables (u/sigma_u, a/sigma_a) B = A h has
 /// entries h/sqrt(T_L t_eta) <= x/2 and x, so each term is at most
-/// 1.5/(n+1) times the last: ~20 terms reach 1e-17, with no cancellation.
-/// Above it the closed form's suu ~ (2/3) x^3 (t_eta/T_L) sigma_u^2 is large
-/// enough that its cancellation costs < 1e-12 relative for T_L/t_eta < 1e3.
-const SERIES_MAX_X: f64 = 0.5;
+/// 3x/(n+1) <= 0.15/(n+1) times the last: ~12 terms reach 1e-17, with no
+/// cancellation. Above it the closed form's suu ~ (2/3) x^3 (t_eta/T_L) sigma_u^2
+/// is large enough that its cancellation (a few ulp of sigma_u^2) costs
+/// < 1e-9 relative for T_L/t_eta < 1e3. The default cadence h ~ 0.1 t_eta(<eps>)
+/// (x ~ 0.1) stays on the closed form.
+const SERIES_MAX_X: f64 = 0.05;
 
 /// The noise covariance Sigma(h) = int_0^h e^(As) Q e^(A^T s) ds, Q = diag(0, q),
 /// as (suu, sua, saa) by its Taylor series: Sigma solves the Lyapunov ODE

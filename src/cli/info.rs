@@ -1,0 +1,113 @@
+//! `chanmix info`: what a recording holds.
+
+use crate::record::scan;
+use crate::replay::recording_config;
+use anyhow::Result;
+use clap::Args;
+use std::path::PathBuf;
+
+/// Options of `chanmix info`.
+#[derive(Args, Debug)]
+pub struct InfoArgs {
+    /// The recording (complete or .partial).
+    pub file: PathBuf,
+    /// Output format.
+    #[arg(long, default_value = "text", value_parser = ["text", "json"])]
+    pub format: String,
+}
+
+/// Runs `chanmix info`.
+pub fn run(a: InfoArgs) -> Result<()> {
+    let s = scan(&a.file)?;
+    let dt: f64 = s
+        .meta
+        .get("dt")
+        .and_then(|d| d.parse().ok())
+        .unwrap_or(f64::NAN);
+    if a.format == "json" {
+        let mut v = serde_json::to_value(&s)?;
+        v["dt"] = serde_json::json!(dt);
+        if let Some(l) = s.last_step {
+            v["time_covered"] =
+                serde_json::json!([s.first_step.unwrap_or(0) as f64 * dt, l as f64 * dt]);
+        }
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!("file            {}", a.file.display());
+    println!("size            {} bytes", s.len);
+    println!(
+        "complete        {}",
+        if s.complete {
+            "yes".to_string()
+        } else {
+            format!("no (readable up to byte {})", s.good_until)
+        }
+    );
+    if let Some(e) = &s.error {
+        println!("problem         {e}");
+    }
+    for k in [
+        "tool_version",
+        "format_version",
+        "state_version",
+        "seed",
+        "dim",
+        "dt",
+        "config_hash",
+        "target_steps",
+    ] {
+        if let Some(v) = s.meta.get(k) {
+            println!("{:<16}{}", k, v);
+        }
+    }
+    if let Ok(cfg) = recording_config(&s.config_toml) {
+        let d = cfg.derived();
+        let lz = cfg.domain.lz.map(|z| format!(" x {z}")).unwrap_or_default();
+        println!(
+            "config          {}D box {} x {}{} m, R_lambda = {}, rho_v = {}, initial = {:?}",
+            cfg.dim,
+            cfg.domain.lx,
+            cfg.domain.ly,
+            lz,
+            d.reynolds,
+            cfg.particles.volume_fraction,
+            cfg.particles.initial
+        );
+        println!(
+            "cadence         frames/{} tracers/{} slices+diagnostics/{} (sampled /{}) checkpoints/{} steps, grid {:?}",
+            cfg.record.frame_every,
+            cfg.record.tracer_every,
+            cfg.record.slice_window,
+            cfg.record.sample_every,
+            cfg.record.checkpoint_every,
+            cfg.record.grid
+        );
+    }
+    if let (Some(f), Some(l)) = (s.first_step, s.last_step) {
+        println!(
+            "steps           {} .. {} ({:.6e} s .. {:.6e} s)",
+            f,
+            l,
+            f as f64 * dt,
+            l as f64 * dt
+        );
+    }
+    println!("channels");
+    for t in crate::record::wire::topic::ALL {
+        println!(
+            "  {:<14} {:>8} messages {:>12} bytes",
+            t,
+            s.counts.get(t).copied().unwrap_or(0),
+            s.bytes.get(t).copied().unwrap_or(0)
+        );
+    }
+    let ck = &s.checkpoints;
+    let list = if ck.len() <= 12 {
+        format!("{ck:?}")
+    } else {
+        format!("[{}, {}, ..., {}]", ck[0], ck[1], ck[ck.len() - 1])
+    };
+    println!("checkpoints     {} at steps {}", ck.len(), list);
+    Ok(())
+}

@@ -1,0 +1,47 @@
+//! `chanmix replay --verify`: re-simulate every segment between checkpoints
+//! (in parallel) and check every recorded message bit for bit.
+
+use super::thread_pool;
+use crate::replay::verify;
+use anyhow::{bail, Result};
+use clap::Args;
+use std::path::PathBuf;
+
+/// Options of `chanmix replay`.
+#[derive(Args, Debug)]
+pub struct ReplayArgs {
+    /// The recording.
+    pub file: PathBuf,
+    /// Check every checkpoint and frame bit for bit (the only mode so far).
+    #[arg(long)]
+    pub verify: bool,
+    /// Worker threads (segments run in parallel).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// Runs `chanmix replay`.
+pub fn run(a: ReplayArgs) -> Result<()> {
+    if !a.verify {
+        bail!("replay needs --verify (re-simulate and compare); to continue a run use `chanmix resume`");
+    }
+    let pool = thread_pool(a.threads)?;
+    let batch = 2 * pool.current_num_threads();
+    let t0 = std::time::Instant::now();
+    let report = pool
+        .install(|| verify(&a.file, batch, |s| eprint!("\rverified up to step {s}")))
+        .map_err(|e| anyhow::anyhow!(e))?;
+    eprintln!();
+    match report.mismatch {
+        Some((step, what)) => bail!("MISMATCH at step {step}: {what}"),
+        None => {
+            println!(
+                "verified: {} segments, {} messages match bit for bit ({:.2} s)",
+                report.segments,
+                report.messages,
+                t0.elapsed().as_secs_f64()
+            );
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,409 @@
+//! A streaming reader of chanmix recordings with bounded memory: one
+//! top-level record (at most one chunk) in memory at a time. Every chunk's
+//! CRC is checked before any of its messages is handed out, every length is
+//! checked against the file's size and a hard limit before anything is
+//! allocated, and every failure names the byte offset.
+
+use mcap::records::Record;
+use std::collections::{BTreeMap, HashMap, VecDeque};
+use std::fs::File;
+use std::io::{BufReader, Read};
+use std::path::{Path, PathBuf};
+
+/// MCAP magic bytes.
+pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+
+/// Largest record or decompressed chunk we accept (1 GiB).
+pub const RECORD_LIMIT: u64 = 1 << 30;
+
+/// What can go wrong reading a recording.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    /// The file does not start with the MCAP magic.
+    #[error("{path}: not an MCAP file (no MCAP magic at the start)")]
+    NotMcap {
+        /// File.
+        path: PathBuf,
+    },
+    /// An MCAP file that chanmix did not write.
+    #[error("{path}: an MCAP file, but not a chanmix recording ({why})")]
+    Foreign {
+        /// File.
+        path: PathBuf,
+        /// What is missing.
+        why: String,
+    },
+    /// The file ends inside a record.
+    #[error("{path}: truncated at byte {offset} of {len} (the record starting there is incomplete){readable}; run `chanmix recover {path} -o <out.mcap>` to rewrite its complete part as a valid file")]
+    Truncated {
+        /// File.
+        path: PathBuf,
+        /// Offset of the incomplete record.
+        offset: u64,
+        /// File length.
+        len: u64,
+        /// What is readable, for the message.
+        readable: String,
+    },
+    /// A chunk whose CRC does not match.
+    #[error("{path}: corrupted chunk at byte {offset}: CRC of its {size} decompressed bytes is {calculated:08x}, recorded {saved:08x}")]
+    BadChunkCrc {
+        /// File.
+        path: PathBuf,
+        /// Offset of the chunk record.
+        offset: u64,
+        /// Decompressed size.
+        size: u64,
+        /// Recorded CRC.
+        saved: u32,
+        /// Computed CRC.
+        calculated: u32,
+    },
+    /// A length field that cannot be right.
+    #[error("{path}: record at byte {offset} claims {claimed} bytes, but {limit}")]
+    BadLength {
+        /// File.
+        path: PathBuf,
+        /// Offset.
+        offset: u64,
+        /// Claimed length.
+        claimed: u64,
+        /// The limit, in words.
+        limit: String,
+    },
+    /// A record that cannot be parsed.
+    #[error("{path}: damaged record at byte {offset}: {detail}")]
+    Corrupt {
+        /// File.
+        path: PathBuf,
+        /// Offset.
+        offset: u64,
+        /// What the parser said.
+        detail: String,
+    },
+    /// Plain I/O.
+    #[error("{path}: {source}")]
+    Io {
+        /// File.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+}
+
+impl ReadError {
+    /// Whether this is a truncation (the file can be recovered).
+    pub fn is_truncation(&self) -> bool {
+        matches!(self, ReadError::Truncated { .. })
+    }
+}
+
+/// One event of the stream.
+#[derive(Debug, Clone)]
+pub enum Event {
+    /// A metadata record.
+    Metadata {
+        /// Name (`chanmix.run`).
+        name: String,
+        /// Key/value pairs.
+        fields: BTreeMap<String, String>,
+    },
+    /// An attachment.
+    Attachment {
+        /// Name (`config.toml`).
+        name: String,
+        /// Media type.
+        media_type: String,
+        /// Content.
+        data: Vec<u8>,
+    },
+    /// A message.
+    Message {
+        /// Topic.
+        topic: String,
+        /// Sequence (step mod 2^32).
+        sequence: u32,
+        /// Simulated time [ns].
+        log_time: u64,
+        /// Payload.
+        data: Vec<u8>,
+    },
+    /// The end of a chunk that was fully read (byte offset after it).
+    ChunkEnd {
+        /// Offset just past the chunk record.
+        end: u64,
+    },
+    /// The data section ended cleanly (the file is complete).
+    DataEnd,
+}
+
+/// A streaming reader over one file.
+pub struct Reader {
+    path: PathBuf,
+    file: BufReader<File>,
+    len: u64,
+    offset: u64,
+    channels: HashMap<u16, String>,
+    queue: VecDeque<Event>,
+    done: bool,
+    /// Profile string from the header.
+    pub profile: String,
+    /// Library string from the header.
+    pub library: String,
+}
+
+impl Reader {
+    /// Opens a file and checks the magic and the header's profile.
+    pub fn open(path: &Path) -> Result<Self, ReadError> {
+        let io = |source| ReadError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let f = File::open(path).map_err(io)?;
+        let len = f.metadata().map_err(io)?.len();
+        let mut file = BufReader::with_capacity(1 << 20, f);
+        let mut magic = [0u8; 8];
+        if len < 8 || file.read_exact(&mut magic).is_err() || &magic != MAGIC {
+            return Err(ReadError::NotMcap {
+                path: path.to_path_buf(),
+            });
+        }
+        let mut r = Reader {
+            path: path.to_path_buf(),
+            file,
+            len,
+            offset: 8,
+            channels: HashMap::new(),
+            queue: VecDeque::new(),
+            done: false,
+            profile: String::new(),
+            library: String::new(),
+        };
+        match r.next_record()? {
+            Some((_, Record::Header(h))) => {
+                r.profile = h.profile;
+                r.library = h.library;
+            }
+            _ => {
+                return Err(ReadError::Foreign {
+                    path: path.to_path_buf(),
+                    why: "no header record".into(),
+                })
+            }
+        }
+        if r.profile != "chanmix" {
+            return Err(ReadError::Foreign {
+                path: path.to_path_buf(),
+                why: format!("profile '{}', library '{}'", r.profile, r.library),
+            });
+        }
+        Ok(r)
+    }
+
+    /// The file's length in bytes.
+    pub fn len(&self) -> u64 {
+        self.len
+    }
+
+    /// Whether the file is empty (never, once opened).
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Bytes consumed so far.
+    pub fn offset(&self) -> u64 {
+        self.offset
+    }
+
+    /// The path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn truncated(&self, at: u64) -> ReadError {
+        ReadError::Truncated {
+            path: self.path.clone(),
+            offset: at,
+            len: self.len,
+            readable: String::new(),
+        }
+    }
+
+    /// Reads the next top-level record with its offset.
+    fn next_record(&mut self) -> Result<Option<(u64, Record<'static>)>, ReadError> {
+        let at = self.offset;
+        if at == self.len {
+            return Err(self.truncated(at));
+        }
+        let mut head = [0u8; 9];
+        if self.file.read_exact(&mut head).is_err() {
+            return Err(self.truncated(at));
+        }
+        let op = head[0];
+        let n = u64::from_le_bytes(head[1..9].try_into().expect("8 bytes"));
+        let remaining = self.len - at - 9;
+        if n > RECORD_LIMIT {
+            return Err(ReadError::BadLength {
+                path: self.path.clone(),
+                offset: at,
+                claimed: n,
+                limit: format!("the limit is {RECORD_LIMIT} bytes"),
+            });
+        }
+        if n > remaining {
+            return Err(self.truncated(at));
+        }
+        let mut body = vec![0u8; n as usize];
+        if self.file.read_exact(&mut body).is_err() {
+            return Err(self.truncated(at));
+        }
+        self.offset = at + 9 + n;
+        let rec = mcap::parse_record(op, &body)
+            .map_err(|e| ReadError::Corrupt {
+                path: self.path.clone(),
+                offset: at,
+                detail: e.to_string(),
+            })?
+            .into_owned();
+        Ok(Some((at, rec)))
+    }
+
+    fn unpack_chunk(
+        &mut self,
+        at: u64,
+        h: mcap::records::ChunkHeader,
+        data: &[u8],
+    ) -> Result<(), ReadError> {
+        let corrupt = |detail: String| ReadError::Corrupt {
+            path: self.path.clone(),
+            offset: at,
+            detail,
+        };
+        if h.uncompressed_size > RECORD_LIMIT {
+            return Err(ReadError::BadLength {
+                path: self.path.clone(),
+                offset: at,
+                claimed: h.uncompressed_size,
+                limit: format!("the limit for a decompressed chunk is {RECORD_LIMIT} bytes"),
+            });
+        }
+        let raw: Vec<u8> = match h.compression.as_str() {
+            "" => data.to_vec(),
+            "zstd" => zstd::bulk::decompress(data, h.uncompressed_size as usize)
+                .map_err(|e| corrupt(format!("zstd: {e}")))?,
+            other => return Err(corrupt(format!("unsupported compression '{other}'"))),
+        };
+        if raw.len() as u64 != h.uncompressed_size {
+            return Err(corrupt(format!(
+                "chunk decompresses to {} bytes, header says {}",
+                raw.len(),
+                h.uncompressed_size
+            )));
+        }
+        if h.uncompressed_crc != 0 {
+            let c = crc32fast::hash(&raw);
+            if c != h.uncompressed_crc {
+                return Err(ReadError::BadChunkCrc {
+                    path: self.path.clone(),
+                    offset: at,
+                    size: h.uncompressed_size,
+                    saved: h.uncompressed_crc,
+                    calculated: c,
+                });
+            }
+        }
+        let mut p = 0usize;
+        let mut events = Vec::new();
+        while p < raw.len() {
+            if raw.len() - p < 9 {
+                return Err(corrupt("chunk ends inside a record header".into()));
+            }
+            let op = raw[p];
+            let n = u64::from_le_bytes(raw[p + 1..p + 9].try_into().expect("8 bytes"));
+            if n > (raw.len() - p - 9) as u64 {
+                return Err(corrupt(format!(
+                    "record in chunk claims {n} bytes, chunk has {}",
+                    raw.len() - p - 9
+                )));
+            }
+            let body = &raw[p + 9..p + 9 + n as usize];
+            p += 9 + n as usize;
+            match mcap::parse_record(op, body).map_err(|e| corrupt(e.to_string()))? {
+                Record::Channel(c) => {
+                    self.channels.insert(c.id, c.topic.clone());
+                }
+                Record::Message { header, data } => {
+                    let topic =
+                        self.channels
+                            .get(&header.channel_id)
+                            .cloned()
+                            .ok_or_else(|| {
+                                corrupt(format!("message on unknown channel {}", header.channel_id))
+                            })?;
+                    events.push(Event::Message {
+                        topic,
+                        sequence: header.sequence,
+                        log_time: header.log_time,
+                        data: data.into_owned(),
+                    });
+                }
+                _ => {}
+            }
+        }
+        self.queue.extend(events);
+        self.queue.push_back(Event::ChunkEnd { end: self.offset });
+        Ok(())
+    }
+
+    /// The next event, `None` after the data section ended.
+    pub fn next_event(&mut self) -> Result<Option<Event>, ReadError> {
+        loop {
+            if let Some(e) = self.queue.pop_front() {
+                return Ok(Some(e));
+            }
+            if self.done {
+                return Ok(None);
+            }
+            let Some((at, rec)) = self.next_record()? else {
+                return Ok(None);
+            };
+            match rec {
+                Record::Chunk { header, data } => self.unpack_chunk(at, header, &data)?,
+                Record::Metadata(m) => {
+                    return Ok(Some(Event::Metadata {
+                        name: m.name,
+                        fields: m.metadata,
+                    }))
+                }
+                Record::Attachment { header, data, .. } => {
+                    return Ok(Some(Event::Attachment {
+                        name: header.name,
+                        media_type: header.media_type,
+                        data: data.into_owned(),
+                    }))
+                }
+                Record::Channel(c) => {
+                    self.channels.insert(c.id, c.topic.clone());
+                }
+                Record::Message { header, data } => {
+                    let topic = self
+                        .channels
+                        .get(&header.channel_id)
+                        .cloned()
+                        .unwrap_or_default();
+                    return Ok(Some(Event::Message {
+                        topic,
+                        sequence: header.sequence,
+                        log_time: header.log_time,
+                        data: data.into_owned(),
+                    }));
+                }
+                Record::DataEnd(_) | Record::Footer(_) => {
+                    self.done = true;
+                    return Ok(Some(Event::DataEnd));
+                }
+                _ => {}
+            }
+        }
+    }
+}

@@ -1,0 +1,367 @@
+//! On-disk ("transport") types, kept apart from the simulation's own
+//! structs: versioned, flat arrays (n x D row-major), MessagePack with named
+//! fields. Conversions from and to the state live here, at the boundary.
+
+use crate::math::Vector;
+use crate::sim::turbulence::TracerPool;
+use crate::sim::{Counters, Diagnostics, Particles, State};
+use serde::{Deserialize, Serialize};
+
+/// Version of the recording format (messages, metadata, channels).
+pub const FORMAT_VERSION: u32 = 1;
+
+/// Topic names.
+pub mod topic {
+    /// Particle frames.
+    pub const PARTICLES: &str = "/particles";
+    /// Tracer frames.
+    pub const TRACERS: &str = "/tracers";
+    /// Base-grid slice counts.
+    pub const SLICES: &str = "/slices";
+    /// Per-window diagnostics.
+    pub const DIAGNOSTICS: &str = "/diagnostics";
+    /// Full-state checkpoints.
+    pub const CHECKPOINT: &str = "/checkpoint";
+    /// All topics in the order they are written within one step.
+    pub const ALL: [&str; 5] = [PARTICLES, TRACERS, SLICES, DIAGNOSTICS, CHECKPOINT];
+}
+
+fn flatten<const D: usize>(v: &[Vector<D>]) -> Vec<f64> {
+    let mut out = Vec::with_capacity(v.len() * D);
+    for x in v {
+        out.extend(x.iter().copied());
+    }
+    out
+}
+
+fn unflatten<const D: usize>(v: &[f64], n: usize, field: &str) -> Result<Vec<Vector<D>>, String> {
+    if v.len() != n * D {
+        return Err(format!(
+            "{field} has {} values, expected {} x {D}",
+            v.len(),
+            n
+        ));
+    }
+    Ok(v.chunks_exact(D)
+        .map(Vector::<D>::from_column_slice)
+        .collect())
+}
+
+/// `/particles`: one frame of all particles.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct ParticlesMsg {
+    /// Step.
+    pub step: u64,
+    /// Simulated time [s].
+    pub time: f64,
+    /// Particle ids.
+    pub id: Vec<u64>,
+    /// Species (1 or 2).
+    pub species: Vec<u8>,
+    /// Assigned tracer index.
+    pub tracer: Vec<u32>,
+    /// Positions, n x D [m].
+    pub pos: Vec<f64>,
+    /// Velocities, n x D [m/s].
+    pub vel: Vec<f64>,
+}
+
+impl ParticlesMsg {
+    /// A frame of the (canonical) state.
+    pub fn of<const D: usize>(st: &State<D>, dt: f64) -> Self {
+        let p = &st.particles;
+        ParticlesMsg {
+            step: st.step,
+            time: st.step as f64 * dt,
+            id: p.id.clone(),
+            species: p.species.clone(),
+            tracer: p.tracer.clone(),
+            pos: flatten(&p.pos),
+            vel: flatten(&p.vel),
+        }
+    }
+}
+
+/// `/tracers`: the tracer pool.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct TracersMsg {
+    /// Step.
+    pub step: u64,
+    /// Simulated time [s].
+    pub time: f64,
+    /// chi = ln(eps/<eps>) per tracer.
+    pub chi: Vec<f64>,
+    /// Accelerations, n x D [m/s^2].
+    pub acc: Vec<f64>,
+    /// Velocities, n x D [m/s].
+    pub vel: Vec<f64>,
+}
+
+impl TracersMsg {
+    /// A frame of the tracer pool.
+    pub fn of<const D: usize>(st: &State<D>, dt: f64) -> Self {
+        let t = &st.tracers;
+        TracersMsg {
+            step: st.step,
+            time: st.step as f64 * dt,
+            chi: t.chi.clone(),
+            acc: flatten(&t.acc),
+            vel: flatten(&t.vel),
+        }
+    }
+}
+
+/// `/slices`: counts per species on the base grid, summed over `samples`
+/// samples taken every `sample_every` steps in (first_step - sample_every .. step].
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct SlicesMsg {
+    /// Step at the end of the window.
+    pub step: u64,
+    /// Simulated time [s].
+    pub time: f64,
+    /// Dimension.
+    pub dim: u32,
+    /// Boxes along x, y[, z].
+    pub grid: Vec<u32>,
+    /// Box lengths Lx, Ly[, Lz] [m].
+    pub lengths: Vec<f64>,
+    /// First sampled step of the window.
+    pub first_step: u64,
+    /// Steps between samples.
+    pub sample_every: u64,
+    /// Number of samples summed.
+    pub samples: u32,
+    /// Summed counts of species 1 per box, box index ix + nx (iy + ny iz).
+    pub counts1: Vec<u32>,
+    /// Summed counts of species 2 per box.
+    pub counts2: Vec<u32>,
+}
+
+/// `/diagnostics`: per-window diagnostics.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct DiagnosticsMsg {
+    /// Step.
+    pub step: u64,
+    /// Simulated time [s].
+    pub time: f64,
+    /// Particles of species 1 and 2.
+    pub species: Vec<u64>,
+    /// Particles inserted so far.
+    pub inserted: u64,
+    /// Particles removed so far.
+    pub removed: u64,
+    /// Side-wall reflections so far.
+    pub wall_hits: u64,
+    /// Insertion attempts that found no room so far.
+    pub insert_failures: u64,
+    /// Touching pairs now.
+    pub contacts: u64,
+    /// Touching pair-steps so far.
+    pub contact_pair_steps: u64,
+    /// Largest overlap so far [m].
+    pub overlap_max: f64,
+    /// Mean overlap over all contact pair-steps so far [m].
+    pub overlap_mean: f64,
+    /// Kinetic energy [J].
+    pub kinetic_energy: f64,
+    /// State hash.
+    pub state_hash: String,
+}
+
+impl From<&Diagnostics> for DiagnosticsMsg {
+    fn from(d: &Diagnostics) -> Self {
+        let c = &d.counters;
+        DiagnosticsMsg {
+            step: d.step,
+            time: d.time,
+            species: d.species.to_vec(),
+            inserted: c.inserted,
+            removed: c.removed,
+            wall_hits: c.wall_hits,
+            insert_failures: c.insert_failures,
+            contacts: c.contacts_now,
+            contact_pair_steps: c.contact_pair_steps,
+            overlap_max: c.overlap_max(),
+            overlap_mean: c.overlap_mean(),
+            kinetic_energy: d.kinetic_energy,
+            state_hash: d.state_hash.clone(),
+        }
+    }
+}
+
+/// Counters on the wire (u128 split in two u64 words, which MessagePack can carry).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct CountersWire {
+    /// See `Counters`.
+    pub inserted: u64,
+    /// See `Counters`.
+    pub removed: u64,
+    /// See `Counters`.
+    pub wall_hits: u64,
+    /// See `Counters`.
+    pub insert_failures: u64,
+    /// See `Counters`.
+    pub contact_pair_steps: u64,
+    /// High and low 64-bit words of `Counters::overlap_sum_fixed`.
+    pub overlap_sum_fixed: Vec<u64>,
+    /// See `Counters`.
+    pub contacts_now: u64,
+    /// See `Counters`.
+    pub overlap_max_bits: u64,
+}
+
+/// `/checkpoint`: the complete state.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct CheckpointMsg {
+    /// Recording format version.
+    pub format_version: u32,
+    /// State layout version.
+    pub state_version: u32,
+    /// BLAKE3 of the run configuration.
+    pub config_hash: String,
+    /// Dimension.
+    pub dim: u32,
+    /// Step.
+    pub step: u64,
+    /// Simulated time [s].
+    pub time: f64,
+    /// State hash (`State::hash_hex`), checked on load.
+    pub state_hash: String,
+    /// Inflow accumulator.
+    pub inflow_debt: f64,
+    /// Next particle id.
+    pub next_id: u64,
+    /// Counters.
+    pub counters: CountersWire,
+    /// Particle ids.
+    pub id: Vec<u64>,
+    /// Species.
+    pub species: Vec<u8>,
+    /// Tracer indices.
+    pub tracer: Vec<u32>,
+    /// Positions n x D.
+    pub pos: Vec<f64>,
+    /// Velocities n x D.
+    pub vel: Vec<f64>,
+    /// Accelerations n x D.
+    pub acc: Vec<f64>,
+    /// Tracer steps taken.
+    pub tracer_steps: u64,
+    /// Tracer chi.
+    pub tracer_chi: Vec<f64>,
+    /// Tracer accelerations n_t x D.
+    pub tracer_acc: Vec<f64>,
+    /// Tracer velocities n_t x D.
+    pub tracer_vel: Vec<f64>,
+}
+
+impl CheckpointMsg {
+    /// A checkpoint of the (canonical) state.
+    pub fn of<const D: usize>(st: &State<D>, dt: f64, config_hash: &str) -> Self {
+        let c = &st.counters;
+        let p = &st.particles;
+        CheckpointMsg {
+            format_version: FORMAT_VERSION,
+            state_version: crate::sim::state::STATE_FORMAT_VERSION,
+            config_hash: config_hash.to_string(),
+            dim: D as u32,
+            step: st.step,
+            time: st.step as f64 * dt,
+            state_hash: st.hash_hex(),
+            inflow_debt: st.inflow_debt,
+            next_id: st.next_id,
+            counters: CountersWire {
+                inserted: c.inserted,
+                removed: c.removed,
+                wall_hits: c.wall_hits,
+                insert_failures: c.insert_failures,
+                contact_pair_steps: c.contact_pair_steps,
+                overlap_sum_fixed: vec![
+                    (c.overlap_sum_fixed >> 64) as u64,
+                    c.overlap_sum_fixed as u64,
+                ],
+                contacts_now: c.contacts_now,
+                overlap_max_bits: c.overlap_max_bits,
+            },
+            id: p.id.clone(),
+            species: p.species.clone(),
+            tracer: p.tracer.clone(),
+            pos: flatten(&p.pos),
+            vel: flatten(&p.vel),
+            acc: flatten(&p.acc),
+            tracer_steps: st.tracers.steps,
+            tracer_chi: st.tracers.chi.clone(),
+            tracer_acc: flatten(&st.tracers.acc),
+            tracer_vel: flatten(&st.tracers.vel),
+        }
+    }
+
+    /// Rebuilds the state, checking every length and the state hash.
+    pub fn to_state<const D: usize>(&self) -> Result<State<D>, String> {
+        if self.dim as usize != D {
+            return Err(format!("checkpoint is {}D, expected {D}D", self.dim));
+        }
+        let n = self.id.len();
+        if self.species.len() != n || self.tracer.len() != n {
+            return Err(format!(
+                "checkpoint arrays disagree: {} ids, {} species, {} tracers",
+                n,
+                self.species.len(),
+                self.tracer.len()
+            ));
+        }
+        let nt = self.tracer_chi.len();
+        if self.counters.overlap_sum_fixed.len() != 2 {
+            return Err("checkpoint counters.overlap_sum_fixed must have 2 words".into());
+        }
+        let c = &self.counters;
+        let st = State {
+            step: self.step,
+            particles: Particles {
+                id: self.id.clone(),
+                species: self.species.clone(),
+                tracer: self.tracer.clone(),
+                pos: unflatten::<D>(&self.pos, n, "pos")?,
+                vel: unflatten::<D>(&self.vel, n, "vel")?,
+                acc: unflatten::<D>(&self.acc, n, "acc")?,
+            },
+            tracers: TracerPool {
+                chi: self.tracer_chi.clone(),
+                acc: unflatten::<D>(&self.tracer_acc, nt, "tracer_acc")?,
+                vel: unflatten::<D>(&self.tracer_vel, nt, "tracer_vel")?,
+                steps: self.tracer_steps,
+            },
+            inflow_debt: self.inflow_debt,
+            next_id: self.next_id,
+            counters: Counters {
+                inserted: c.inserted,
+                removed: c.removed,
+                wall_hits: c.wall_hits,
+                insert_failures: c.insert_failures,
+                contact_pair_steps: c.contact_pair_steps,
+                overlap_sum_fixed: ((c.overlap_sum_fixed[0] as u128) << 64)
+                    | c.overlap_sum_fixed[1] as u128,
+                contacts_now: c.contacts_now,
+                overlap_max_bits: c.overlap_max_bits,
+            },
+        };
+        let h = st.hash_hex();
+        if h != self.state_hash {
+            return Err(format!(
+                "checkpoint at step {} is damaged: its state hashes to {h}, recorded {}",
+                self.step, self.state_hash
+            ));
+        }
+        Ok(st)
+    }
+}
+
+/// Encodes a message as MessagePack with named fields.
+pub fn encode<T: Serialize>(msg: &T) -> Vec<u8> {
+    rmp_serde::to_vec_named(msg).expect("wire types serialise")
+}
+
+/// Decodes a MessagePack message.
+pub fn decode<'a, T: Deserialize<'a>>(data: &'a [u8]) -> Result<T, rmp_serde::decode::Error> {
+    rmp_serde::from_slice(data)
+}

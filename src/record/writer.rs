@@ -1,0 +1,174 @@
+//! The MCAP writer: a self-describing recording (metadata `chanmix.run`, the
+//! config as a TOML attachment, one JSON Schema per channel), zstd chunks,
+//! and a flush + fsync after each checkpoint so that a crash loses at most
+//! one checkpoint interval. The sink is generic, so tests can write to
+//! memory or to a device that fails.
+
+use super::observer::Message;
+use super::wire::{topic, FORMAT_VERSION};
+use std::collections::{BTreeMap, HashMap};
+use std::io::{Seek, Write};
+
+/// A file whose `flush` also fsyncs: the MCAP writer flushes its sink
+/// when it ends a chunk, which we do after every checkpoint, so each
+/// checkpoint is durable before the run goes on.
+pub struct SyncFile(std::io::BufWriter<std::fs::File>);
+
+impl SyncFile {
+    /// Wraps an open file.
+    pub fn new(f: std::fs::File) -> Self {
+        SyncFile(std::io::BufWriter::with_capacity(1 << 20, f))
+    }
+}
+
+impl Write for SyncFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0.write(buf)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.0.flush()?;
+        self.0.get_ref().sync_data()
+    }
+}
+
+impl Seek for SyncFile {
+    fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+        self.0.seek(pos)
+    }
+}
+
+/// The JSON Schema of a topic (the same files as in `schemas/`).
+pub fn schema_of(t: &str) -> &'static str {
+    match t {
+        topic::PARTICLES => include_str!("../../schemas/particles.json"),
+        topic::TRACERS => include_str!("../../schemas/tracers.json"),
+        topic::SLICES => include_str!("../../schemas/slices.json"),
+        topic::DIAGNOSTICS => include_str!("../../schemas/diagnostics.json"),
+        _ => include_str!("../../schemas/checkpoint.json"),
+    }
+}
+
+/// Schema names per topic.
+pub fn schema_name(t: &str) -> &'static str {
+    match t {
+        topic::PARTICLES => "chanmix.Particles",
+        topic::TRACERS => "chanmix.Tracers",
+        topic::SLICES => "chanmix.Slices",
+        topic::DIAGNOSTICS => "chanmix.Diagnostics",
+        _ => "chanmix.Checkpoint",
+    }
+}
+
+/// The identity of a recording, written first as metadata `chanmix.run`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunMeta {
+    /// All key/value pairs (tool_version, format_version, seed, dim,
+    /// config_hash, target_steps, derived, ...).
+    pub fields: BTreeMap<String, String>,
+}
+
+/// Writes one recording.
+pub struct Recorder<W: Write + Seek> {
+    mcap: mcap::Writer<W>,
+    channels: HashMap<&'static str, u16>,
+    failed: bool,
+}
+
+/// Errors of the recorder.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// The underlying MCAP writer failed (e.g. disk full).
+    #[error("writing the recording failed: {0}")]
+    Mcap(#[from] mcap::McapError),
+    /// I/O failed (e.g. fsync).
+    #[error("writing the recording failed: {0}")]
+    Io(#[from] std::io::Error),
+    /// A previous write failed; the recorder refuses to go on.
+    #[error("the recorder stopped after an earlier write error")]
+    Poisoned,
+}
+
+impl<W: Write + Seek> Recorder<W> {
+    /// Starts a recording: header, metadata, config attachment, schemas and channels.
+    pub fn create(sink: W, meta: &RunMeta, config_toml: &str) -> Result<Self, RecordError> {
+        let opts = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(8 * 1024 * 1024))
+            .profile("chanmix")
+            .library(format!(
+                "chanmix {} (format {})",
+                env!("CARGO_PKG_VERSION"),
+                FORMAT_VERSION
+            ));
+        let mut mcap = opts.create(sink)?;
+        mcap.write_metadata(&mcap::records::Metadata {
+            name: "chanmix.run".into(),
+            metadata: meta.fields.clone(),
+        })?;
+        mcap.attach(&mcap::Attachment {
+            log_time: 0,
+            create_time: 0,
+            name: "config.toml".into(),
+            media_type: "application/toml".into(),
+            data: std::borrow::Cow::Borrowed(config_toml.as_bytes()),
+        })?;
+        let mut channels = HashMap::new();
+        for t in topic::ALL {
+            let sid = mcap.add_schema(schema_name(t), "jsonschema", schema_of(t).as_bytes())?;
+            let cid = mcap.add_channel(sid, t, "msgpack", &BTreeMap::new())?;
+            channels.insert(t, cid);
+        }
+        Ok(Recorder {
+            mcap,
+            channels,
+            failed: false,
+        })
+    }
+
+    fn guard<T>(&mut self, r: Result<T, RecordError>) -> Result<T, RecordError> {
+        if r.is_err() {
+            self.failed = true;
+        }
+        r
+    }
+
+    /// Writes one message; after a checkpoint, flushes the chunk and syncs.
+    pub fn write(&mut self, m: &Message) -> Result<(), RecordError> {
+        if self.failed {
+            return Err(RecordError::Poisoned);
+        }
+        let header = mcap::records::MessageHeader {
+            channel_id: self.channels[m.topic],
+            sequence: m.step as u32,
+            log_time: m.log_time,
+            publish_time: m.log_time,
+        };
+        let r = self
+            .mcap
+            .write_to_known_channel(&header, &m.data)
+            .map_err(RecordError::from);
+        self.guard(r)?;
+        if m.topic == topic::CHECKPOINT {
+            self.checkpoint_sync()?;
+        }
+        Ok(())
+    }
+
+    /// Ends the current chunk and makes the file durable up to here.
+    pub fn checkpoint_sync(&mut self) -> Result<(), RecordError> {
+        // Ends the chunk and flushes the sink (an fsync for `SyncFile`).
+        let r = self.mcap.flush().map_err(RecordError::from);
+        self.guard(r)
+    }
+
+    /// Finishes the file (summary, index, footer) and returns the sink, synced.
+    pub fn finish(mut self) -> Result<W, RecordError> {
+        if self.failed {
+            return Err(RecordError::Poisoned);
+        }
+        self.mcap.finish()?;
+        let mut w = self.mcap.into_inner();
+        w.flush()?;
+        Ok(w)
+    }
+}
