@@ -234,7 +234,7 @@ impl RecordConfig {
                 return Err(range_err(f, v, "must be >= 1"));
             }
         }
-        if self.slice_window % self.sample_every != 0 {
+        if !self.slice_window.is_multiple_of(self.sample_every) {
             return Err(range_err(
                 "record.slice_window",
                 self.slice_window,
@@ -244,7 +244,7 @@ impl RecordConfig {
                 ),
             ));
         }
-        if self.checkpoint_every % self.slice_window != 0 {
+        if !self.checkpoint_every.is_multiple_of(self.slice_window) {
             return Err(range_err(
                 "record.checkpoint_every",
                 self.checkpoint_every,

@@ -1,0 +1,138 @@
+//! Third-party readers read our files: the Python `mcap` and `msgpack`
+//! packages decode every channel (tests/python/check_mcap.py), and
+//! `pymcap-cli doctor` reports no error. The virtual environment is made
+//! here (target/tmp/pyenv), from PyPI, with pinned versions: no manual step.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const PACKAGES: [&str; 3] = ["mcap==1.6.0", "msgpack==1.2.4", "pymcap-cli==0.34.0"];
+
+fn venv() -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("pyenv");
+    let py = dir.join("bin/python");
+    let stamp = dir.join(".installed");
+    let want = PACKAGES.join(" ");
+    if std::fs::read_to_string(&stamp).ok().as_deref() != Some(want.as_str()) {
+        let ok = Command::new("python3")
+            .args(["-m", "venv"])
+            .arg(&dir)
+            .status()
+            .expect("python3 runs");
+        assert!(ok.success(), "python3 -m venv failed");
+        let ok = Command::new(&py)
+            .args([
+                "-m",
+                "pip",
+                "install",
+                "--quiet",
+                "--disable-pip-version-check",
+            ])
+            .args(PACKAGES)
+            .status()
+            .expect("pip runs");
+        assert!(ok.success(), "pip install {want} failed");
+        std::fs::write(&stamp, &want).unwrap();
+    }
+    dir
+}
+
+fn record(dir: &Path, name: &str, args: &[&str]) -> PathBuf {
+    let out = dir.join(name);
+    let st = Command::new(env!("CARGO_BIN_EXE_chanmix"))
+        .arg("record")
+        .args(args)
+        .arg("--quiet")
+        .arg("--overwrite")
+        .arg("-o")
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    out
+}
+
+#[test]
+fn python_readers_decode_every_channel_and_doctor_is_clean() {
+    let env = venv();
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("interop");
+    std::fs::create_dir_all(&dir).unwrap();
+    let files = [
+        record(
+            &dir,
+            "q2.mcap",
+            &["--preset", "quick-2d", "--steps", "12000"],
+        ),
+        record(
+            &dir,
+            "q3.mcap",
+            &[
+                "--preset",
+                "paper-3d",
+                "--set",
+                "domain.lx=0.0008",
+                "--set",
+                "domain.ly=0.0004",
+                "--set",
+                "domain.lz=0.0002",
+                "--set",
+                "particles.initial=\"filled\"",
+                "--set",
+                "record.frame_every=1000",
+                "--set",
+                "record.tracer_every=1000",
+                "--set",
+                "record.checkpoint_every=2000",
+                "--set",
+                "record.grid=[8,8,4]",
+                "--steps",
+                "4000",
+            ],
+        ),
+    ];
+    let schemas = Path::new(env!("CARGO_MANIFEST_DIR")).join("schemas");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_mcap.py");
+    for f in &files {
+        let out = Command::new(env.join("bin/python"))
+            .arg(&script)
+            .arg(f)
+            .arg(&schemas)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success() && text.trim_end().ends_with("ok"),
+            "python check failed on {}: {}{}",
+            f.display(),
+            text,
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let out = Command::new(env.join("bin/pymcap-cli"))
+            .arg("doctor")
+            .arg(f)
+            .env("COLUMNS", "200")
+            .output()
+            .unwrap();
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(
+            out.status.success(),
+            "doctor failed on {}: {text}",
+            f.display()
+        );
+        assert!(
+            text.contains("passed MCAP doctor checks"),
+            "doctor output: {text}"
+        );
+        for line in text.lines() {
+            let l = line.to_ascii_lowercase();
+            assert!(
+                !l.contains("│ error") && !l.contains("│ warning"),
+                "doctor reports a problem: {line}"
+            );
+        }
+    }
+}
