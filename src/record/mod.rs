@@ -75,6 +75,8 @@ pub struct Scan {
     pub error: Option<String>,
     /// Whether that error was a truncation.
     pub truncated: bool,
+    /// The last `/diagnostics` message, decoded.
+    pub last_diagnostics: Option<wire::DiagnosticsMsg>,
 }
 
 /// Step of a message from its payload (every wire type starts with `step`).
@@ -134,6 +136,9 @@ pub fn scan(path: &Path) -> Result<Scan, ReadError> {
                     s.last_step = Some(s.last_step.map_or(st, |l| l.max(st)));
                     if t == topic::CHECKPOINT {
                         s.checkpoints.push(st);
+                    }
+                    if t == topic::DIAGNOSTICS {
+                        s.last_diagnostics = decode(&data).ok();
                     }
                 }
             }
