@@ -371,6 +371,16 @@ impl RunConfig {
         for o in overrides {
             apply_override(&mut table, o)?;
         }
+        // A partial [material] table (e.g. `--set material.radius=...` on a
+        // preset that has none) takes the paper's values for the keys it
+        // omits; `Material` itself has no per-field defaults.
+        if let Some(toml::Value::Table(mt)) = table.get_mut("material") {
+            if let Ok(toml::Value::Table(def)) = toml::Value::try_from(Material::default()) {
+                for (k, v) in def {
+                    mt.entry(k).or_insert(v);
+                }
+            }
+        }
         let cfg: RunConfig = toml::Value::Table(table)
             .try_into()
             .map_err(|e: toml::de::Error| ConfigError::Parse(e.to_string()))?;

@@ -6,10 +6,12 @@
 // implement; iterator rewrites would obscure them.
 #![allow(clippy::needless_range_loop)]
 
+pub mod analysis;
 pub mod cli;
 pub mod config;
 pub mod math;
 pub mod params;
+pub mod plot;
 pub mod record;
 pub mod replay;
 pub mod rng;

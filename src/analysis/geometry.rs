@@ -23,7 +23,11 @@ pub struct InputError {
 
 impl fmt::Display for InputError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{} = {} is out of range: {}", self.option, self.value, self.limit)
+        write!(
+            f,
+            "{} = {} is out of range: {}",
+            self.option, self.value, self.limit
+        )
     }
 }
 
@@ -259,7 +263,10 @@ pub fn resolve(spec: &GeometrySpec, base: &BaseGrid) -> Result<Geometry, InputEr
         return Err(input_err(
             "--ny",
             ny,
-            format!("{} slices x {ny} x {nz} boxes is more than 5e7", slices.len()),
+            format!(
+                "{} slices x {ny} x {nz} boxes is more than 5e7",
+                slices.len()
+            ),
         ));
     }
     Ok(Geometry {
@@ -365,7 +372,8 @@ impl Binner {
             .iter()
             .map(|s| {
                 let (a, b) = (s.x_lo / cell, s.x_hi / cell);
-                let aligned = (a - a.round()).abs() <= ALIGN_TOL && (b - b.round()).abs() <= ALIGN_TOL;
+                let aligned =
+                    (a - a.round()).abs() <= ALIGN_TOL && (b - b.round()).abs() <= ALIGN_TOL;
                 if aligned {
                     (a.round(), b.round(), true)
                 } else {
@@ -383,7 +391,11 @@ impl Binner {
         Binner {
             dim,
             y_map: axis(1, g.ny),
-            z_map: if dim == 3 { axis(2, g.nz) } else { AxisMap::PerBase(1) },
+            z_map: if dim == 3 {
+                axis(2, g.nz)
+            } else {
+                AxisMap::PerBase(1)
+            },
             nb,
             scale,
             bounds,
@@ -413,7 +425,11 @@ impl Binner {
             if a > u + 1.0 {
                 break;
             }
-            let v = if aligned { cb } else { u.min(self.nb[0] as f64 - 0.5 * ALIGN_TOL) };
+            let v = if aligned {
+                cb
+            } else {
+                u.min(self.nb[0] as f64 - 0.5 * ALIGN_TOL)
+            };
             if v >= a && v < b {
                 let l = *lateral.get_or_insert_with(|| {
                     let iy = self.lateral(1, pos[1], self.y_map, self.ny);

@@ -150,7 +150,13 @@ pub fn scan_recording(path: &Path) -> Result<RecordingInfo, String> {
         lengths.push(cfg.domain.lz.unwrap_or(0.0));
     }
     let base = BaseGrid {
-        n: cfg.record.grid.iter().take(dim).map(|&g| g as usize).collect(),
+        n: cfg
+            .record
+            .grid
+            .iter()
+            .take(dim)
+            .map(|&g| g as usize)
+            .collect(),
         lengths,
     };
     let mut info = RecordingInfo {
@@ -170,7 +176,8 @@ pub fn scan_recording(path: &Path) -> Result<RecordingInfo, String> {
         info.last_step = info.last_step.max(step);
         match t {
             topic::SLICES => {
-                let h: SliceHead = decode(&data).map_err(|e| format!("/slices at step {step}: {e}"))?;
+                let h: SliceHead =
+                    decode(&data).map_err(|e| format!("/slices at step {step}: {e}"))?;
                 let grid: Vec<usize> = h.grid.iter().map(|&g| g as usize).collect();
                 if grid != info.base.n || h.lengths != info.base.lengths {
                     return Err(format!(
@@ -484,22 +491,23 @@ pub fn counts_by_resimulation(
     };
     let mut open: Option<CheckpointMsg> = None;
     let mut pending: Vec<Job> = Vec::new();
-    let run = |jobs: &mut Vec<Job>, total: &mut Counts, info: &mut ResimInfo| -> Result<(), String> {
-        let results: Vec<Result<Counts, String>> = jobs
-            .par_iter()
-            .map(|j| match g.dim {
-                2 => resim_segment::<2>(cfg, g, base, j, from, until, every),
-                _ => resim_segment::<3>(cfg, g, base, j, from, until, every),
-            })
-            .collect();
-        for (j, r) in jobs.iter().zip(results) {
-            total.add(&r?);
-            info.segments += 1;
-            info.steps += j.end - j.start.step;
-        }
-        jobs.clear();
-        Ok(())
-    };
+    let run =
+        |jobs: &mut Vec<Job>, total: &mut Counts, info: &mut ResimInfo| -> Result<(), String> {
+            let results: Vec<Result<Counts, String>> = jobs
+                .par_iter()
+                .map(|j| match g.dim {
+                    2 => resim_segment::<2>(cfg, g, base, j, from, until, every),
+                    _ => resim_segment::<3>(cfg, g, base, j, from, until, every),
+                })
+                .collect();
+            for (j, r) in jobs.iter().zip(results) {
+                total.add(&r?);
+                info.segments += 1;
+                info.steps += j.end - j.start.step;
+            }
+            jobs.clear();
+            Ok(())
+        };
     let mut done = false;
     for_each_message(path, |t, _, _, data| {
         if t != topic::CHECKPOINT {

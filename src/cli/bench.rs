@@ -78,21 +78,28 @@ fn measure<const D: usize>(
     let mut setup = Setup::<D>::new(cfg);
     // The pool starts in its stationary law; the benchmark skips the burn-in.
     setup.burn_in_steps = 0;
-    let mut sim = Simulation::<D>::with_setup(cfg, setup)?;
-    if contacts_only {
-        let setup = sim.setup.clone();
-        let mut st = sim.into_state();
-        let su = setup.derived.sigma_u2.sqrt();
-        for (k, v) in st.particles.vel.iter_mut().enumerate() {
+    let sim = Simulation::<D>::with_setup(cfg, setup)?;
+    // Velocities of a developed flow, so that the neighbour list ages as it
+    // does in a real run: contacts only, <u_s> + N(0, sigma_u^2) per
+    // component; full model, each particle on its streamline <u_s> + u_t.
+    let setup = sim.setup.clone();
+    let mut st = sim.into_state();
+    let su = setup.derived.sigma_u2.sqrt();
+    for k in 0..st.particles.len() {
+        let v = &mut st.particles.vel[k];
+        if contacts_only {
             let mut r = Stream::new(setup.seed, Purpose::BenchVelocity, k as u64, 0);
             let mut dv = Vector::<D>::zeros();
             for d in 0..D {
                 dv[d] = su * r.normal();
             }
             *v += dv;
+        } else {
+            *v += st.tracers.vel[st.particles.tracer[k] as usize];
         }
-        sim = Simulation::from_state(setup, st);
     }
+    let mut sim = Simulation::from_state(setup, st);
+    sim.initialize_forces();
     sim.run(200)?;
     let r0 = sim.rebuilds();
     let mut count = 0.0;

@@ -1,10 +1,12 @@
 //! Command-line interface: one module per subcommand, each exposing
 //! `run(args) -> anyhow::Result<()>`.
 
+pub mod analyze;
 pub mod bench;
 pub mod demo;
 pub mod info;
 pub mod params;
+pub mod plot;
 pub mod record;
 pub mod recover;
 pub mod replay;
@@ -46,6 +48,10 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// A guided tour on the built-in quick-2d preset.
     Demo(demo::DemoArgs),
+    /// Lambda(x), D(x), MSD and clustering from a recording, at any slice geometry.
+    Analyze(analyze::AnalyzeArgs),
+    /// The paper's figures from a recording (SVG and PNG).
+    Plot(plot::PlotArgs),
 }
 
 /// Dispatches a parsed command line.
@@ -60,6 +66,8 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Command::Recover(a) => recover::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Analyze(a) => analyze::run(a),
+        Command::Plot(a) => plot::run(a),
     }
 }
 

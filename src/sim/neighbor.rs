@@ -21,6 +21,9 @@ pub struct CellGrid<const D: usize> {
     pub n: [usize; D],
     /// Cell side per dimension [m].
     pub side: [f64; D],
+    /// 1/side, so that binning multiplies (cells are made a hair wider
+    /// than asked, so the rounding of x * inv can never matter).
+    pub inv: [f64; D],
     /// Start of each cell's run in `items` (len = cells + 1).
     pub start: Vec<u32>,
     /// Particle indices sorted by cell.
@@ -34,6 +37,7 @@ impl<const D: usize> Default for CellGrid<D> {
         CellGrid {
             n: [1; D],
             side: [1.0; D],
+            inv: [1.0; D],
             start: Vec::new(),
             items: Vec::new(),
             keys: Vec::new(),
@@ -47,13 +51,17 @@ impl<const D: usize> CellGrid<D> {
     pub fn new(lengths: [f64; D], min_side: f64) -> Self {
         let mut n = [1usize; D];
         let mut side = [0.0; D];
+        let mut inv = [0.0; D];
+        let min_side = min_side * (1.0 + 1e-9);
         for d in 0..D {
             n[d] = ((lengths[d] / min_side).floor() as usize).max(1);
             side[d] = lengths[d] / n[d] as f64;
+            inv[d] = 1.0 / side[d];
         }
         CellGrid {
             n,
             side,
+            inv,
             start: Vec::new(),
             items: Vec::new(),
             keys: Vec::new(),
@@ -68,7 +76,7 @@ impl<const D: usize> CellGrid<D> {
         for d in 0..D {
             // `as usize` saturates (negative and NaN give 0) and truncates,
             // which is floor for the non-negative values that matter.
-            c[d] = ((x[d] / self.side[d]) as usize).min(self.n[d] - 1);
+            c[d] = ((x[d] * self.inv[d]) as usize).min(self.n[d] - 1);
         }
         c
     }
@@ -118,34 +126,36 @@ impl<const D: usize> CellGrid<D> {
     }
 
     /// Calls `f(j)` for every particle index in the 3^D block of cells
-    /// around the cell of `x` (cells clamped, never repeated).
+    /// around the cell of `x` (cells clamped, never repeated). x is the
+    /// fastest index, so each row of 3 cells is one contiguous run of
+    /// `items`: 3 runs in 2D, 9 in 3D.
     #[inline]
     pub fn for_each_near(&self, x: &Vector<D>, mut f: impl FnMut(u32)) {
         let c = self.coords(x);
-        let mut lo = [0usize; D];
-        let mut hi = [0usize; D];
-        for d in 0..D {
-            lo[d] = c[d].saturating_sub(1);
-            hi[d] = (c[d] + 1).min(self.n[d] - 1);
-        }
-        let mut cur = lo;
-        loop {
-            let k = self.linear(&cur);
-            for &j in &self.items[self.start[k] as usize..self.start[k + 1] as usize] {
+        let n0 = self.n[0];
+        let x0 = c[0].saturating_sub(1);
+        let x1 = (c[0] + 1).min(n0 - 1);
+        let mut run = |row: usize| {
+            let a = self.start[row + x0] as usize;
+            let b = self.start[row + x1 + 1] as usize;
+            for &j in &self.items[a..b] {
                 f(j);
             }
-            // odometer increment
-            let mut d = 0;
-            loop {
-                if d == D {
-                    return;
+        };
+        let y0 = c[1].saturating_sub(1);
+        let y1 = (c[1] + 1).min(self.n[1] - 1);
+        if D == 2 {
+            for iy in y0..=y1 {
+                run(iy * n0);
+            }
+        } else {
+            let n1 = self.n[1];
+            let z0 = c[2].saturating_sub(1);
+            let z1 = (c[2] + 1).min(self.n[2] - 1);
+            for iz in z0..=z1 {
+                for iy in y0..=y1 {
+                    run((iz * n1 + iy) * n0);
                 }
-                if cur[d] < hi[d] {
-                    cur[d] += 1;
-                    break;
-                }
-                cur[d] = lo[d];
-                d += 1;
             }
         }
     }

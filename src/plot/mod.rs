@@ -1,0 +1,599 @@
+//! Figures like the paper's, as SVG and PNG (plotters): a snapshot of the
+//! particles coloured by species (Fig. 1), mu_i across two slices with the
+//! relative densities beside them (Fig. 2), Lambda(x) with its fit (Fig. 3),
+//! D(x)/D(x_ref) (Fig. 5), and the lateral MSD (beyond the paper).
+//!
+//! Text is drawn with DejaVu Sans, shipped beside this file and registered
+//! through plotters' `ab_glyph` feature, so no system font library is needed.
+
+use crate::analysis::output::sig;
+use crate::analysis::Report;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+
+static FONT: &[u8] = include_bytes!("DejaVuSans.ttf");
+const FAMILY: &str = "sans-serif";
+
+fn init_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let _ = plotters::style::register_font(FAMILY, FontStyle::Normal, FONT);
+    });
+}
+
+type Res = Result<(), String>;
+
+fn e<E: std::fmt::Debug>(err: E) -> String {
+    format!("plotting failed: {err:?}")
+}
+
+const C1: RGBColor = RGBColor(31, 119, 180);
+const C2: RGBColor = RGBColor(230, 110, 20);
+const C3: RGBColor = RGBColor(44, 160, 44);
+const GREY: RGBColor = RGBColor(120, 120, 120);
+
+fn font(size: u32) -> TextStyle<'static> {
+    (FAMILY, size).into_font().color(&BLACK)
+}
+
+/// Renders `$f(&area, $r)` to `$dir/$name.svg` and `.png`.
+macro_rules! render {
+    ($out:expr, $dir:expr, $name:expr, $size:expr, $f:ident, $($arg:expr),*) => {{
+        let svg = $dir.join(format!("{}.svg", $name));
+        {
+            let root = SVGBackend::new(&svg, $size).into_drawing_area();
+            $f(&root, $($arg),*)?;
+            root.present().map_err(e)?;
+        }
+        let png = $dir.join(format!("{}.png", $name));
+        {
+            let root = BitMapBackend::new(&png, $size).into_drawing_area();
+            $f(&root, $($arg),*)?;
+            root.present().map_err(e)?;
+        }
+        $out.push(svg);
+        $out.push(png);
+    }};
+}
+
+/// Writes every figure the report allows into `dir`; returns the files.
+pub fn write_figures(r: &Report, dir: &Path) -> Result<Vec<PathBuf>, String> {
+    init_font();
+    std::fs::create_dir_all(dir)
+        .map_err(|err| format!("cannot create {}: {err}", dir.display()))?;
+    let mut out = Vec::new();
+    if r.snapshot.is_some() {
+        let size = snapshot_size(r);
+        render!(out, dir, "fig1_snapshot", size, fig_snapshot, r);
+    }
+    render!(out, dir, "fig2_mu", (1200, 520), fig_mu, r);
+    render!(out, dir, "fig3_lambda", (900, 600), fig_lambda, r);
+    if r.measures.dispersion.iter().any(|d| d.d_over_ref.is_some()) {
+        render!(out, dir, "fig5_dispersion", (900, 600), fig_dispersion, r);
+    }
+    if r.msd
+        .as_ref()
+        .is_some_and(|m| m.rows.iter().filter(|x| x.msd > 0.0).count() >= 2)
+    {
+        render!(out, dir, "fig_msd", (900, 600), fig_msd, r);
+    }
+    Ok(out)
+}
+
+const SNAP_W: u32 = 1400;
+const SNAP_YLAB: u32 = 70;
+const SNAP_MARGIN: u32 = 15;
+const SNAP_CAPTION: u32 = 40;
+const SNAP_XLAB: u32 = 50;
+const SNAP_LEGEND: u32 = 36;
+
+fn snapshot_size(r: &Report) -> (u32, u32) {
+    let (lx, ly) = (r.lengths[0], r.lengths[1]);
+    let pw = SNAP_W - SNAP_YLAB - 2 * SNAP_MARGIN;
+    let ph = ((pw as f64 * ly / lx).round() as u32).clamp(120, 900);
+    (
+        SNAP_W,
+        ph + SNAP_CAPTION + SNAP_XLAB + 2 * SNAP_MARGIN + SNAP_LEGEND,
+    )
+}
+
+fn fig_snapshot<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res {
+    let Some(snap) = &r.snapshot else {
+        return Ok(());
+    };
+    root.fill(&WHITE).map_err(e)?;
+    let (_, h) = root.dim_in_pixel();
+    let (main, legend) = root.split_vertically(h - SNAP_LEGEND);
+    let (lx, ly) = (r.lengths[0] * 1e3, r.lengths[1] * 1e3);
+    let mut chart = ChartBuilder::on(&main)
+        .caption(
+            format!(
+                "Particles at step {} (t = {} s), R\u{3bb} = {}, \u{3c1}v = {}{}",
+                snap.step,
+                sig(snap.time, 4),
+                r.reynolds,
+                r.volume_fraction,
+                if r.dim == 3 { ", projected on x-y" } else { "" }
+            ),
+            font(22),
+        )
+        .margin(SNAP_MARGIN)
+        .x_label_area_size(SNAP_XLAB)
+        .y_label_area_size(SNAP_YLAB)
+        .build_cartesian_2d(0.0..lx, 0.0..ly)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x [mm] (flow \u{2192})")
+        .y_desc("y [mm]")
+        .label_style(font(16))
+        .axis_desc_style(font(18))
+        .draw()
+        .map_err(e)?;
+    let (pw, _) = chart.plotting_area().dim_in_pixel();
+    let rad = ((pw as f64 * r.radius * 1e3 / lx).round() as i32).max(1);
+    for (sp, col) in [(1u8, C1), (2u8, C2)] {
+        chart
+            .draw_series(
+                (0..snap.x.len())
+                    .filter(|&i| snap.species[i] == sp)
+                    .map(|i| Circle::new((snap.x[i] * 1e3, snap.y[i] * 1e3), rad, col.filled())),
+            )
+            .map_err(e)?;
+    }
+    // Legend below the plot, so that it hides no particle.
+    let y = (SNAP_LEGEND / 2) as i32;
+    let x0 = (SNAP_YLAB + SNAP_MARGIN) as i32;
+    let items = [
+        (C1, "species 1 (enters at y < Ly/2)"),
+        (C2, "species 2 (enters at y > Ly/2)"),
+    ];
+    let mut x = x0;
+    for (col, text) in items {
+        legend
+            .draw(&Circle::new((x, y), 7, col.filled()))
+            .map_err(e)?;
+        legend
+            .draw(&Text::new(text, (x + 14, y - 9), font(17)))
+            .map_err(e)?;
+        x += 360;
+    }
+    Ok(())
+}
+
+/// Indices of the slices nearest 0.3 L_x and 0.8 L_x that have data.
+fn two_slices(r: &Report) -> Vec<usize> {
+    let lx = r.lengths[0];
+    let ok: Vec<usize> = r
+        .measures
+        .lambda
+        .iter()
+        .filter(|l| l.particles > 0.0)
+        .map(|l| l.slice)
+        .collect();
+    let mut pick = Vec::new();
+    for f in [0.3, 0.8] {
+        if let Some(&s) = ok.iter().min_by(|&&a, &&b| {
+            let xa = r.geometry.slices[a].center();
+            let xb = r.geometry.slices[b].center();
+            (xa - f * lx).abs().total_cmp(&(xb - f * lx).abs())
+        }) {
+            if !pick.contains(&s) {
+                pick.push(s);
+            }
+        }
+    }
+    pick
+}
+
+fn fig_mu<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res {
+    root.fill(&WHITE).map_err(e)?;
+    let (w, _) = root.dim_in_pixel();
+    let (left, right) = root.split_horizontally(w / 2);
+    let half = r.lengths[1] * 1e3 / 2.0;
+    let picks = two_slices(r);
+    let styles = [C1, C2, C3];
+    let rows = |s: usize| r.measures.intervals.iter().filter(move |i| i.slice == s);
+    // Left: mu_i across the slices.
+    {
+        let mut chart = ChartBuilder::on(&left)
+            .caption("\u{3bc}\u{1d62} across two slices", font(22))
+            .margin(15)
+            .x_label_area_size(50)
+            .y_label_area_size(60)
+            .build_cartesian_2d(-half..half, 0.0..1.15)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .x_desc("y \u{2212} Ly/2 [mm]")
+            .y_desc("\u{3bc}\u{1d62} = 1 \u{2212} |\u{3c1}\u{1d62},\u{2081} \u{2212} \u{3c1}\u{1d62},\u{2082}|")
+            .label_style(font(15))
+            .axis_desc_style(font(17))
+            .light_line_style(WHITE.mix(0.0))
+            .draw()
+            .map_err(e)?;
+        for (k, &s) in picks.iter().enumerate() {
+            let col = styles[k % styles.len()];
+            let pts: Vec<(f64, f64)> = rows(s)
+                .filter_map(|i| i.mu.map(|m| (i.y * 1e3, m)))
+                .collect();
+            let x = r.geometry.slices[s].center() * 1e3;
+            chart
+                .draw_series(LineSeries::new(pts.clone(), col.stroke_width(2)))
+                .map_err(e)?
+                .label(format!("x\u{209b} = {} mm", sig(x, 3)))
+                .legend(move |(a, b)| {
+                    PathElement::new(vec![(a, b), (a + 20, b)], col.stroke_width(2))
+                });
+            chart
+                .draw_series(pts.iter().map(|&p| Circle::new(p, 4, col.filled())))
+                .map_err(e)?;
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font(font(15))
+            .background_style(WHITE.mix(0.9))
+            .border_style(GREY)
+            .draw()
+            .map_err(e)?;
+    }
+    // Right: the relative densities.
+    {
+        let mut chart = ChartBuilder::on(&right)
+            .caption("relative densities \u{3c1}\u{1d62},\u{2096}", font(22))
+            .margin(15)
+            .x_label_area_size(50)
+            .y_label_area_size(60)
+            .build_cartesian_2d(-half..half, 0.0..1.15)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .x_desc("y \u{2212} Ly/2 [mm]")
+            .y_desc("\u{3c1}\u{1d62},\u{2096} = N\u{1d62},\u{2096} / (N\u{1d62},\u{2081} + N\u{1d62},\u{2082})")
+            .label_style(font(15))
+            .axis_desc_style(font(17))
+            .light_line_style(WHITE.mix(0.0))
+            .draw()
+            .map_err(e)?;
+        for (k, &s) in picks.iter().enumerate() {
+            let x = r.geometry.slices[s].center() * 1e3;
+            for (sp, col) in [(1usize, C1), (2usize, C2)] {
+                let pts: Vec<(f64, f64)> = rows(s)
+                    .filter_map(|i| if sp == 1 { i.rho1 } else { i.rho2 }.map(|v| (i.y * 1e3, v)))
+                    .collect();
+                let style = if k == 0 {
+                    col.stroke_width(2)
+                } else {
+                    col.mix(0.55).stroke_width(2)
+                };
+                let lab = format!("\u{3c1}\u{2096}, k = {sp}, x\u{209b} = {} mm", sig(x, 3));
+                if k == 0 {
+                    chart
+                        .draw_series(LineSeries::new(pts.clone(), style))
+                        .map_err(e)?
+                        .label(lab)
+                        .legend(move |(a, b)| PathElement::new(vec![(a, b), (a + 20, b)], style));
+                    chart
+                        .draw_series(pts.iter().map(|&p| Circle::new(p, 4, col.filled())))
+                        .map_err(e)?;
+                } else {
+                    // Dashed look: short segments between the points.
+                    let segs: Vec<PathElement<(f64, f64)>> = pts
+                        .windows(2)
+                        .map(|w| {
+                            let m = ((w[0].0 + w[1].0) / 2.0, (w[0].1 + w[1].1) / 2.0);
+                            PathElement::new(vec![w[0], m], style)
+                        })
+                        .collect();
+                    chart
+                        .draw_series(segs)
+                        .map_err(e)?
+                        .label(lab)
+                        .legend(move |(a, b)| PathElement::new(vec![(a, b), (a + 8, b)], style));
+                    chart
+                        .draw_series(
+                            pts.iter()
+                                .map(|&p| TriangleMarker::new(p, 5, col.mix(0.55).filled())),
+                        )
+                        .map_err(e)?;
+                }
+            }
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperMiddle)
+            .label_font(font(14))
+            .background_style(WHITE.mix(0.9))
+            .border_style(GREY)
+            .draw()
+            .map_err(e)?;
+    }
+    Ok(())
+}
+
+fn padded(lo: f64, hi: f64) -> (f64, f64) {
+    let span = (hi - lo).abs().max(1e-12 * hi.abs().max(1.0));
+    (lo - 0.08 * span, hi + 0.08 * span)
+}
+
+fn fig_lambda<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res {
+    root.fill(&WHITE).map_err(e)?;
+    let m = &r.measures;
+    let pts: Vec<(f64, f64)> = m.lambda.iter().map(|l| (l.x * 1e3, l.lambda)).collect();
+    let ymax = pts.iter().map(|p| p.1).fold(0.0f64, f64::max).max(1e-3);
+    let lx = r.lengths[0] * 1e3;
+    let mut chart = ChartBuilder::on(root)
+        .caption(
+            format!(
+                "Size of the mixing zone \u{39b}(x), n\u{209b} = {}",
+                r.geometry.ny
+            ),
+            font(22),
+        )
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(65)
+        .build_cartesian_2d(0.0..lx, 0.0..ymax * 1.3)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("slice position x\u{209b} [mm]")
+        .y_desc("\u{39b} = \u{3a3}\u{1d62} \u{3bc}\u{1d62}")
+        .label_style(font(15))
+        .axis_desc_style(font(17))
+        .light_line_style(WHITE.mix(0.0))
+        .draw()
+        .map_err(e)?;
+    let (inf, outf): (Vec<_>, Vec<_>) = m.lambda.iter().partition(|l| l.in_fit);
+    chart
+        .draw_series(
+            inf.iter()
+                .map(|l| Circle::new((l.x * 1e3, l.lambda), 5, C1.filled())),
+        )
+        .map_err(e)?
+        .label("\u{39b}(x\u{209b})")
+        .legend(|(a, b)| Circle::new((a + 10, b), 5, C1.filled()));
+    if !outf.is_empty() {
+        chart
+            .draw_series(
+                outf.iter()
+                    .map(|l| Circle::new((l.x * 1e3, l.lambda), 5, GREY.stroke_width(2))),
+            )
+            .map_err(e)?
+            .label("slices with empty intervals (not fitted)")
+            .legend(|(a, b)| Circle::new((a + 10, b), 5, GREY.stroke_width(2)));
+    }
+    if let Some(f) = &m.lambda_fit {
+        let x0 = m
+            .lambda
+            .iter()
+            .filter(|l| l.in_fit)
+            .map(|l| l.x)
+            .fold(f64::INFINITY, f64::min);
+        let x1 = m
+            .lambda
+            .iter()
+            .filter(|l| l.in_fit)
+            .map(|l| l.x)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let line = vec![
+            (x0 * 1e3, f.intercept + f.slope * x0),
+            (x1 * 1e3, f.intercept + f.slope * x1),
+        ];
+        let se = f
+            .slope_se
+            .map(|s| format!(" \u{b1} {}", sig(s, 2)))
+            .unwrap_or_default();
+        let r2 =
+            f.r2.map(|v| format!(", R\u{b2} = {}", sig(v, 3)))
+                .unwrap_or_default();
+        chart
+            .draw_series(LineSeries::new(line, C2.stroke_width(2)))
+            .map_err(e)?
+            .label(format!(
+                "fit: d\u{39b}/dx = {}{se} m\u{207b}\u{b9}{r2}",
+                sig(f.slope, 4)
+            ))
+            .legend(|(a, b)| PathElement::new(vec![(a, b), (a + 20, b)], C2.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .label_font(font(15))
+        .background_style(WHITE.mix(0.9))
+        .border_style(GREY)
+        .draw()
+        .map_err(e)?;
+    Ok(())
+}
+
+fn fig_dispersion<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res {
+    root.fill(&WHITE).map_err(e)?;
+    let m = &r.measures;
+    let rows: Vec<_> = m
+        .dispersion
+        .iter()
+        .filter(|d| d.d_over_ref.is_some())
+        .collect();
+    let lx = r.lengths[0] * 1e3;
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for d in &rows {
+        let v = d.d_over_ref.unwrap_or(1.0);
+        let s = d.d_over_ref_se.unwrap_or(0.0).min(v.abs() * 3.0);
+        lo = lo.min(v - s);
+        hi = hi.max(v + s);
+    }
+    let (lo, hi) = padded(lo.min(0.0), hi.max(1.0));
+    let hi = hi + 0.25 * (hi - lo); // room for the legend
+    let xr = m.x_ref.unwrap_or(0.0);
+    let mut chart = ChartBuilder::on(root)
+        .caption(
+            format!(
+                "Lateral dispersion D(x)/D(x_ref), x_ref = {} mm",
+                sig(xr * 1e3, 3)
+            ),
+            font(22),
+        )
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(65)
+        .build_cartesian_2d(0.0..lx, lo..hi)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("slice position x\u{209b} [mm]")
+        .y_desc("D(x) / D(x_ref)")
+        .label_style(font(15))
+        .axis_desc_style(font(17))
+        .light_line_style(WHITE.mix(0.0))
+        .draw()
+        .map_err(e)?;
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            vec![(0.0, 1.0), (lx, 1.0)],
+            GREY.stroke_width(1),
+        )))
+        .map_err(e)?;
+    chart
+        .draw_series(rows.iter().filter_map(|d| {
+            let v = d.d_over_ref?;
+            let s = d.d_over_ref_se?;
+            Some(PathElement::new(
+                vec![(d.x * 1e3, v - s), (d.x * 1e3, v + s)],
+                C1.mix(0.6).stroke_width(1),
+            ))
+        }))
+        .map_err(e)?;
+    chart
+        .draw_series(
+            rows.iter()
+                .filter_map(|d| Some(Circle::new((d.x * 1e3, d.d_over_ref?), 5, C1.filled()))),
+        )
+        .map_err(e)?
+        .label(format!(
+            "D(x)/D(x_ref), D(x_ref) = {} m\u{b2}/s (\u{b1} 1 s.e.)",
+            m.d_ref.map(|v| sig(v, 3)).unwrap_or_else(|| "-".into())
+        ))
+        .legend(|(a, b)| Circle::new((a + 10, b), 5, C1.filled()));
+    // The Taylor value, as a ratio, if it is on scale; otherwise in the legend.
+    if let Some(dr) = m.d_ref {
+        let t = r.taylor_diffusivity / dr;
+        let lab = format!(
+            "Taylor D_E = \u{3c3}\u{1d64}\u{b2} T_L = {} m\u{b2}/s (= {} D(x_ref){})",
+            sig(r.taylor_diffusivity, 3),
+            sig(t, 3),
+            if t > hi { ", off scale" } else { "" }
+        );
+        if t <= hi {
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(0.0, t), (lx, t)],
+                    C2.stroke_width(2),
+                )))
+                .map_err(e)?
+                .label(lab)
+                .legend(|(a, b)| PathElement::new(vec![(a, b), (a + 20, b)], C2.stroke_width(2)));
+        } else {
+            chart
+                .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
+                .map_err(e)?
+                .label(lab)
+                .legend(|(a, b)| PathElement::new(vec![(a, b), (a + 20, b)], C2.stroke_width(2)));
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .label_font(font(15))
+        .background_style(WHITE.mix(0.9))
+        .border_style(GREY)
+        .draw()
+        .map_err(e)?;
+    Ok(())
+}
+
+fn fig_msd<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res {
+    root.fill(&WHITE).map_err(e)?;
+    let Some(ms) = &r.msd else { return Ok(()) };
+    let pts: Vec<(f64, f64)> = ms
+        .rows
+        .iter()
+        .filter(|x| x.msd > 0.0 && x.lag > 0.0)
+        .map(|x| (x.lag, x.msd))
+        .collect();
+    let (t0, t1) = pts.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| {
+        (a.min(p.0), b.max(p.0))
+    });
+    let (m0, m1) = pts.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| {
+        (a.min(p.1), b.max(p.1))
+    });
+    let m1 = m1.max(ms.saturation) * 4.0;
+    let m0 = m0 / 3.0;
+    let mut chart = ChartBuilder::on(root)
+        .caption(
+            "Lateral mean-squared displacement of single particles",
+            font(22),
+        )
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(80)
+        .build_cartesian_2d((t0 / 1.5..t1 * 1.5).log_scale(), (m0..m1).log_scale())
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("time since first appearance t [s]")
+        .y_desc("\u{27e8}(y(t) \u{2212} y(0))\u{b2}\u{27e9} [m\u{b2}]")
+        .label_style(font(15))
+        .axis_desc_style(font(17))
+        .x_label_formatter(&|v| sig(*v, 2))
+        .y_label_formatter(&|v| sig(*v, 2))
+        .light_line_style(WHITE.mix(0.0))
+        .draw()
+        .map_err(e)?;
+    chart
+        .draw_series(pts.iter().map(|&p| Circle::new(p, 4, C1.filled())))
+        .map_err(e)?
+        .label("MSD (walls reflect y)")
+        .legend(|(a, b)| Circle::new((a + 10, b), 4, C1.filled()));
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            vec![(t0 / 1.5, ms.saturation), (t1 * 1.5, ms.saturation)],
+            GREY.stroke_width(1),
+        )))
+        .map_err(e)?
+        .label(format!(
+            "wall saturation Ly\u{b2}/6 = {} m\u{b2}",
+            sig(ms.saturation, 3)
+        ))
+        .legend(|(a, b)| PathElement::new(vec![(a, b), (a + 20, b)], GREY.stroke_width(1)));
+    if let (Some(f), Some((a, b))) = (&ms.fit, ms.fit_range) {
+        let line: Vec<(f64, f64)> = [a, b]
+            .iter()
+            .map(|&t| (t, libm::exp(f.intercept + f.slope * libm::log(t))))
+            .collect();
+        let se = f
+            .slope_se
+            .map(|s| format!(" \u{b1} {}", sig(s, 2)))
+            .unwrap_or_default();
+        chart
+            .draw_series(LineSeries::new(line, C2.stroke_width(3)))
+            .map_err(e)?
+            .label(format!(
+                "fit: MSD \u{221d} t^\u{3b1}, \u{3b1} = {}{se} (2 ballistic, 1 diffusive)",
+                sig(f.slope, 3)
+            ))
+            .legend(|(a, b)| PathElement::new(vec![(a, b), (a + 20, b)], C2.stroke_width(3)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .label_font(font(15))
+        .background_style(WHITE.mix(0.9))
+        .border_style(GREY)
+        .draw()
+        .map_err(e)?;
+    Ok(())
+}
