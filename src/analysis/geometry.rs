@@ -33,6 +33,12 @@ impl fmt::Display for InputError {
 
 impl std::error::Error for InputError {}
 
+/// A length in metres for messages, without binary noise (0.002125, not 0.0021249999999999997).
+pub fn m(v: f64) -> String {
+    let r = libm::round(v * 1e12) / 1e12;
+    format!("{r}")
+}
+
 /// Builds an `InputError`.
 pub fn input_err(option: &str, value: impl fmt::Display, limit: impl Into<String>) -> InputError {
     InputError {
@@ -179,7 +185,10 @@ pub fn resolve(spec: &GeometrySpec, base: &BaseGrid) -> Result<Geometry, InputEr
                     "--slices-at",
                     x,
                     format!(
-                        "the slice [{lo}, {hi}] m (width {width} m) must lie inside the box [0, L_x = {lx}] m"
+                        "the slice [{}, {}] m (width {} m) must lie inside the box [0, L_x = {lx}] m",
+                        m(lo),
+                        m(hi),
+                        m(width)
                     ),
                 ));
             }
@@ -301,10 +310,11 @@ pub fn base_map(g: &Geometry, base: &BaseGrid) -> Result<BaseMap, String> {
         let (ia, ib) = (a.round(), b.round());
         if (a - ia).abs() > ALIGN_TOL || (b - ib).abs() > ALIGN_TOL || ib <= ia {
             return Err(format!(
-                "slice {k} at x = {} m spans [{}, {}) m, which is not on the base grid's box edges (every {cell} m along x, {} boxes)",
-                s.center(),
-                s.x_lo,
-                s.x_hi,
+                "slice {k} at x = {} m spans [{}, {}) m, which is not on the base grid's box edges (every {} m along x, {} boxes)",
+                m(s.center()),
+                m(s.x_lo),
+                m(s.x_hi),
+                m(cell),
                 base.n[0]
             ));
         }

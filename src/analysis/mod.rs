@@ -31,7 +31,7 @@ use std::path::Path;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum AnalysisError {
     /// An option out of range (names the option, the value and the limit).
-    #[error("{0}")]
+    #[error(transparent)]
     Input(#[from] InputError),
     /// The recording cannot be read or re-simulated.
     #[error("{0}")]
@@ -178,9 +178,10 @@ fn range(
         )));
     }
     let rule = format!(
-        "steady state from /diagnostics: particle count within {:.1} % of its later mean ({:.1}) from step {}, and one transit ({} steps) after step {first}; rounded up to a /slices window",
+        "steady state from /diagnostics: particle count within {:.1} % of its later mean {:.1} (largest deviation {:.1} %) from step {}, and one transit ({} steps) after step {first}; rounded up to a /slices window",
         100.0 * steady.tolerance,
         steady.mean_count,
+        100.0 * steady.max_deviation,
         steady.count_step,
         steady.transit_steps
     );

@@ -217,12 +217,14 @@ pub struct Steady {
     pub transit_steps: u64,
     /// Mean particle count from `count_step` on.
     pub mean_count: f64,
-    /// Relative tolerance used: max(3 %, 3/sqrt(mean)).
+    /// Relative tolerance used: max(3 %, 2/sqrt(mean)).
     pub tolerance: f64,
+    /// Largest relative deviation of the count from `mean_count` after `count_step`.
+    pub max_deviation: f64,
 }
 
 /// Detects the steady state: the first diagnostics step `s` from which the
-/// particle count stays within max(3 %, 3/sqrt(N)) of its mean over
+/// particle count stays within max(3 %, 2/sqrt(N)) of its mean over
 /// [s, end], and at least one transit after the first step. `None` if the
 /// count never settles.
 pub fn detect_steady(diag: &[(u64, u64)], first_step: u64, transit_steps: u64) -> Option<Steady> {
@@ -246,13 +248,14 @@ pub fn detect_steady(diag: &[(u64, u64)], first_step: u64, transit_steps: u64) -
         if mean <= 0.0 {
             continue;
         }
-        let tol = 0.03f64.max(3.0 / libm::sqrt(mean));
-        if (mx[i] as f64 - mean) <= tol * mean && (mean - mn[i] as f64) <= tol * mean {
-            found = Some((i, mean, tol));
+        let tol = 0.03f64.max(2.0 / libm::sqrt(mean));
+        let dev = (mx[i] as f64 - mean).max(mean - mn[i] as f64) / mean;
+        if dev <= tol {
+            found = Some((i, mean, tol, dev));
             break;
         }
     }
-    let (i, mean, tol) = found?;
+    let (i, mean, tol, dev) = found?;
     let count_step = if i == 0 { first_step } else { diag[i].0 };
     let step = count_step.max(first_step + transit_steps);
     Some(Steady {
@@ -261,6 +264,7 @@ pub fn detect_steady(diag: &[(u64, u64)], first_step: u64, transit_steps: u64) -
         transit_steps,
         mean_count: mean,
         tolerance: tol,
+        max_deviation: dev,
     })
 }
 

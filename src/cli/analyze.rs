@@ -115,6 +115,8 @@ pub fn run(a: AnalyzeArgs) -> Result<()> {
         _ => print!("{}", output::summary(&r)),
     }
     if let Some(dir) = &a.out {
+        use std::io::Write as _;
+        std::io::stdout().flush().ok();
         let files = write_outputs(&r, dir)?;
         eprintln!(
             "wrote {} files into {} ({:.2} s)",

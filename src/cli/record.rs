@@ -4,8 +4,8 @@ use super::run::{progress, steps_for};
 use super::{thread_pool, ConfigArgs};
 use crate::config::RunConfig;
 use crate::record::observer::Observer;
-use crate::record::writer::{Recorder, SyncFile};
-use crate::record::{observer_for, run_meta, write_all};
+use crate::record::writer::{Background, Recorder, SyncFile};
+use crate::record::{observer_for, run_meta};
 use crate::sim::Simulation;
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -94,18 +94,19 @@ pub fn open_output(
 }
 
 /// Steps a simulation to `until`, writing every observed message.
-pub fn record_loop<const D: usize, W: Write + Seek>(
+pub fn record_loop<const D: usize, W: Write + Seek + Send + 'static>(
     sim: &mut Simulation<D>,
     obs: &mut Observer,
-    rec: &mut Recorder<W>,
+    rec: &mut Background<W>,
     until: u64,
     pb: &ProgressBar,
 ) -> Result<()> {
     while sim.step_index() < until {
         sim.step()?;
         let s = sim.step_index();
-        let msgs = obs.observe(sim, false, s == until);
-        write_all(rec, &msgs)?;
+        for m in obs.observe(sim, false, s == until) {
+            rec.write(m)?;
+        }
         if s.is_multiple_of(1000) {
             pb.set_position(s);
         }
@@ -115,11 +116,13 @@ pub fn record_loop<const D: usize, W: Write + Seek>(
 }
 
 fn record_dim<const D: usize>(cfg: &RunConfig, n: u64, file: File, pb: &ProgressBar) -> Result<()> {
-    let mut rec = Recorder::create(SyncFile::new(file), &run_meta(cfg, n), &cfg.to_toml())?;
+    let rec = Recorder::create(SyncFile::new(file), &run_meta(cfg, n), &cfg.to_toml())?;
+    let mut rec = Background::spawn(rec);
     let mut sim = Simulation::<D>::new(cfg)?;
     let mut obs = observer_for(cfg);
-    let first = obs.observe(&mut sim, true, n == 0);
-    write_all(&mut rec, &first)?;
+    for m in obs.observe(&mut sim, true, n == 0) {
+        rec.write(m)?;
+    }
     record_loop(&mut sim, &mut obs, &mut rec, n, pb)?;
     rec.finish()?;
     Ok(())

@@ -41,6 +41,11 @@ pub fn run(a: ReplayArgs) -> Result<()> {
                 report.messages,
                 t0.elapsed().as_secs_f64()
             );
+            if let Some((from, last, n)) = report.tail {
+                println!(
+                    "note: the recording ends without a closing checkpoint: its {n} messages after the last checkpoint (step {from}) up to step {last} were re-simulated from that checkpoint and match (counted above); resume it from step {from} to complete it"
+                );
+            }
             Ok(())
         }
     }

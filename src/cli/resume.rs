@@ -8,7 +8,7 @@ use super::run::progress;
 use super::thread_pool;
 use crate::config::RunConfig;
 use crate::record::observer::Message;
-use crate::record::writer::{Recorder, SyncFile};
+use crate::record::writer::{Background, Recorder, SyncFile};
 use crate::record::{observer_for, read_checkpoint, run_meta, scan};
 use crate::replay::{check_checkpoint, copy_until, recording_config};
 use crate::sim::{Setup, Simulation};
@@ -88,7 +88,12 @@ pub fn config_diff(a: &RunConfig, b: &RunConfig) -> Vec<String> {
 
 fn strip_partial(p: &Path) -> PathBuf {
     let s = p.to_string_lossy();
-    match s.strip_suffix(".partial") {
+    // `x.mcap.resume.partial` is what an interrupted resume of
+    // `x.mcap.partial` leaves: it continues `x.mcap` too.
+    match s
+        .strip_suffix(".resume.partial")
+        .or_else(|| s.strip_suffix(".partial"))
+    {
         Some(t) => PathBuf::from(t),
         None => p.to_path_buf(),
     }
@@ -122,11 +127,9 @@ fn resume_dim<const D: usize>(
     })
     .map_err(|e| anyhow!(e))
     .with_context(|| format!("copying {} up to step {from}", input.display()))?;
+    let mut rec = Background::spawn(rec);
     let mut sim = Simulation::from_state(Setup::<D>::new(cfg), state);
     let mut obs = observer_for(cfg);
-    if until < from {
-        bail!("--until-step {until} is before the resume checkpoint at step {from}");
-    }
     let pb = progress(until, quiet, "resume");
     pb.set_position(from);
     record_loop(&mut sim, &mut obs, &mut rec, until, &pb)?;
@@ -196,6 +199,10 @@ pub fn run(a: ResumeArgs) -> Result<()> {
         }
         (None, None) => target,
     };
+    // Checked before the output is opened, so a refusal leaves no file.
+    if until < from {
+        bail!("--until-step {until} is before the resume checkpoint at step {from}");
+    }
     let out = a.output.clone().unwrap_or_else(|| strip_partial(&a.file));
     let same_as_input = out == a.file
         || (out.exists()

@@ -31,6 +31,7 @@ fn e<E: std::fmt::Debug>(err: E) -> String {
 const C1: RGBColor = RGBColor(31, 119, 180);
 const C2: RGBColor = RGBColor(230, 110, 20);
 const C3: RGBColor = RGBColor(44, 160, 44);
+const C4: RGBColor = RGBColor(148, 103, 189);
 const GREY: RGBColor = RGBColor(120, 120, 120);
 
 fn font(size: u32) -> TextStyle<'static> {
@@ -188,14 +189,61 @@ fn two_slices(r: &Report) -> Vec<usize> {
     pick
 }
 
+/// Legend glyph of a series: solid line with a circle (slice A) or dashed
+/// line with a triangle (slice B).
+macro_rules! legend_for {
+    ($anno:expr, $k:expr, $col:expr) => {{
+        let col = $col;
+        if $k == 0 {
+            $anno.legend(move |(a, b)| {
+                EmptyElement::at((a, b))
+                    + PathElement::new(vec![(0, 0), (22, 0)], col.stroke_width(2))
+                    + Circle::new((11, 0), 4, col.filled())
+            });
+        } else {
+            $anno.legend(move |(a, b)| {
+                EmptyElement::at((a, b))
+                    + PathElement::new(vec![(0, 0), (7, 0)], col.stroke_width(2))
+                    + PathElement::new(vec![(15, 0), (22, 0)], col.stroke_width(2))
+                    + TriangleMarker::new((11, 0), 5, col.filled())
+            });
+        }
+    }};
+}
+
 fn fig_mu<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res {
     root.fill(&WHITE).map_err(e)?;
     let (w, _) = root.dim_in_pixel();
     let (left, right) = root.split_horizontally(w / 2);
     let half = r.lengths[1] * 1e3 / 2.0;
     let picks = two_slices(r);
-    let styles = [C1, C2, C3];
     let rows = |s: usize| r.measures.intervals.iter().filter(move |i| i.slice == s);
+    // Slice A: solid line and circles; slice B: dashed line and triangles.
+    macro_rules! series {
+        ($chart:expr, $pts:expr, $k:expr, $col:expr, $label:expr) => {{
+            let (pts, col): (Vec<(f64, f64)>, RGBColor) = ($pts, $col);
+            let style = col.stroke_width(2);
+            if $k == 0 {
+                $chart
+                    .draw_series(pts.iter().map(|&p| Circle::new(p, 4, col.filled())))
+                    .map_err(e)?;
+                let anno = $chart
+                    .draw_series(LineSeries::new(pts, style))
+                    .map_err(e)?
+                    .label($label);
+                legend_for!(anno, 0, col);
+            } else {
+                $chart
+                    .draw_series(pts.iter().map(|&p| TriangleMarker::new(p, 5, col.filled())))
+                    .map_err(e)?;
+                let anno = $chart
+                    .draw_series(DashedLineSeries::new(pts, 9, 6, style))
+                    .map_err(e)?
+                    .label($label);
+                legend_for!(anno, 1, col);
+            }
+        }};
+    }
     // Left: mu_i across the slices.
     {
         let mut chart = ChartBuilder::on(&left)
@@ -203,7 +251,7 @@ fn fig_mu<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res 
             .margin(15)
             .x_label_area_size(50)
             .y_label_area_size(60)
-            .build_cartesian_2d(-half..half, 0.0..1.15)
+            .build_cartesian_2d(-half..half, 0.0..1.35)
             .map_err(e)?;
         chart
             .configure_mesh()
@@ -215,21 +263,18 @@ fn fig_mu<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res 
             .draw()
             .map_err(e)?;
         for (k, &s) in picks.iter().enumerate() {
-            let col = styles[k % styles.len()];
+            let col = if k == 0 { C3 } else { C4 };
             let pts: Vec<(f64, f64)> = rows(s)
                 .filter_map(|i| i.mu.map(|m| (i.y * 1e3, m)))
                 .collect();
             let x = r.geometry.slices[s].center() * 1e3;
-            chart
-                .draw_series(LineSeries::new(pts.clone(), col.stroke_width(2)))
-                .map_err(e)?
-                .label(format!("x\u{209b} = {} mm", sig(x, 3)))
-                .legend(move |(a, b)| {
-                    PathElement::new(vec![(a, b), (a + 20, b)], col.stroke_width(2))
-                });
-            chart
-                .draw_series(pts.iter().map(|&p| Circle::new(p, 4, col.filled())))
-                .map_err(e)?;
+            series!(
+                chart,
+                pts,
+                k,
+                col,
+                format!("\u{3bc}\u{1d62} at x\u{209b} = {} mm", sig(x, 3))
+            );
         }
         chart
             .configure_series_labels()
@@ -247,12 +292,13 @@ fn fig_mu<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res 
             .margin(15)
             .x_label_area_size(50)
             .y_label_area_size(60)
-            .build_cartesian_2d(-half..half, 0.0..1.15)
+            .build_cartesian_2d(-half..half, 0.0..1.5)
             .map_err(e)?;
         chart
             .configure_mesh()
             .x_desc("y \u{2212} Ly/2 [mm]")
             .y_desc("\u{3c1}\u{1d62},\u{2096} = N\u{1d62},\u{2096} / (N\u{1d62},\u{2081} + N\u{1d62},\u{2082})")
+            .y_labels(8)
             .label_style(font(15))
             .axis_desc_style(font(17))
             .light_line_style(WHITE.mix(0.0))
@@ -264,42 +310,13 @@ fn fig_mu<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res 
                 let pts: Vec<(f64, f64)> = rows(s)
                     .filter_map(|i| if sp == 1 { i.rho1 } else { i.rho2 }.map(|v| (i.y * 1e3, v)))
                     .collect();
-                let style = if k == 0 {
-                    col.stroke_width(2)
-                } else {
-                    col.mix(0.55).stroke_width(2)
-                };
-                let lab = format!("\u{3c1}\u{2096}, k = {sp}, x\u{209b} = {} mm", sig(x, 3));
-                if k == 0 {
-                    chart
-                        .draw_series(LineSeries::new(pts.clone(), style))
-                        .map_err(e)?
-                        .label(lab)
-                        .legend(move |(a, b)| PathElement::new(vec![(a, b), (a + 20, b)], style));
-                    chart
-                        .draw_series(pts.iter().map(|&p| Circle::new(p, 4, col.filled())))
-                        .map_err(e)?;
-                } else {
-                    // Dashed look: short segments between the points.
-                    let segs: Vec<PathElement<(f64, f64)>> = pts
-                        .windows(2)
-                        .map(|w| {
-                            let m = ((w[0].0 + w[1].0) / 2.0, (w[0].1 + w[1].1) / 2.0);
-                            PathElement::new(vec![w[0], m], style)
-                        })
-                        .collect();
-                    chart
-                        .draw_series(segs)
-                        .map_err(e)?
-                        .label(lab)
-                        .legend(move |(a, b)| PathElement::new(vec![(a, b), (a + 8, b)], style));
-                    chart
-                        .draw_series(
-                            pts.iter()
-                                .map(|&p| TriangleMarker::new(p, 5, col.mix(0.55).filled())),
-                        )
-                        .map_err(e)?;
-                }
+                series!(
+                    chart,
+                    pts,
+                    k,
+                    col,
+                    format!("species k = {sp} at x\u{209b} = {} mm", sig(x, 3))
+                );
             }
         }
         chart
@@ -522,7 +539,7 @@ fn fig_msd<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res
         .rows
         .iter()
         .filter(|x| x.msd > 0.0 && x.lag > 0.0)
-        .map(|x| (x.lag, x.msd))
+        .map(|x| (x.lag * 1e3, x.msd))
         .collect();
     let (t0, t1) = pts.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| {
         (a.min(p.0), b.max(p.0))
@@ -544,7 +561,7 @@ fn fig_msd<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res
         .map_err(e)?;
     chart
         .configure_mesh()
-        .x_desc("time since first appearance t [s]")
+        .x_desc("time since first appearance t [ms]")
         .y_desc("\u{27e8}(y(t) \u{2212} y(0))\u{b2}\u{27e9} [m\u{b2}]")
         .label_style(font(15))
         .axis_desc_style(font(17))
@@ -572,7 +589,7 @@ fn fig_msd<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res
     if let (Some(f), Some((a, b))) = (&ms.fit, ms.fit_range) {
         let line: Vec<(f64, f64)> = [a, b]
             .iter()
-            .map(|&t| (t, libm::exp(f.intercept + f.slope * libm::log(t))))
+            .map(|&t| (t * 1e3, libm::exp(f.intercept + f.slope * libm::log(t))))
             .collect();
         let se = f
             .slope_se
@@ -589,7 +606,7 @@ fn fig_msd<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res
     }
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
+        .position(SeriesLabelPosition::LowerRight)
         .label_font(font(15))
         .background_style(WHITE.mix(0.9))
         .border_style(GREY)

@@ -144,7 +144,19 @@ pub fn scan(path: &Path) -> Result<Scan, ReadError> {
             }
             Ok(Some(Event::ChunkEnd { end })) => s.good_until = end,
             Ok(Some(Event::DataEnd)) => {
-                s.complete = true;
+                // Complete only with the summary and footer: the file must
+                // end with the closing magic.
+                if ends_with_magic(path) {
+                    s.complete = true;
+                } else {
+                    s.good_until = r.offset();
+                    s.truncated = true;
+                    s.error = Some(format!(
+                        "{p}: the data section is complete, but the summary and footer after byte {o} are cut off; run `chanmix recover {p} -o <out.mcap>` to rewrite it as a valid file",
+                        p = path.display(),
+                        o = r.offset()
+                    ));
+                }
                 break;
             }
             Ok(Some(_)) => {}
@@ -157,6 +169,19 @@ pub fn scan(path: &Path) -> Result<Scan, ReadError> {
         }
     }
     Ok(s)
+}
+
+/// Whether the file ends with the MCAP magic (a written footer).
+fn ends_with_magic(path: &Path) -> bool {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut tail = [0u8; 8];
+    std::fs::File::open(path)
+        .and_then(|mut f| {
+            f.seek(SeekFrom::End(-8))?;
+            f.read_exact(&mut tail)
+        })
+        .is_ok()
+        && &tail == reader::MAGIC
 }
 
 /// Streams the checkpoint at `step` out of a recording.

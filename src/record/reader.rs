@@ -242,6 +242,17 @@ impl Reader {
         let op = head[0];
         let n = u64::from_le_bytes(head[1..9].try_into().expect("8 bytes"));
         let remaining = self.len - at - 9;
+        if op == 0x06 && n == u64::MAX {
+            // The placeholder header of a chunk the writer never finished
+            // (it patches the length in when the chunk ends): the file was
+            // cut while that chunk was being written.
+            return Err(ReadError::Truncated {
+                path: self.path.clone(),
+                offset: at,
+                len: self.len,
+                readable: ", a chunk whose writing was interrupted".into(),
+            });
+        }
         if n > RECORD_LIMIT {
             return Err(ReadError::BadLength {
                 path: self.path.clone(),

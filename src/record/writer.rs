@@ -172,3 +172,63 @@ impl<W: Write + Seek> Recorder<W> {
         Ok(w)
     }
 }
+
+/// A recorder on its own thread: the simulation hands over encoded messages
+/// and goes on, while compression, writing and the fsync after each
+/// checkpoint happen beside it (bounded queue, so memory stays bounded and
+/// a slow disk slows the run down rather than filling RAM). Order is kept;
+/// the first write error is reported by the next `write` or by `finish`.
+pub struct Background<W: Write + Seek + Send + 'static> {
+    tx: Option<std::sync::mpsc::SyncSender<Message>>,
+    handle: Option<std::thread::JoinHandle<Result<W, RecordError>>>,
+}
+
+impl<W: Write + Seek + Send + 'static> Background<W> {
+    /// Moves a recorder onto a writer thread.
+    pub fn spawn(mut rec: Recorder<W>) -> Self {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Message>(32);
+        let handle = std::thread::Builder::new()
+            .name("chanmix-writer".into())
+            .spawn(move || {
+                for m in rx {
+                    rec.write(&m)?;
+                }
+                rec.finish()
+            })
+            .expect("spawn writer thread");
+        Background {
+            tx: Some(tx),
+            handle: Some(handle),
+        }
+    }
+
+    fn join(&mut self) -> Result<W, RecordError> {
+        self.tx.take();
+        match self.handle.take() {
+            Some(h) => h.join().unwrap_or(Err(RecordError::Poisoned)),
+            None => Err(RecordError::Poisoned),
+        }
+    }
+
+    /// Queues a message.
+    pub fn write(&mut self, m: Message) -> Result<(), RecordError> {
+        let sent = match &self.tx {
+            Some(tx) => tx.send(m).is_ok(),
+            None => false,
+        };
+        if sent {
+            Ok(())
+        } else {
+            // The writer stopped: report why.
+            match self.join() {
+                Err(e) => Err(e),
+                Ok(_) => Err(RecordError::Poisoned),
+            }
+        }
+    }
+
+    /// Waits for every queued message, finishes the file and returns the sink.
+    pub fn finish(mut self) -> Result<W, RecordError> {
+        self.join()
+    }
+}

@@ -63,12 +63,33 @@ pub fn recording_config(toml: &str) -> Result<RunConfig, String> {
 
 /// Re-simulates a segment and compares every message.
 pub fn verify_segment<const D: usize>(cfg: &RunConfig, seg: &Segment) -> Result<Verdict, String> {
+    verify_messages::<D>(cfg, seg, true)
+}
+
+/// Re-simulates the messages after the last checkpoint of a recording that
+/// ends without a closing checkpoint (e.g. one rewritten by `recover`):
+/// they are compared as far as they go, and the recording may end inside
+/// its last step.
+pub fn verify_tail<const D: usize>(cfg: &RunConfig, seg: &Segment) -> Result<Verdict, String> {
+    verify_messages::<D>(cfg, seg, false)
+}
+
+fn verify_messages<const D: usize>(
+    cfg: &RunConfig,
+    seg: &Segment,
+    closed: bool,
+) -> Result<Verdict, String> {
     let state = seg.start.to_state::<D>()?;
     let mut sim = Simulation::from_state(Setup::<D>::new(cfg), state);
     let mut obs = observer_for(cfg);
     let mut expected = seg.messages.iter().peekable();
     let mut compared = 0usize;
-    while sim.step_index() < seg.end {
+    let end = if closed {
+        seg.end
+    } else {
+        seg.messages.last().map_or(seg.start.step, |m| m.step)
+    };
+    while sim.step_index() < end {
         let step_before = sim.step_index();
         if let Err(e) = sim.step() {
             return Ok(Verdict::Mismatch {
@@ -77,7 +98,7 @@ pub fn verify_segment<const D: usize>(cfg: &RunConfig, seg: &Segment) -> Result<
             });
         }
         let step = sim.step_index();
-        let produced = obs.observe(&mut sim, false, step == seg.end);
+        let produced = obs.observe(&mut sim, false, closed && step == end);
         for m in produced {
             match expected.next() {
                 Some(r) => {
@@ -86,6 +107,8 @@ pub fn verify_segment<const D: usize>(cfg: &RunConfig, seg: &Segment) -> Result<
                     }
                     compared += 1;
                 }
+                // An open tail may end inside its last step.
+                None if !closed && step == end => return Ok(Verdict::Match { messages: compared }),
                 None => {
                     return Ok(Verdict::Mismatch {
                         step,
@@ -143,6 +166,10 @@ pub struct VerifyReport {
     pub messages: usize,
     /// First mismatch: (step, description).
     pub mismatch: Option<(u64, String)>,
+    /// Messages after the last checkpoint (the recording ends without a
+    /// closing checkpoint), re-simulated from it and compared as far as
+    /// they go: (checkpoint step, last step, messages).
+    pub tail: Option<(u64, u64, usize)>,
 }
 
 /// Verifies a whole recording, `batch` segments at a time in parallel
@@ -159,6 +186,7 @@ pub fn verify(
         segments: 0,
         messages: 0,
         mismatch: None,
+        tail: None,
     };
     let mut pending: Vec<Segment> = Vec::new();
     let mut current: Option<Segment> = None;
@@ -262,13 +290,31 @@ pub fn verify(
         }
     }
     flush(&mut pending, &mut report)?;
+    if !seen_first_checkpoint {
+        return Err(if initial.is_empty() {
+            format!("{}: the recording holds no messages to verify", path.display())
+        } else {
+            format!(
+                "{}: the recording holds no checkpoint, so nothing can be verified",
+                path.display()
+            )
+        });
+    }
     if let Some(seg) = current {
-        if !seg.messages.is_empty() {
-            let last = seg.messages.last().map(|m| m.step).unwrap_or(0);
-            return Err(format!(
-                "the recording has {} messages after its last checkpoint (up to step {last}) that cannot be verified (no closing checkpoint)",
-                seg.messages.len()
-            ));
+        if !seg.messages.is_empty() && report.mismatch.is_none() {
+            let from = seg.start.step;
+            let last = seg.messages.last().map_or(from, |m| m.step);
+            let v = match cfg.dim {
+                2 => verify_tail::<2>(&cfg, &seg)?,
+                _ => verify_tail::<3>(&cfg, &seg)?,
+            };
+            match v {
+                Verdict::Match { messages } => {
+                    report.messages += messages;
+                    report.tail = Some((from, last, messages));
+                }
+                Verdict::Mismatch { step, what } => report.mismatch = Some((step, what)),
+            }
         }
     }
     Ok(report)
