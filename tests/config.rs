@@ -1,0 +1,356 @@
+//! Configuration: validation errors name the field, the value and the limit;
+//! presets validate and round-trip; a run that blows up says where and when.
+
+mod common;
+
+use chanmix::config::{ConfigError, RunConfig, PRESETS};
+use chanmix::math::Vector;
+use chanmix::sim::SimError;
+use common::*;
+
+fn preset(name: &str, overrides: &[&str]) -> RunConfig {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    RunConfig::preset(name, &o).expect("parses")
+}
+
+/// Validation must fail with an out-of-range error on `field`, whose
+/// message names the field, shows `value` and contains `limit`.
+fn rejects(c: &RunConfig, field: &str, value: &str, limit: &str) {
+    match c.validate(false) {
+        Err(e @ ConfigError::OutOfRange { .. }) => {
+            let ConfigError::OutOfRange {
+                field: f,
+                value: v,
+                limit: l,
+            } = &e
+            else {
+                unreachable!()
+            };
+            assert_eq!(f, field, "{e}");
+            assert_eq!(v, value, "{e}");
+            assert!(l.contains(limit), "limit '{l}' should mention '{limit}'");
+            let msg = e.to_string();
+            for part in [field, value, limit] {
+                assert!(msg.contains(part), "'{msg}' should contain '{part}'");
+            }
+        }
+        other => panic!("{field} = {value}: expected an out-of-range error, got {other:?}"),
+    }
+}
+
+#[test]
+fn radius_must_be_positive_and_finite() {
+    rejects(
+        &preset("quick-2d", &["material.radius=0"]),
+        "material.radius",
+        "0",
+        "> 0",
+    );
+    rejects(
+        &preset("quick-2d", &["material.radius=-1e-5"]),
+        "material.radius",
+        "-0.00001",
+        "> 0",
+    );
+    // `nan` and `inf` are TOML float literals, so the override parses as a float.
+    let c = preset("quick-2d", &["material.radius=nan"]);
+    assert!(c.material.radius.is_nan());
+    rejects(&c, "material.radius", "NaN", "finite");
+    let c = preset("quick-2d", &["material.radius=inf"]);
+    assert_eq!(c.material.radius, f64::INFINITY);
+    rejects(&c, "material.radius", "inf", "finite");
+    rejects(
+        &preset("quick-2d", &["material.radius=-inf"]),
+        "material.radius",
+        "-inf",
+        "finite",
+    );
+    rejects(
+        &preset("quick-2d", &["numerics.dt=nan"]),
+        "numerics.dt",
+        "NaN",
+        "finite",
+    );
+    rejects(
+        &preset("quick-2d", &["domain.lx=inf"]),
+        "domain.lx",
+        "inf",
+        "finite",
+    );
+    rejects(
+        &preset("quick-2d", &["particles.volume_fraction=nan"]),
+        "particles.volume_fraction",
+        "NaN",
+        "finite",
+    );
+}
+
+#[test]
+fn volume_fraction_limits_in_2d_and_3d() {
+    for v in ["0", "-0.1", "0.56", "1"] {
+        let c = preset("quick-2d", &[&format!("particles.volume_fraction={v}")]);
+        let shown = c.particles.volume_fraction.to_string();
+        rejects(&c, "particles.volume_fraction", &shown, "(0, 0.55]");
+    }
+    for v in ["0.001", "0.2", "0.55"] {
+        let c = preset("quick-2d", &[&format!("particles.volume_fraction={v}")]);
+        c.validate(false)
+            .unwrap_or_else(|e| panic!("rho_v = {v}: {e}"));
+    }
+    for v in ["0", "0.39", "0.55"] {
+        let c = preset("paper-3d", &[&format!("particles.volume_fraction={v}")]);
+        let shown = c.particles.volume_fraction.to_string();
+        rejects(&c, "particles.volume_fraction", &shown, "(0, 0.38]");
+    }
+    for v in ["0.2", "0.38"] {
+        let c = preset("paper-3d", &[&format!("particles.volume_fraction={v}")]);
+        c.validate(false)
+            .unwrap_or_else(|e| panic!("3D rho_v = {v}: {e}"));
+    }
+}
+
+#[test]
+fn dt_above_a_tenth_of_the_contact_time() {
+    let tc = chanmix::params::Material::default().contact_time().unwrap();
+    let limit = tc / 10.0;
+    // Just above and just below the limit.
+    let above = preset("quick-2d", &[&format!("numerics.dt={:e}", limit * 1.01)]);
+    let below = preset("quick-2d", &[&format!("numerics.dt={:e}", limit * 0.99)]);
+    rejects(
+        &above,
+        "numerics.dt",
+        &above.numerics.dt.to_string(),
+        "t_c/10",
+    );
+    match above.validate(false) {
+        Err(e) => assert!(e.to_string().contains(&format!("{limit:e}")), "{e}"),
+        Ok(_) => unreachable!(),
+    }
+    let w = above.validate(true).expect("--force runs anyway");
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(w[0].contains("warning") && w[0].contains("numerics.dt") && w[0].contains("t_c/10"));
+    assert_eq!(below.validate(false).unwrap(), Vec::<String>::new());
+    // Without contacts there is no t_c to respect.
+    let free = preset(
+        "quick-2d",
+        &[
+            &format!("numerics.dt={:e}", limit * 1.01),
+            "physics.contacts=false",
+        ],
+    );
+    assert!(free.validate(false).is_ok());
+}
+
+#[test]
+fn box_must_hold_four_diameters() {
+    // r = 1e-5 m: 4 diameters = 8e-5 m.
+    rejects(
+        &preset("quick-2d", &["domain.ly=7.9e-5"]),
+        "domain.ly",
+        "0.000079",
+        "4 particle diameters",
+    );
+    rejects(
+        &preset("quick-2d", &["domain.lx=7.9e-5"]),
+        "domain.lx",
+        "0.000079",
+        "4 particle diameters",
+    );
+    rejects(
+        &preset("paper-3d", &["domain.lz=7.9e-5"]),
+        "domain.lz",
+        "0.000079",
+        "4 particle diameters",
+    );
+    rejects(
+        &preset("quick-2d", &["domain.ly=0"]),
+        "domain.ly",
+        "0",
+        "> 0",
+    );
+    // Exactly 4 diameters is allowed.
+    assert!(preset(
+        "quick-2d",
+        &["domain.ly=8e-5", "particles.volume_fraction=0.1"]
+    )
+    .validate(false)
+    .is_ok());
+}
+
+#[test]
+fn dimension_and_lz() {
+    rejects(
+        &preset("quick-2d", &["domain.lz=0.001"]),
+        "domain.lz",
+        "0.001",
+        "only allowed in 3D",
+    );
+    let mut c = preset("paper-3d", &[]);
+    c.domain.lz = None;
+    rejects(&c, "domain.lz", "missing", "required in 3D");
+    rejects(&preset("quick-2d", &["dim=4"]), "dim", "4", "2 or 3");
+}
+
+#[test]
+fn unknown_keys_and_bad_overrides_are_errors() {
+    for bad in [
+        "physics.colour=1",
+        "foo.bar=1",
+        "numerics.skinn=0.4",
+        "colour=1",
+    ] {
+        match RunConfig::preset("quick-2d", &[bad.to_string()]) {
+            Err(ConfigError::Parse(msg)) => {
+                let key = bad.split('=').next().unwrap().rsplit('.').next().unwrap();
+                let top = bad.split('.').next().unwrap().split('=').next().unwrap();
+                assert!(
+                    msg.contains(key) || msg.contains(top),
+                    "'{msg}' should name the key of '{bad}'"
+                );
+            }
+            other => panic!("{bad}: expected a parse error, got {other:?}"),
+        }
+    }
+    // Wrong type.
+    assert!(matches!(
+        RunConfig::preset("quick-2d", &["physics.contacts=3".into()]),
+        Err(ConfigError::Parse(_))
+    ));
+    assert!(matches!(
+        RunConfig::preset("quick-2d", &["physics.drag=\"cubic\"".into()]),
+        Err(ConfigError::Parse(_))
+    ));
+    for bad in ["material.radius", "=1", "material..radius=1", "seed.x=1"] {
+        assert!(
+            matches!(
+                RunConfig::preset("quick-2d", &[bad.to_string()]),
+                Err(ConfigError::BadOverride(_))
+            ),
+            "{bad}"
+        );
+    }
+    assert!(matches!(
+        RunConfig::preset("quick-3d", &[]),
+        Err(ConfigError::UnknownPreset(_))
+    ));
+}
+
+#[test]
+fn presets_validate_and_round_trip() {
+    for (name, _) in PRESETS {
+        for extra in [
+            &[][..],
+            &[
+                "turbulence.pool_size=100000000",
+                "turbulence.tracer_every=1",
+            ][..],
+        ] {
+            let c = preset(name, extra);
+            let w = c
+                .validate(false)
+                .unwrap_or_else(|e| panic!("preset {name}: {e}"));
+            assert!(w.is_empty(), "{name}: {w:?}");
+            let text = c.to_toml();
+            let back = RunConfig::from_toml_with(&text, &[]).unwrap();
+            assert_eq!(back, c, "{name} does not round-trip:\n{text}");
+            // Twice: the TOML is a fixed point.
+            assert_eq!(back.to_toml(), text);
+        }
+    }
+    // Overrides survive the round trip too.
+    let c = preset(
+        "quick-2d",
+        &[
+            "seed=77",
+            "physics.drag=\"stokes\"",
+            "material.radius=1.1e-5",
+        ],
+    );
+    let back = RunConfig::from_toml_with(&c.to_toml(), &[]).unwrap();
+    assert_eq!(back.seed, 77);
+    assert_eq!(back, c);
+}
+
+// ------------------------------------------------------------ blow-ups
+
+/// A closed quick-2d box with `n` particles spread along the centre line
+/// (far apart: no contacts), without drag (so a fast particle keeps its
+/// speed exactly).
+fn spread(n: usize) -> (RunConfig, Vec<Vector<2>>, Vec<Vector<2>>) {
+    let c = cfg(
+        "quick-2d",
+        &[
+            "physics.inflow=false",
+            "turbulence.enabled=false",
+            "physics.drag=\"none\"",
+        ],
+    );
+    let (lx, ly) = (c.domain.lx, c.domain.ly);
+    let pos = (0..n)
+        .map(|k| Vector::<2>::new(lx * (k as f64 + 0.5) / n as f64, 0.5 * ly))
+        .collect();
+    let vel = vec![Vector::<2>::new(c.derived().mean_velocity, 0.0); n];
+    (c, pos, vel)
+}
+
+fn blow_up(err: Result<(), SimError>) -> (u64, u64, String) {
+    match err {
+        Err(SimError::BlowUp { step, id, what }) => (step, id, what),
+        other => panic!("expected a blow-up, got {other:?}"),
+    }
+}
+
+#[test]
+fn nan_velocity_is_a_blow_up_naming_the_particle_and_step() {
+    let (c, pos, mut vel) = spread(10);
+    vel[5][1] = f64::NAN;
+    let mut sim = hand_sim(&c, hand_state(42, c.domain.ly, &pos, &vel));
+    let (step, id, what) = blow_up(sim.step());
+    assert_eq!((step, id), (42, 5), "{what}");
+    assert!(what.contains("non-finite"), "{what}");
+    let msg = SimError::BlowUp { step, id, what }.to_string();
+    assert!(
+        msg.contains("step 42") && msg.contains("particle 5"),
+        "{msg}"
+    );
+
+    // Several bad particles: the lowest id is named, whatever the order.
+    let (c, mut pos, mut vel) = spread(10);
+    vel[7][0] = f64::INFINITY;
+    pos[3][0] = f64::NAN;
+    let mut sim = hand_sim(&c, hand_state(42, c.domain.ly, &pos, &vel));
+    assert_eq!(blow_up(sim.step()).1, 3);
+
+    // A sound state runs, and goes bad only when it goes bad.
+    let (c, pos, vel) = spread(10);
+    let mut sim = hand_sim(&c, hand_state(0, c.domain.ly, &pos, &vel));
+    sim.run(10).unwrap();
+    let mut st = sim.into_state();
+    st.particles.vel[8][1] = f64::NAN;
+    let mut sim = chanmix::sim::Simulation::from_state(chanmix::sim::Setup::new(&c), st);
+    let (step, id, _) = blow_up(sim.step());
+    assert_eq!((step, id), (10, 8));
+}
+
+#[test]
+fn crossing_the_box_in_one_step_is_a_blow_up() {
+    let (c, pos, mut vel) = spread(10);
+    let (ly, dt) = (c.domain.ly, c.numerics.dt);
+    // 0.6 Ly in one step from the centre: a legal reflection at y = Ly.
+    vel[4][1] = 0.6 * ly / dt;
+    let mut sim = hand_sim(&c, hand_state(7, ly, &pos, &vel));
+    sim.step().unwrap();
+    let s = sim.state();
+    assert!(s.particles.vel[4][1] < 0.0, "reflected");
+    assert!((s.particles.pos[4][1] - 0.9 * ly).abs() <= 1e-12 * ly);
+    assert_eq!(s.counters.wall_hits, 1);
+    // 3 Ly in one step: through the far wall and out.
+    for v in [3.0, -3.0, 1.6] {
+        let (c, pos, mut vel) = spread(10);
+        vel[6][1] = v * ly / dt;
+        let mut sim = hand_sim(&c, hand_state(7, ly, &pos, &vel));
+        let (step, id, what) = blow_up(sim.step());
+        assert_eq!((step, id), (7, 6), "v = {v} Ly/dt: {what}");
+        assert!(what.contains("side wall"), "{what}");
+    }
+}
