@@ -321,7 +321,7 @@ pub fn base_map(g: &Geometry, base: &BaseGrid) -> Result<BaseMap, String> {
         columns.push((ia as usize, (ib as usize).min(base.n[0])));
     }
     let nyb = base.n[1];
-    if nyb % g.ny != 0 {
+    if !nyb.is_multiple_of(g.ny) {
         return Err(format!(
             "--ny = {} does not divide the base grid's {nyb} boxes along y",
             g.ny
@@ -329,7 +329,7 @@ pub fn base_map(g: &Geometry, base: &BaseGrid) -> Result<BaseMap, String> {
     }
     let per_z = if g.dim == 3 {
         let nzb = base.n[2];
-        if nzb % g.nz != 0 {
+        if !nzb.is_multiple_of(g.nz) {
             return Err(format!(
                 "--nz = {} does not divide the base grid's {nzb} boxes along z",
                 g.nz
@@ -392,7 +392,7 @@ impl Binner {
             })
             .collect();
         let axis = |d: usize, n: usize| {
-            if nb[d] % n == 0 {
+            if nb[d].is_multiple_of(n) {
                 AxisMap::PerBase(nb[d] / n)
             } else {
                 AxisMap::Scale(n as f64 / g.lengths[d])

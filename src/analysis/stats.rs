@@ -4,8 +4,8 @@
 use serde::Serialize;
 
 /// The inverse error function on (-1, 1): Giles' single-precision
-/// approximation ("Approximating the erfinv function", 2010) refined by two
-/// Newton steps on `libm::erfc`, which brings it to double precision.
+/// approximation ("Approximating the erfinv function", 2010) refined by
+/// Newton steps on ln `libm::erfc`, which bring it to double precision.
 /// Returns +-infinity at +-1 and `None` outside [-1, 1] or for NaN.
 pub fn erfinv(y: f64) -> Option<f64> {
     if y.is_nan() || !(-1.0..=1.0).contains(&y) {
@@ -47,16 +47,29 @@ pub fn erfinv(y: f64) -> Option<f64> {
         p = 2.832_976_82 + p * w;
         p * y
     };
-    // Newton on erfc(x) = 1 - y (accurate near y = 1, where erf loses digits).
-    let target = 1.0 - y;
+    // Newton on ln erfc(x) = ln(1 - y): accurate near y = 1, where erf
+    // loses digits, and fast in the tail, where ln erfc is nearly -x^2.
     let two_over_sqrt_pi = 2.0 / libm::sqrt(std::f64::consts::PI);
-    for _ in 0..2 {
-        let r = libm::erfc(x) - target;
+    if y < 0.5 {
+        // Near 0, Newton on erf itself keeps the relative precision of small y.
+        for _ in 0..3 {
+            let d = two_over_sqrt_pi * libm::exp(-x * x);
+            x -= (libm::erf(x) - y) / d;
+        }
+        return Some(x);
+    }
+    let ln_target = libm::log(1.0 - y);
+    for _ in 0..12 {
+        let c = libm::erfc(x);
         let d = two_over_sqrt_pi * libm::exp(-x * x);
-        if d == 0.0 || !d.is_finite() {
+        if c.is_nan() || c <= 0.0 || d.is_nan() || d <= 0.0 {
             break;
         }
-        x += r / d;
+        let step = (libm::log(c) - ln_target) * c / d;
+        x += step;
+        if step.abs() <= 1e-16 * x.abs().max(1e-300) {
+            break;
+        }
     }
     Some(x)
 }
@@ -95,7 +108,7 @@ pub fn fit_line(x: &[f64], y: &[f64]) -> Option<LineFit> {
         sxy += dx * dy;
         syy += dy * dy;
     }
-    if !(sxx > 0.0) || !sxx.is_finite() || !sxy.is_finite() {
+    if sxx.is_nan() || sxx <= 0.0 || !sxx.is_finite() || !sxy.is_finite() {
         return None;
     }
     let slope = sxy / sxx;
@@ -150,7 +163,7 @@ pub fn fit_origin(x: &[f64], y: &[f64]) -> Option<OriginFit> {
     }
     let sxx: f64 = x[..n].iter().map(|v| v * v).sum();
     let sxy: f64 = (0..n).map(|i| x[i] * y[i]).sum();
-    if !(sxx > 0.0) || !sxx.is_finite() || !sxy.is_finite() {
+    if sxx.is_nan() || sxx <= 0.0 || !sxx.is_finite() || !sxy.is_finite() {
         return None;
     }
     let slope = sxy / sxx;

@@ -1,10 +1,21 @@
-//! `chanmix demo`: the README's first command. Runs the quick-2d preset,
-//! printing the parameters and the diagnostics.
+//! `chanmix demo`: the README's first command. Records the quick-2d preset
+//! (about 2.5 transits), prints the parameters and the diagnostics, verifies
+//! the replay bit for bit, and analyses the recording at two geometries (one
+//! from the base grid, one by re-simulation), writing tables and figures.
 
-use super::run::{print_diagnostics, progress, simulate, steps_for};
+use super::analyze::{write_outputs, AnalysisArgs};
+use super::record::RecordArgs;
+use super::run::print_diagnostics;
+use super::{thread_pool, ConfigArgs};
+use crate::analysis::output::sig;
+use crate::analysis::Report;
 use crate::config::RunConfig;
-use anyhow::Result;
+use crate::record::{read_checkpoint, scan};
+use crate::sim::{Setup, Simulation};
+use anyhow::{anyhow, bail, Result};
 use clap::Args;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 /// Options of `chanmix demo`.
 #[derive(Args, Debug)]
@@ -12,14 +23,57 @@ pub struct DemoArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Where the recording, tables and figures go.
+    #[arg(long, default_value = "runs/demo")]
+    pub out: PathBuf,
+}
+
+/// Overrides of the demo's recording: denser frames for the MSD.
+const DEMO_SET: [&str; 1] = ["record.frame_every=1000"];
+
+fn finding(r: &Report) -> String {
+    let m = &r.measures;
+    let lam = m
+        .lambda_fit
+        .as_ref()
+        .map(|f| {
+            format!(
+                "dLambda/dx = {}{} 1/m (R^2 = {})",
+                sig(f.slope, 4),
+                f.slope_se
+                    .map(|s| format!(" +- {}", sig(s, 2)))
+                    .unwrap_or_default(),
+                f.r2.map(|v| sig(v, 3)).unwrap_or_else(|| "-".into())
+            )
+        })
+        .unwrap_or_else(|| "no Lambda(x) fit".into());
+    let d = match (m.x_ref, m.d_ref) {
+        (Some(x), Some(d)) => {
+            let se = m
+                .dispersion
+                .iter()
+                .find(|row| row.x == x)
+                .and_then(|row| row.d_se)
+                .map(|s| format!(" +- {}", sig(s, 2)))
+                .unwrap_or_default();
+            format!("D(x = {} mm) = {}{se} m^2/s", sig(x * 1e3, 3), sig(d, 3))
+        }
+        _ => "no D".into(),
+    };
+    format!("{lam}, {d}")
 }
 
 /// Runs the demo.
 pub fn run(a: DemoArgs) -> Result<()> {
-    let cfg = RunConfig::preset("quick-2d", &[])?;
+    let t_all = Instant::now();
+    let set: Vec<String> = DEMO_SET.iter().map(|s| s.to_string()).collect();
+    let cfg = RunConfig::preset("quick-2d", &set)?;
     cfg.validate(false)?;
     let d = cfg.derived();
-    let n = steps_for(&cfg, None, Some(2.0 * cfg.domain.lx / d.mean_velocity))?;
+    let transit = cfg.domain.lx / d.mean_velocity / cfg.numerics.dt;
+    // About 2.5 transits, ending on a checkpoint.
+    let ck = cfg.record.checkpoint_every;
+    let n = ((2.5 * transit / ck as f64).round() as u64).max(1) * ck;
     println!(
         "chanmix demo: preset quick-2d ({} x {} m, R_lambda = {}, rho_v = {})",
         cfg.domain.lx, cfg.domain.ly, d.reynolds, cfg.particles.volume_fraction
@@ -29,15 +83,180 @@ pub fn run(a: DemoArgs) -> Result<()> {
         d.mean_velocity, d.sigma_u2, d.mean_dissipation, d.stokes, d.t_lagrangian, d.t_eta
     );
     println!(
-        "  N ~ {:.0} particles, {} steps of {:e} s (two transits)",
+        "  N ~ {:.0} particles, {} steps of {:e} s ({:.2} transits of {:.0} steps)",
         cfg.expected_particles(),
         n,
-        cfg.numerics.dt
+        cfg.numerics.dt,
+        n as f64 / transit,
+        transit
     );
-    let pool = super::thread_pool(a.threads)?;
-    let pb = progress(n, false, "demo");
-    let out = pool.install(|| simulate::<2>(&cfg, n, &pb))?;
-    println!("  simulated {} steps in {:.2} s", out.steps, out.seconds);
-    print_diagnostics(&out.diagnostics, cfg.material.radius);
+    std::fs::create_dir_all(&a.out)?;
+    let rec = a.out.join("quick-2d.mcap");
+
+    // 1. Record.
+    let t0 = Instant::now();
+    super::record::run(RecordArgs {
+        config: ConfigArgs {
+            preset: Some("quick-2d".into()),
+            set: set.clone(),
+            ..Default::default()
+        },
+        steps: Some(n),
+        until: None,
+        threads: a.threads,
+        output: rec.clone(),
+        overwrite: true,
+        quiet: false,
+    })?;
+    println!(
+        "1. recorded {} in {:.2} s",
+        rec.display(),
+        t0.elapsed().as_secs_f64()
+    );
+    print_final_diagnostics(&rec, &cfg)?;
+
+    let pool = thread_pool(a.threads)?;
+    // 2. Verify the replay.
+    let t0 = Instant::now();
+    let batch = 2 * pool.current_num_threads();
+    let v = pool
+        .install(|| crate::replay::verify(&rec, batch, |_| {}))
+        .map_err(|e| anyhow!(e))?;
+    if let Some((step, what)) = v.mismatch {
+        bail!("replay MISMATCH at step {step}: {what}");
+    }
+    println!(
+        "2. replay --verify: {} segments, {} messages match bit for bit ({:.2} s)",
+        v.segments,
+        v.messages,
+        t0.elapsed().as_secs_f64()
+    );
+
+    // 3. Analyse on the base grid (the recording's 40 x 20 boxes).
+    let base_dir = a.out.join("base-grid");
+    let base_args = AnalysisArgs {
+        threads: a.threads,
+        ..Default::default()
+    };
+    let t0 = Instant::now();
+    let rb = base_args.run(&rec)?;
+    let files_b = write_outputs(&rb, &base_dir)?;
+    println!(
+        "3. analysed from the base grid ({} slices x n_s = {}, steps ({}, {}], {:.2} s): {}",
+        rb.geometry.slices.len(),
+        rb.geometry.ny,
+        rb.from_step,
+        rb.until_step,
+        t0.elapsed().as_secs_f64(),
+        finding(&rb)
+    );
+    println!("   steady state: {}", rb.start_rule);
+
+    // 4. Analyse at a geometry off the base grid: narrower slices, n_s = 16.
+    let resim_dir = a.out.join("resimulated");
+    let resim_args = AnalysisArgs {
+        slice_spacing: Some(1.0e-4),
+        slice_width: Some(2.5e-5),
+        ny: Some(16),
+        threads: a.threads,
+        ..Default::default()
+    };
+    let t0 = Instant::now();
+    let rr = resim_args.run(&rec)?;
+    let files_r = write_outputs(&rr, &resim_dir)?;
+    let ri = rr
+        .resimulation
+        .as_ref()
+        .ok_or_else(|| anyhow!("the second geometry was expected to need re-simulation"))?;
+    println!(
+        "4. analysed by re-simulation ({} slices of width {} mm x n_s = {}; {} segments, {} steps, each verified against its checkpoint; {:.2} s): {}",
+        rr.geometry.slices.len(),
+        sig(rr.geometry.width * 1e3, 3),
+        rr.geometry.ny,
+        ri.segments,
+        ri.steps,
+        t0.elapsed().as_secs_f64(),
+        finding(&rr)
+    );
+
+    // What it found.
+    println!();
+    println!("what it found (quick-2d, R_lambda = {}):", d.reynolds);
+    if let Some(f) = &rb.measures.lambda_fit {
+        println!(
+            "  the mixing zone grows linearly along the channel: dLambda/dx = {} +- {} 1/m (n_s = {}), Lambda/n_s reaches {} at the outlet",
+            sig(f.slope, 4),
+            f.slope_se.map(|s| sig(s, 2)).unwrap_or_else(|| "-".into()),
+            rb.geometry.ny,
+            rb.measures
+                .lambda
+                .last()
+                .map(|l| sig(l.lambda_per_ns, 3))
+                .unwrap_or_default()
+        );
+    }
+    if let Some(dr) = rb.measures.d_ref {
+        println!(
+            "  lateral dispersion D(x_ref) = {} m^2/s, {} times the Taylor value D_E = sigma_u^2 T_L = {} m^2/s (the paper too finds D orders of magnitude below D_E)",
+            sig(dr, 3),
+            sig(dr / rb.taylor_diffusivity, 3),
+            sig(rb.taylor_diffusivity, 3)
+        );
+    }
+    if let Some(ms) = &rb.msd {
+        println!(
+            "  lateral MSD of single particles ~ t^alpha with alpha = {} +- {} over {} particles ({}): {}",
+            ms.exponent.map(|v| sig(v, 3)).unwrap_or_else(|| "-".into()),
+            ms.exponent_se.map(|v| sig(v, 2)).unwrap_or_else(|| "-".into()),
+            ms.particles,
+            ms.fit_range
+                .map(|(a, b)| format!("{} .. {} ms", sig(a * 1e3, 2), sig(b * 1e3, 2)))
+                .unwrap_or_default(),
+            match ms.exponent {
+                Some(x) if x > 2.2 => "faster than ballistic: particles enter with the mean flow's velocity and are still being accelerated laterally by the drag within one transit",
+                Some(x) if x > 1.5 => "close to ballistic",
+                Some(x) if x > 0.7 => "close to diffusive",
+                Some(_) => "sub-diffusive",
+                None => "-",
+            }
+        );
+    }
+    if let Some(c) = &rb.clustering {
+        println!(
+            "  clustering: variance/mean of box counts = {} (Poisson 1), from {}",
+            c.index.map(|v| sig(v, 3)).unwrap_or_else(|| "-".into()),
+            c.source
+        );
+    }
+    println!();
+    print_files("base grid", &base_dir, &files_b);
+    print_files("re-simulation", &resim_dir, &files_r);
+    println!(
+        "demo done in {:.1} s; the recording is {}",
+        t_all.elapsed().as_secs_f64(),
+        rec.display()
+    );
+    Ok(())
+}
+
+fn print_files(what: &str, dir: &Path, files: &[PathBuf]) {
+    let names: Vec<String> = files
+        .iter()
+        .filter_map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .collect();
+    println!("  {what}: {}/ {}", dir.display(), names.join(" "));
+}
+
+/// Prints the diagnostics of the recording's last checkpoint.
+fn print_final_diagnostics(rec: &Path, cfg: &RunConfig) -> Result<()> {
+    let s = scan(rec)?;
+    let last = *s
+        .checkpoints
+        .last()
+        .ok_or_else(|| anyhow!("the recording has no checkpoint"))?;
+    let ck = read_checkpoint(rec, last).map_err(|e| anyhow!(e))?;
+    let st = ck.to_state::<2>().map_err(|e| anyhow!(e))?;
+    let mut sim = Simulation::from_state(Setup::<2>::new(cfg), st);
+    print_diagnostics(&sim.diagnostics(), cfg.material.radius);
     Ok(())
 }

@@ -26,6 +26,9 @@ pub struct RecoverArgs {
 /// Runs `chanmix recover`.
 pub fn run(a: RecoverArgs) -> Result<()> {
     let mut r = Reader::open(&a.file)?;
+    // Without chanmix's identity records nothing can be recovered: refuse
+    // before the output is created.
+    crate::record::open_recording(&a.file)?;
     let mut meta = None;
     let mut config = None;
     let mut rec: Option<Recorder<SyncFile>> = None;

@@ -171,6 +171,12 @@ pub fn run(a: ResumeArgs) -> Result<()> {
         None => last_ck,
     };
     let ck = read_checkpoint(&a.file, from).map_err(|e| anyhow!(e))?;
+    // A damaged checkpoint is refused before the output is opened.
+    match cfg.dim {
+        2 => ck.to_state::<2>().map(drop),
+        _ => ck.to_state::<3>().map(drop),
+    }
+    .map_err(|e| anyhow!(e))?;
     let mut problems = check_checkpoint(&ck, &cfg);
     problems.extend(config_diff(&recorded, &cfg));
     if !problems.is_empty() {

@@ -300,8 +300,17 @@ impl Reader {
         }
         let raw: Vec<u8> = match h.compression.as_str() {
             "" => data.to_vec(),
-            "zstd" => zstd::bulk::decompress(data, h.uncompressed_size as usize)
-                .map_err(|e| corrupt(format!("zstd: {e}")))?,
+            "zstd" => {
+                // Streamed, so memory follows what the data really holds,
+                // not the size the (unchecked) header claims.
+                let mut out = Vec::with_capacity(
+                    (h.uncompressed_size as usize).min(data.len().saturating_mul(8)),
+                );
+                zstd::stream::read::Decoder::with_buffer(data)
+                    .and_then(|d| d.take(h.uncompressed_size + 1).read_to_end(&mut out))
+                    .map_err(|e| corrupt(format!("zstd: {e}")))?;
+                out
+            }
             other => return Err(corrupt(format!("unsupported compression '{other}'"))),
         };
         if raw.len() as u64 != h.uncompressed_size {

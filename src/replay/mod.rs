@@ -292,7 +292,10 @@ pub fn verify(
     flush(&mut pending, &mut report)?;
     if !seen_first_checkpoint {
         return Err(if initial.is_empty() {
-            format!("{}: the recording holds no messages to verify", path.display())
+            format!(
+                "{}: the recording holds no messages to verify",
+                path.display()
+            )
         } else {
             format!(
                 "{}: the recording holds no checkpoint, so nothing can be verified",

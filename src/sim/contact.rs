@@ -13,8 +13,8 @@
 
 use crate::math::Vector;
 
-/// Fixed-point scale of overlap sums: 1 unit = 2^-80 m.
-pub const OVERLAP_SCALE: f64 = (1u128 << 80) as f64;
+/// Fixed-point scale of a step's overlap sum: 1 unit = 2^-64 m.
+pub const OVERLAP_SCALE: f64 = (1u128 << 64) as f64;
 
 /// Contact constants.
 #[derive(Clone, Copy, Debug)]

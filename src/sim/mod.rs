@@ -98,7 +98,10 @@ impl<const D: usize> Default for Work<D> {
     }
 }
 
-/// Per-step contact statistics (order-independent reductions).
+/// Per-step contact statistics (order-independent reductions). Each
+/// overlap is converted to units of 2^-64 m as u64 (a cheap conversion;
+/// overlaps are < 2r) and summed in u128, then added to the run's counter
+/// in its 2^-80 m units.
 #[derive(Clone, Copy, Debug, Default)]
 struct ContactStats {
     pairs: u64,
@@ -385,8 +388,14 @@ impl<const D: usize> Simulation<D> {
                             hit = true;
                         }
                     }
-                    let finite = x.iter().all(|c| c.is_finite()) && v.iter().all(|c| c.is_finite());
-                    if !finite || (1..D).any(|d| !(x[d] >= 0.0 && x[d] <= lengths[d])) {
+                    // A non-finite velocity makes the position non-finite in
+                    // this very drift, so checking positions catches both.
+                    let mut inside = x[0].is_finite();
+                    for d in 1..D {
+                        inside &= x[d] >= 0.0 && x[d] <= lengths[d];
+                    }
+                    if !inside {
+                        let finite = x.iter().all(|c| c.is_finite()) && v.iter().all(|c| c.is_finite());
                         let kind = if finite { 1 } else { 2 };
                         if o.bad.is_none_or(|(id, _)| ids[i] < id) {
                             o.bad = Some((ids[i], kind));
@@ -486,7 +495,11 @@ impl<const D: usize> Simulation<D> {
                         for &j in list.row(i) {
                             let j = j as usize;
                             // Dead particles sit at x = +inf: never touching.
-                            let xj = pos[j];
+                            // SAFETY: the list holds indices < n (built from
+                            // and extended with this particle set; compaction
+                            // invalidates it), checked in debug builds.
+                            debug_assert!(j < pos.len());
+                            let xj = unsafe { *pos.get_unchecked(j) };
                             let dx = xi - xj;
                             if dx.dot(&dx) >= sigma2 {
                                 continue;
@@ -497,7 +510,7 @@ impl<const D: usize> Simulation<D> {
                                 touched = true;
                                 if i < j {
                                     st.pairs += 1;
-                                    st.overlap_sum += (pf.overlap * OVERLAP_SCALE) as u128;
+                                    st.overlap_sum += ((pf.overlap * OVERLAP_SCALE) as u64) as u128;
                                     st.overlap_max = st.overlap_max.max(pf.overlap);
                                 }
                             }
@@ -515,7 +528,7 @@ impl<const D: usize> Simulation<D> {
             let c = &mut self.state.counters;
             c.contact_pair_steps += stats.pairs;
             c.contacts_now = stats.pairs;
-            c.overlap_sum_fixed += stats.overlap_sum;
+            c.overlap_sum_fixed += stats.overlap_sum << 16;
             if stats.overlap_max > c.overlap_max() {
                 c.overlap_max_bits = stats.overlap_max.to_bits();
             }
