@@ -134,13 +134,23 @@ fn fig_snapshot<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -
         .draw()
         .map_err(e)?;
     let (pw, _) = chart.plotting_area().dim_in_pixel();
-    let rad = ((pw as f64 * r.radius * 1e3 / lx).round() as i32).max(1);
+    // True size in 2D; in 3D (a projection through the depth) smaller and
+    // translucent, so that both species stay visible.
+    let scale = if r.dim == 3 { 0.5 } else { 1.0 };
+    let alpha = if r.dim == 3 { 0.45 } else { 1.0 };
+    let rad = ((scale * pw as f64 * r.radius * 1e3 / lx).round() as i32).max(1);
     for (sp, col) in [(1u8, C1), (2u8, C2)] {
         chart
             .draw_series(
                 (0..snap.x.len())
                     .filter(|&i| snap.species[i] == sp)
-                    .map(|i| Circle::new((snap.x[i] * 1e3, snap.y[i] * 1e3), rad, col.filled())),
+                    .map(|i| {
+                        Circle::new(
+                            (snap.x[i] * 1e3, snap.y[i] * 1e3),
+                            rad,
+                            col.mix(alpha).filled(),
+                        )
+                    }),
             )
             .map_err(e)?;
     }

@@ -395,7 +395,8 @@ impl<const D: usize> Simulation<D> {
                         inside &= x[d] >= 0.0 && x[d] <= lengths[d];
                     }
                     if !inside {
-                        let finite = x.iter().all(|c| c.is_finite()) && v.iter().all(|c| c.is_finite());
+                        let finite =
+                            x.iter().all(|c| c.is_finite()) && v.iter().all(|c| c.is_finite());
                         let kind = if finite { 1 } else { 2 };
                         if o.bad.is_none_or(|(id, _)| ids[i] < id) {
                             o.bad = Some((ids[i], kind));

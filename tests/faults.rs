@@ -1,0 +1,1208 @@
+//! Bad input and faults: each a clear error (exit code 1, a message that
+//! names the problem), no panic, and nothing lost that could be kept: not an
+//! MCAP file, a foreign MCAP, truncation (and `recover`), a corrupted chunk,
+//! a checkpoint of another config or format version, an existing output, a
+//! locked output, a full disk, absurd lengths; then truncation at many
+//! offsets and random byte flips.
+
+#[path = "common/rec.rs"]
+mod rec;
+
+use chanmix::record::observer::Message;
+use chanmix::record::reader::{Event, ReadError, Reader, RECORD_LIMIT};
+use chanmix::record::wire::{decode, encode, topic, CheckpointMsg, DiagnosticsMsg, ParticlesMsg};
+use chanmix::record::writer::{RecordError, Recorder, RunMeta};
+use chanmix::record::{scan, Scan};
+use rec::*;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::ffi::OsStr;
+use std::io::{Seek, SeekFrom, Write};
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+
+const STEPS: u64 = 30_000;
+
+// ---------------------------------------------------------------------------
+// The largest single allocation made by the current thread, to show that an
+// absurd length is rejected before anything of that size is allocated.
+
+struct Tracking;
+
+thread_local! {
+    static LARGEST: Cell<usize> = const { Cell::new(0) };
+}
+
+fn note(n: usize) {
+    let _ = LARGEST.try_with(|c| {
+        if n > c.get() {
+            c.set(n)
+        }
+    });
+}
+
+unsafe impl GlobalAlloc for Tracking {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        note(l.size());
+        System.alloc(l)
+    }
+    unsafe fn alloc_zeroed(&self, l: Layout) -> *mut u8 {
+        note(l.size());
+        System.alloc_zeroed(l)
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        note(n);
+        System.realloc(p, l, n)
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        System.dealloc(p, l)
+    }
+}
+
+#[global_allocator]
+static ALLOC: Tracking = Tracking;
+
+/// Runs `f`, returning its result and the largest allocation it made.
+fn largest_allocation<T>(f: impl FnOnce() -> T) -> (T, usize) {
+    LARGEST.with(|c| c.set(0));
+    let t = f();
+    (t, LARGEST.with(|c| c.get()))
+}
+
+const MIB: usize = 1 << 20;
+
+// ---------------------------------------------------------------------------
+
+fn info_text(p: &Path) -> Run {
+    chanmix([OsStr::new("info"), p.as_os_str()])
+}
+
+fn os(s: &str) -> &OsStr {
+    OsStr::new(s)
+}
+
+/// The steps of the checkpoints that lie in chunks ending at or before
+/// `limit`, in the reference file (chunk k holds the checkpoint 10000 k).
+fn checkpoints_before(reference: &[u8], limit: u64) -> Vec<u64> {
+    records(reference)
+        .iter()
+        .filter(|r| r.op == OP_CHUNK)
+        .enumerate()
+        .filter(|(_, r)| r.end() <= limit)
+        .map(|(k, _)| 10_000 * k as u64)
+        .collect()
+}
+
+#[test]
+fn not_an_mcap_file() {
+    let dir = TmpDir::new("not-mcap");
+    let mut g = Rng(3);
+    let random: Vec<u8> = (0..10_000).map(|_| g.next_u64() as u8).collect();
+    let mut magic_garbage = b"\x89MCAP0\r\n".to_vec();
+    magic_garbage.extend_from_slice(&random[..500]);
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("text.mcap", b"hello, world\n".to_vec(), "not an MCAP file"),
+        ("empty.mcap", Vec::new(), "not an MCAP file"),
+        ("random.mcap", random.clone(), "not an MCAP file"),
+        (
+            "magic-only.mcap",
+            b"\x89MCAP0\r\n".to_vec(),
+            "truncated at byte 8",
+        ),
+        ("magic-garbage.mcap", magic_garbage, "at byte 8"),
+    ];
+    for (name, bytes, needle) in &cases {
+        let p = dir.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        assert!(scan(&p).is_err(), "{name} scanned");
+        let out = dir.join("out.mcap");
+        for args in [
+            vec![os("info"), p.as_os_str()],
+            vec![os("info"), p.as_os_str(), os("--format"), os("json")],
+            vec![os("replay"), p.as_os_str(), os("--verify")],
+            vec![os("resume"), p.as_os_str(), os("-o"), out.as_os_str()],
+            vec![os("recover"), p.as_os_str(), os("-o"), out.as_os_str()],
+        ] {
+            let r = chanmix(&args).fails_with(&[needle, name]);
+            assert!(r.stdout.is_empty(), "{args:?} printed {}", r.stdout);
+            assert!(!out.exists() && !dir.join("out.mcap.partial").exists());
+        }
+    }
+    chanmix([os("info"), dir.join("missing.mcap").as_os_str()])
+        .fails_with(&["missing.mcap", "No such file"]);
+}
+
+#[test]
+fn an_mcap_from_another_tool() {
+    let dir = TmpDir::new("foreign");
+    let p = dir.join("ros.mcap");
+    {
+        let f = std::fs::File::create(&p).unwrap();
+        let mut w = mcap::WriteOptions::new()
+            .profile("ros2")
+            .library("some-other-tool 1.0")
+            .create(std::io::BufWriter::new(f))
+            .unwrap();
+        let s = w.add_schema("Pose", "jsonschema", b"{}").unwrap();
+        let c = w
+            .add_channel(s, "/pose", "json", &Default::default())
+            .unwrap();
+        for k in 0..10u32 {
+            w.write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: c,
+                    sequence: k,
+                    log_time: k as u64,
+                    publish_time: k as u64,
+                },
+                br#"{"x": 1}"#,
+            )
+            .unwrap();
+        }
+        w.finish().unwrap();
+    }
+    // Profile "chanmix" but none of its identity records.
+    let q = dir.join("impostor.mcap");
+    {
+        let f = std::fs::File::create(&q).unwrap();
+        let mut w = mcap::WriteOptions::new()
+            .profile("chanmix")
+            .create(std::io::BufWriter::new(f))
+            .unwrap();
+        let s = w.add_schema("x", "jsonschema", b"{}").unwrap();
+        let c = w
+            .add_channel(s, "/particles", "msgpack", &Default::default())
+            .unwrap();
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: c,
+                sequence: 0,
+                log_time: 0,
+                publish_time: 0,
+            },
+            &[0x80],
+        )
+        .unwrap();
+        w.finish().unwrap();
+    }
+    assert!(matches!(Reader::open(&p), Err(ReadError::Foreign { .. })));
+    assert!(matches!(scan(&q), Err(ReadError::Foreign { .. })));
+    let out = dir.join("out.mcap");
+    for (f, needles) in [
+        (
+            &p,
+            vec![
+                "not a chanmix recording",
+                "profile 'ros2'",
+                "some-other-tool",
+            ],
+        ),
+        (&q, vec!["not a chanmix recording", "chanmix.run"]),
+    ] {
+        for args in [
+            vec![os("info"), f.as_os_str()],
+            vec![os("replay"), f.as_os_str(), os("--verify")],
+            vec![os("resume"), f.as_os_str(), os("-o"), out.as_os_str()],
+        ] {
+            chanmix(&args).fails_with(&needles);
+        }
+        chanmix([os("recover"), f.as_os_str(), os("-o"), out.as_os_str()])
+            .fails_with(&[needles[1]]);
+        assert!(!out.exists(), "recover wrote {}", out.display());
+        assert!(
+            !dir.join("out.mcap.partial").exists(),
+            "a failed recover left out.mcap.partial"
+        );
+    }
+}
+
+#[test]
+fn truncated_file_says_how_far_it_is_readable_and_recovers() {
+    let r = reference(STEPS);
+    let bytes = std::fs::read(&r).unwrap();
+    let len = bytes.len() as u64;
+    let dir = TmpDir::new("truncated");
+    let cut = dir.join("cut.mcap");
+    let at = len * 6 / 10;
+    std::fs::write(&cut, &bytes[..at as usize]).unwrap();
+    let good = *records(&bytes)
+        .iter()
+        .filter(|x| x.op == OP_CHUNK && x.end() <= at)
+        .map(|x| x.end())
+        .collect::<Vec<_>>()
+        .last()
+        .unwrap();
+
+    let t = info_text(&cut).ok();
+    assert!(
+        t.stdout
+            .contains(&format!("complete        no (readable up to byte {good})")),
+        "{}",
+        t.stdout
+    );
+    assert!(t.stdout.contains("truncated at byte"), "{}", t.stdout);
+    assert!(t.stdout.contains("chanmix recover"), "{}", t.stdout);
+    let v = info_json(&cut);
+    assert_eq!(v["complete"], false);
+    assert_eq!(v["truncated"], true);
+    assert_eq!(v["good_until"], good);
+    assert_eq!(v["checkpoints"], serde_json::json!([0, 10000]));
+
+    // recover keeps every complete chunk: here everything up to the
+    // checkpoint at step 10000; the result is valid and verifies.
+    let rec = dir.join("rec.mcap");
+    let o = chanmix([os("recover"), cut.as_os_str(), os("-o"), rec.as_os_str()]).ok();
+    assert!(
+        o.stdout.contains("last checkpoint at step 10000"),
+        "{}",
+        o.stdout
+    );
+    let v = info_json(&rec);
+    assert_eq!(v["complete"], true);
+    assert_eq!(v["checkpoints"], serde_json::json!([0, 10000]));
+    assert_eq!(v["meta"], info_json(&r)["meta"]);
+    let kept = messages(&rec);
+    let orig: Vec<Msg> = stream(&r).take(kept.len()).collect();
+    assert!(kept == orig, "recover changed messages");
+    assert_eq!(step_of(kept.last().unwrap()), 10_000);
+    let o = chanmix([os("replay"), rec.as_os_str(), os("--verify")]).ok();
+    assert!(o.stdout.contains("verified: 1 segments"), "{}", o.stdout);
+    assert!(!o.stdout.contains("note:"), "{}", o.stdout);
+    // The mcap crate reads the recovered file, summary and all.
+    let rb = std::fs::read(&rec).unwrap();
+    assert_eq!(mcap::MessageStream::new(&rb).unwrap().count(), kept.len());
+    assert!(mcap::Summary::read(&rb).unwrap().is_some());
+
+    // A file cut inside its summary: the data is complete, the file is not.
+    let cut2 = dir.join("cut2.mcap");
+    std::fs::write(&cut2, &bytes[..bytes.len() - 3]).unwrap();
+    let v = info_json(&cut2);
+    assert_eq!(v["complete"], false, "{v:#}");
+    assert_eq!(v["truncated"], true);
+    assert!(v["error"].as_str().unwrap().contains("recover"));
+    assert_eq!(
+        v["checkpoints"],
+        serde_json::json!([0, 10000, 20000, 30000])
+    );
+    let rec2 = dir.join("rec2.mcap");
+    chanmix([os("recover"), cut2.as_os_str(), os("-o"), rec2.as_os_str()]).ok();
+    assert_eq!(info_json(&rec2)["complete"], true);
+    assert_same_messages(&r, &rec2);
+}
+
+#[test]
+fn recovered_file_with_messages_after_its_last_checkpoint() {
+    // A chunk that ends after the frame at step 15000 (as a chunk that
+    // reached the size limit would), then a cut: recover keeps messages
+    // past the last checkpoint, and verify re-simulates and checks them.
+    let r = reference(STEPS);
+    let dir = TmpDir::new("tail");
+    let split = dir.join("split.mcap");
+    let at_15000 = |m: &Msg| m.topic == topic::PARTICLES && step_of(m) == 15_000;
+    rewrite(&r, &split, |_| true, at_15000);
+    let bytes = std::fs::read(&split).unwrap();
+    let chunks: Vec<Rec> = records(&bytes)
+        .into_iter()
+        .filter(|x| x.op == OP_CHUNK)
+        .collect();
+    // Chunks: step 0 | ..10000 | ..15000 | ..20000 | ..30000.
+    let cut_at = chunks[2].end() + 500;
+    let cut = dir.join("split.mcap.partial");
+    std::fs::write(&cut, &bytes[..cut_at as usize]).unwrap();
+    let rec = dir.join("rec.mcap");
+    let o = chanmix([os("recover"), cut.as_os_str(), os("-o"), rec.as_os_str()]).ok();
+    assert!(
+        o.stdout
+            .contains("up to step 15000 (last checkpoint at step 10000)"),
+        "{}",
+        o.stdout
+    );
+    let v = info_json(&rec);
+    assert_eq!(v["last_step"], 15000);
+    assert_eq!(v["checkpoints"], serde_json::json!([0, 10000]));
+    let o = chanmix([os("replay"), rec.as_os_str(), os("--verify")]).ok();
+    assert!(o.stdout.contains("verified: 1 segments"), "{}", o.stdout);
+    assert!(
+        o.stdout
+            .contains("after the last checkpoint (step 10000) up to step 15000"),
+        "the unclosed tail is reported: {}",
+        o.stdout
+    );
+
+    // The tail is really compared: damage there is found.
+    let bad = dir.join("bad.mcap");
+    rewrite(
+        &rec,
+        &bad,
+        |m| {
+            if m.topic == topic::DIAGNOSTICS && step_of(m) == 13_000 {
+                let mut d: DiagnosticsMsg = decode(&m.data).unwrap();
+                d.kinetic_energy = f64::from_bits(d.kinetic_energy.to_bits() ^ 1);
+                m.data = encode(&d);
+            }
+            true
+        },
+        |_| false,
+    );
+    chanmix([os("replay"), bad.as_os_str(), os("--verify")])
+        .fails_with(&["MISMATCH at step 13000", "/diagnostics"]);
+
+    // And resume completes it to the uninterrupted run.
+    let full = dir.join("full.mcap");
+    let o = chanmix([
+        os("resume"),
+        rec.as_os_str(),
+        os("--quiet"),
+        os("-o"),
+        full.as_os_str(),
+    ])
+    .ok();
+    assert!(
+        o.stderr.contains("from step 10000 to step 30000"),
+        "{}",
+        o.stderr
+    );
+    assert_same_messages(&r, &full);
+}
+
+#[test]
+fn corrupted_chunk_names_its_offset_and_resume_keeps_the_rest() {
+    let r = reference(STEPS);
+    let bytes = std::fs::read(&r).unwrap();
+    let chunks: Vec<Rec> = records(&bytes)
+        .into_iter()
+        .filter(|x| x.op == OP_CHUNK)
+        .collect();
+    let dir = TmpDir::new("corrupt");
+    let c = &chunks[2]; // holds the checkpoint at step 20000
+    let (start, n) = chunk_data(&bytes, c);
+    let crc_field = c.offset as usize + 9 + 24;
+    let p = dir.join("bad.mcap");
+    for (k, pos) in [
+        start,
+        start + n / 3,
+        start + n / 2,
+        start + n - 1,
+        crc_field,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let mut b = bytes.clone();
+        b[pos] ^= 0x20;
+        std::fs::write(&p, &b).unwrap();
+        let t = info_text(&p).ok();
+        let named = format!("at byte {}:", c.offset);
+        assert!(t.stdout.contains(&named), "flip {k} at {pos}: {}", t.stdout);
+        assert!(
+            t.stdout.contains("CRC") || t.stdout.contains("zstd"),
+            "flip {k}: {}",
+            t.stdout
+        );
+        let s = scan(&p).unwrap();
+        assert_eq!(s.checkpoints, vec![0, 10_000]);
+        assert!(!s.complete && !s.truncated);
+        assert_eq!(s.good_until, chunks[1].end());
+    }
+    let o = chanmix([os("replay"), p.as_os_str(), os("--verify")])
+        .fails_with(&[&format!("corrupted chunk at byte {}", c.offset)]);
+    assert!(!o.stdout.contains("verified"));
+    // Nothing lost: resume continues from the last intact checkpoint and
+    // reproduces the original run.
+    let fixed = dir.join("fixed.mcap");
+    let o = chanmix([
+        os("resume"),
+        p.as_os_str(),
+        os("--quiet"),
+        os("-o"),
+        fixed.as_os_str(),
+    ])
+    .ok();
+    assert!(o.stderr.contains("from step 10000"), "{}", o.stderr);
+    assert_same_messages(&r, &fixed);
+}
+
+#[test]
+fn checkpoint_of_another_config_is_refused_with_a_diff() {
+    let r = reference(STEPS);
+    let dir = TmpDir::new("config");
+    let out = dir.join("b.mcap");
+    let o = chanmix([
+        os("resume"),
+        r.as_os_str(),
+        os("--set"),
+        os("turbulence.reynolds=310"),
+        os("--until-step"),
+        os("40000"),
+        os("-o"),
+        out.as_os_str(),
+    ])
+    .fails_with(&[
+        "does not match",
+        "turbulence.reynolds: recorded 300.0, now 310.0",
+        "config_hash",
+        "--force",
+    ]);
+    // Only the field that changed is listed (besides the hash).
+    let listed = o.stderr.lines().filter(|l| l.starts_with("  ")).count();
+    assert_eq!(listed, 2, "{}", o.stderr);
+    assert!(!out.exists() && !dir.join("b.mcap.partial").exists());
+
+    let o = chanmix([
+        os("resume"),
+        r.as_os_str(),
+        os("--set"),
+        os("turbulence.reynolds=310"),
+        os("--until-step"),
+        os("40000"),
+        os("--force"),
+        os("--quiet"),
+        os("-o"),
+        out.as_os_str(),
+    ])
+    .ok();
+    assert!(o.stderr.contains("warning"), "{}", o.stderr);
+    assert!(o.stderr.contains("NOT bit-identical"), "{}", o.stderr);
+    assert!(o.stderr.contains("turbulence.reynolds"), "{}", o.stderr);
+    // The copied part is the original; the continuation differs from the
+    // original config's continuation.
+    let same = dir.join("same.mcap");
+    chanmix([
+        os("resume"),
+        r.as_os_str(),
+        os("--until-step"),
+        os("40000"),
+        os("--quiet"),
+        os("-o"),
+        same.as_os_str(),
+    ])
+    .ok();
+    let a = messages(&out);
+    let b = messages(&same);
+    let k = stream(&r).count();
+    assert!(a[..k] == b[..k]);
+    assert!(a[k..] != b[k..], "--set had no effect");
+    let v = info_json(&out);
+    assert!(v["config_toml"]
+        .as_str()
+        .unwrap()
+        .contains("reynolds = 310.0"));
+}
+
+#[test]
+fn checkpoint_of_another_format_version_or_damaged_state() {
+    let r = reference(STEPS);
+    let dir = TmpDir::new("format");
+    let fv = dir.join("fv.mcap");
+    rewrite(
+        &r,
+        &fv,
+        |m| {
+            if m.topic == topic::CHECKPOINT {
+                let mut c: CheckpointMsg = decode(&m.data).unwrap();
+                c.format_version = 2;
+                m.data = encode(&c);
+            }
+            true
+        },
+        |_| false,
+    );
+    let out = dir.join("out.mcap");
+    chanmix([os("resume"), fv.as_os_str(), os("-o"), out.as_os_str()])
+        .fails_with(&["format_version: checkpoint 2 vs this chanmix 1", "--force"]);
+    assert!(!out.exists());
+    let o = chanmix([
+        os("resume"),
+        fv.as_os_str(),
+        os("--force"),
+        os("--quiet"),
+        os("-o"),
+        out.as_os_str(),
+    ])
+    .ok();
+    assert!(o.stderr.contains("NOT bit-identical"), "{}", o.stderr);
+    assert!(o.stderr.contains("format_version"), "{}", o.stderr);
+    assert!(out.exists());
+
+    // A checkpoint whose state does not hash to its recorded hash.
+    let dmg = dir.join("dmg.mcap");
+    rewrite(
+        &r,
+        &dmg,
+        |m| {
+            if m.topic == topic::CHECKPOINT && step_of(m) == STEPS {
+                let mut c: CheckpointMsg = decode(&m.data).unwrap();
+                c.vel[3] = -c.vel[3];
+                m.data = encode(&c);
+            }
+            true
+        },
+        |_| false,
+    );
+    let out2 = dir.join("out2.mcap");
+    chanmix([os("resume"), dmg.as_os_str(), os("-o"), out2.as_os_str()])
+        .fails_with(&["checkpoint at step 30000 is damaged"]);
+    assert!(!out2.exists() && !dir.join("out2.mcap.partial").exists());
+}
+
+#[test]
+fn existing_output_is_refused_without_overwrite() {
+    let r = reference(STEPS);
+    let dir = TmpDir::new("existing");
+    let out = dir.join("out.mcap");
+    std::fs::write(&out, b"precious").unwrap();
+    for args in [
+        vec![
+            os("record"),
+            os("--steps"),
+            os("100"),
+            os("-o"),
+            out.as_os_str(),
+        ],
+        vec![os("resume"), r.as_os_str(), os("-o"), out.as_os_str()],
+        vec![os("recover"), r.as_os_str(), os("-o"), out.as_os_str()],
+    ] {
+        chanmix(&args).fails_with(&["exists", "--overwrite"]);
+        assert_eq!(std::fs::read(&out).unwrap(), b"precious");
+        assert!(!dir.join("out.mcap.partial").exists());
+    }
+    chanmix([
+        os("record"),
+        os("--steps"),
+        os("100"),
+        os("--quiet"),
+        os("--overwrite"),
+        os("-o"),
+        out.as_os_str(),
+    ])
+    .ok();
+    assert_eq!(info_json(&out)["last_step"], 100);
+
+    // A leftover .partial (an interrupted run) is not silently replaced.
+    let out2 = dir.join("out2.mcap");
+    let partial = dir.join("out2.mcap.partial");
+    std::fs::write(&partial, b"interrupted").unwrap();
+    chanmix([
+        os("record"),
+        os("--steps"),
+        os("100"),
+        os("-o"),
+        out2.as_os_str(),
+    ])
+    .fails_with(&["out2.mcap.partial exists", "chanmix resume"]);
+    assert_eq!(std::fs::read(&partial).unwrap(), b"interrupted");
+}
+
+#[test]
+fn two_writers_of_one_output_are_refused_by_a_lock() {
+    let dir = TmpDir::new("lock");
+    let out = dir.join("out.mcap");
+    let partial = dir.join("out.mcap.partial");
+    std::fs::write(&partial, b"someone else's data").unwrap();
+    let held = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(&partial)
+        .unwrap();
+    held.try_lock().unwrap();
+    for extra in [&[][..], &[os("--overwrite")][..]] {
+        let mut a = vec![
+            os("record"),
+            os("--steps"),
+            os("100"),
+            os("-o"),
+            out.as_os_str(),
+        ];
+        a.extend_from_slice(extra);
+        chanmix(&a).fails_with(&["another process is writing", "out.mcap.partial", "lock"]);
+        assert_eq!(std::fs::read(&partial).unwrap(), b"someone else's data");
+    }
+    held.unlock().unwrap();
+    drop(held);
+    chanmix([
+        os("record"),
+        os("--steps"),
+        os("100"),
+        os("--quiet"),
+        os("--overwrite"),
+        os("-o"),
+        out.as_os_str(),
+    ])
+    .ok();
+
+    // Two real processes.
+    let r = reference(STEPS);
+    let out2 = dir.join("two.mcap");
+    let mut first = std::process::Command::new(BIN)
+        .args(["record", "--steps", "30000", "--quiet", "-o"])
+        .arg(&out2)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let p2 = dir.join("two.mcap.partial");
+    let t0 = std::time::Instant::now();
+    while std::fs::metadata(&p2).map_or(true, |m| m.len() == 0) {
+        assert!(
+            t0.elapsed().as_secs() < 30,
+            "the first writer never started"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    let second = chanmix([
+        os("record"),
+        os("--steps"),
+        os("30000"),
+        os("--overwrite"),
+        os("-o"),
+        out2.as_os_str(),
+    ]);
+    assert!(
+        first.try_wait().unwrap().is_none(),
+        "the first writer ended too soon"
+    );
+    second.fails_with(&["another process is writing", "two.mcap.partial"]);
+    assert!(first.wait().unwrap().success());
+    assert_same_messages(&r, &out2);
+}
+
+// ---------------------------------------------------------------------------
+// Disk full.
+
+/// A device of `cap` bytes: writes beyond it fail with ENOSPC.
+#[derive(Clone)]
+struct FullDisk {
+    buf: Arc<Mutex<Vec<u8>>>,
+    pos: u64,
+    cap: u64,
+}
+
+impl Write for FullDisk {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        if b.is_empty() {
+            return Ok(0);
+        }
+        if self.pos >= self.cap {
+            return Err(std::io::Error::from_raw_os_error(28));
+        }
+        let n = b.len().min((self.cap - self.pos) as usize);
+        let mut v = self.buf.lock().unwrap();
+        let p = self.pos as usize;
+        if v.len() < p + n {
+            v.resize(p + n, 0);
+        }
+        v[p..p + n].copy_from_slice(&b[..n]);
+        self.pos += n as u64;
+        Ok(n)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl Seek for FullDisk {
+    fn seek(&mut self, s: SeekFrom) -> std::io::Result<u64> {
+        let len = self.buf.lock().unwrap().len() as i64;
+        self.pos = match s {
+            SeekFrom::Start(p) => p as i64,
+            SeekFrom::End(d) => len + d,
+            SeekFrom::Current(d) => self.pos as i64 + d,
+        } as u64;
+        Ok(self.pos)
+    }
+}
+
+#[test]
+fn disk_full_in_process_keeps_the_previous_checkpoint() {
+    let r = reference(STEPS);
+    let reference_bytes = std::fs::read(&r).unwrap();
+    let (meta, toml) = identity(&r);
+    let meta = RunMeta { fields: meta };
+    let msgs = messages(&r);
+    let dir = TmpDir::new("full-mem");
+    let chunk_ends: Vec<u64> = records(&reference_bytes)
+        .iter()
+        .filter(|x| x.op == OP_CHUNK)
+        .map(|x| x.end())
+        .collect();
+    for cap in [
+        300,
+        50_000,
+        chunk_ends[1] - 1,
+        chunk_ends[1] + 20,
+        250_000,
+        440_000,
+    ] {
+        let disk = FullDisk {
+            buf: Arc::default(),
+            pos: 0,
+            cap,
+        };
+        let buf = disk.buf.clone();
+        let err = match Recorder::create(disk, &meta, &toml) {
+            Err(e) => e,
+            Ok(mut rec) => {
+                let mut err = None;
+                for m in &msgs {
+                    let m = Message {
+                        topic: static_topic(&m.topic),
+                        step: step_of(m),
+                        log_time: m.log_time,
+                        data: m.data.clone(),
+                    };
+                    if let Err(e) = rec.write(&m) {
+                        err = Some(e);
+                        // Refuses to go on.
+                        assert!(matches!(rec.write(&m), Err(RecordError::Poisoned)));
+                        break;
+                    }
+                }
+                match err {
+                    Some(e) => {
+                        assert!(rec.finish().is_err());
+                        e
+                    }
+                    None => rec.finish().err().expect("the summary does not fit"),
+                }
+            }
+        };
+        let mut chain = err.to_string();
+        let mut src = std::error::Error::source(&err);
+        while let Some(e) = src {
+            chain += &format!(": {e}");
+            src = e.source();
+        }
+        assert!(
+            chain.contains("No space left on device"),
+            "cap {cap}: {chain}"
+        );
+        let written = buf.lock().unwrap().clone();
+        assert!(written.len() as u64 <= cap);
+        let f = dir.join(&format!("cap{cap}.mcap.partial"));
+        std::fs::write(&f, &written).unwrap();
+        match scan(&f) {
+            Err(e) => {
+                // Only when even the identity records did not fit.
+                assert!(cap < chunk_ends[0], "cap {cap}: {e}");
+                assert!(e.is_truncation(), "cap {cap}: {e}");
+            }
+            Ok(s) => {
+                assert_eq!(
+                    s.checkpoints,
+                    checkpoints_before(&reference_bytes, cap),
+                    "cap {cap}: {s:?}"
+                );
+                assert!(s.truncated && !s.complete, "cap {cap}: {s:?}");
+                let kept = messages_until_damage(&f);
+                assert!(kept[..] == msgs[..kept.len()], "cap {cap}");
+            }
+        }
+    }
+    // The partial left by a full disk resumes to the uninterrupted run.
+    let f = dir.join("cap250000.mcap.partial");
+    let out = dir.join("resumed.mcap");
+    chanmix([
+        os("resume"),
+        f.as_os_str(),
+        os("--quiet"),
+        os("-o"),
+        out.as_os_str(),
+    ])
+    .ok();
+    assert_same_messages(&r, &out);
+}
+
+/// Messages of a damaged file up to the damage.
+fn messages_until_damage(p: &Path) -> Vec<Msg> {
+    let mut r = Reader::open(p).unwrap();
+    let mut out = Vec::new();
+    while let Ok(Some(e)) = r.next_event() {
+        if let Event::Message {
+            topic,
+            sequence,
+            log_time,
+            data,
+        } = e
+        {
+            out.push(Msg {
+                topic,
+                sequence,
+                log_time,
+                data,
+            });
+        }
+    }
+    out
+}
+
+/// Unmounts a tmpfs when dropped.
+struct Mount(std::path::PathBuf);
+
+impl Drop for Mount {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount").arg(&self.0).status();
+    }
+}
+
+#[test]
+fn disk_full_on_a_small_tmpfs() {
+    let r = reference(STEPS);
+    let dir = TmpDir::new("full-tmpfs");
+    let mnt = dir.join("mnt");
+    std::fs::create_dir_all(&mnt).unwrap();
+    let ok = std::process::Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=300k", "tmpfs"])
+        .arg(&mnt)
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        println!("skipped: cannot mount a tmpfs here");
+        return;
+    }
+    let _m = Mount(mnt.clone());
+    let out = mnt.join("run.mcap");
+    chanmix([
+        os("record"),
+        os("--steps"),
+        os("30000"),
+        os("--quiet"),
+        os("-o"),
+        out.as_os_str(),
+    ])
+    .fails_with(&["No space left on device", "run.mcap.partial", "kept"]);
+    let partial = mnt.join("run.mcap.partial");
+    assert!(partial.exists() && !out.exists());
+    let t = info_text(&partial).ok();
+    assert!(t.stdout.contains("truncated at byte"), "{}", t.stdout);
+    assert!(t.stdout.contains("chanmix recover"), "{}", t.stdout);
+    let s = scan(&partial).unwrap();
+    let reference_bytes = std::fs::read(&r).unwrap();
+    assert_eq!(s.checkpoints, checkpoints_before(&reference_bytes, s.len));
+    assert!(s.truncated);
+    // And recover makes a valid file of what fitted.
+    let rec = dir.join("rec.mcap");
+    chanmix([
+        os("recover"),
+        partial.as_os_str(),
+        os("-o"),
+        rec.as_os_str(),
+    ])
+    .ok();
+    chanmix([os("replay"), rec.as_os_str(), os("--verify")]).ok();
+    // Resumed elsewhere (which consumes the partial), it is the uninterrupted run.
+    let resumed = dir.join("resumed.mcap");
+    chanmix([
+        os("resume"),
+        partial.as_os_str(),
+        os("--quiet"),
+        os("-o"),
+        resumed.as_os_str(),
+    ])
+    .ok();
+    assert_same_messages(&r, &resumed);
+}
+
+// ---------------------------------------------------------------------------
+// Absurd lengths.
+
+fn op_len(op: u8, len: u64) -> Vec<u8> {
+    let mut v = vec![op];
+    v.extend_from_slice(&len.to_le_bytes());
+    v
+}
+
+#[test]
+fn absurd_record_length_is_rejected_before_allocating() {
+    let r = reference(STEPS);
+    let bytes = std::fs::read(&r).unwrap();
+    let recs = records(&bytes);
+    let head = &bytes[..recs[0].end() as usize]; // magic + header
+    let dir = TmpDir::new("absurd-record");
+
+    // A metadata record claiming 2^40 bytes.
+    let p = dir.join("meta.mcap");
+    let mut b = head.to_vec();
+    b.extend(op_len(0x0C, 1 << 40));
+    b.extend_from_slice(&[0u8; 64]);
+    std::fs::write(&p, &b).unwrap();
+    let (res, peak) = largest_allocation(|| {
+        let mut rd = Reader::open(&p).unwrap();
+        rd.next_event()
+    });
+    match res {
+        Err(ReadError::BadLength {
+            offset, claimed, ..
+        }) => {
+            assert_eq!(offset, recs[0].end());
+            assert_eq!(claimed, 1 << 40);
+        }
+        other => panic!("expected BadLength, got {other:?}"),
+    }
+    assert!(peak < 4 * MIB, "allocated {peak} bytes");
+    chanmix([os("info"), p.as_os_str()]).fails_with(&["claims 1099511627776 bytes"]);
+
+    // The header itself claiming 2^40 bytes, and just under the limit
+    // (more than the file holds: a truncation, nothing allocated).
+    for (len, want) in [(1u64 << 40, "claims"), (RECORD_LIMIT - 1, "truncated")] {
+        let mut b = bytes[..8].to_vec();
+        b.extend(op_len(0x01, len));
+        b.extend_from_slice(&[0u8; 100]);
+        std::fs::write(&p, &b).unwrap();
+        let (res, peak) = largest_allocation(|| Reader::open(&p).map(|_| ()));
+        let e = res.unwrap_err().to_string();
+        assert!(e.contains(want), "{e}");
+        assert!(peak < 4 * MIB, "allocated {peak} bytes");
+    }
+
+    // The first chunk of a real recording claiming 2^40 bytes: the
+    // identity records stay readable, the damage is reported.
+    let chunk = recs.iter().find(|x| x.op == OP_CHUNK).unwrap();
+    let mut b = bytes.clone();
+    b[chunk.offset as usize + 1..chunk.offset as usize + 9]
+        .copy_from_slice(&(1u64 << 40).to_le_bytes());
+    std::fs::write(&p, &b).unwrap();
+    let (s, peak) = largest_allocation(|| scan(&p).unwrap());
+    assert!(peak < 4 * MIB, "allocated {peak} bytes");
+    let e = s.error.unwrap();
+    assert!(
+        e.contains(&format!(
+            "record at byte {} claims 1099511627776 bytes",
+            chunk.offset
+        )),
+        "{e}"
+    );
+    let t = info_text(&p).ok();
+    assert!(
+        t.stdout.contains("claims 1099511627776 bytes"),
+        "{}",
+        t.stdout
+    );
+    chanmix([
+        os("resume"),
+        p.as_os_str(),
+        os("-o"),
+        dir.join("x.mcap").as_os_str(),
+    ])
+    .fails_with(&["no readable checkpoint"]);
+
+    // A chunk header claiming a decompressed size of 2^40, and of just
+    // under the limit, and a message record inside a chunk claiming 2^40.
+    let (start, n) = chunk_data(&bytes, chunk);
+    let usize_field = chunk.offset as usize + 9 + 16;
+    for claimed in [1u64 << 40, RECORD_LIMIT - 1] {
+        let mut b = bytes.clone();
+        b[usize_field..usize_field + 8].copy_from_slice(&claimed.to_le_bytes());
+        std::fs::write(&p, &b).unwrap();
+        let (s, peak) = largest_allocation(|| scan(&p).unwrap());
+        let e = s.error.unwrap();
+        assert!(e.contains(&format!("at byte {}", chunk.offset)), "{e}");
+        assert!(peak < 64 * MIB, "claimed {claimed}: allocated {peak} bytes");
+    }
+    let _ = (start, n);
+    let mut inner = op_len(0x05, 1 << 40); // a message record
+    inner.extend_from_slice(&[0u8; 32]);
+    let mut body = Vec::new();
+    body.extend_from_slice(&0u64.to_le_bytes()); // start time
+    body.extend_from_slice(&0u64.to_le_bytes()); // end time
+    body.extend_from_slice(&(inner.len() as u64).to_le_bytes());
+    body.extend_from_slice(&crc32fast::hash(&inner).to_le_bytes());
+    body.extend_from_slice(&0u32.to_le_bytes()); // compression ""
+    body.extend_from_slice(&(inner.len() as u64).to_le_bytes());
+    body.extend_from_slice(&inner);
+    let mut b = bytes[..chunk.offset as usize].to_vec();
+    b.extend(op_len(OP_CHUNK, body.len() as u64));
+    b.extend_from_slice(&body);
+    std::fs::write(&p, &b).unwrap();
+    let (s, peak) = largest_allocation(|| scan(&p).unwrap());
+    let e = s.error.unwrap();
+    assert!(e.contains("claims 1099511627776 bytes"), "{e}");
+    assert!(e.contains(&format!("at byte {}", chunk.offset)), "{e}");
+    assert!(peak < 4 * MIB, "allocated {peak} bytes");
+}
+
+/// A MessagePack map {step: 30000, <field>: <absurd header>} with nothing
+/// after the header.
+fn absurd_payload(field: &str, header: &[u8]) -> Vec<u8> {
+    let mut v = vec![0x82]; // fixmap of 2
+    v.push(0xa4);
+    v.extend_from_slice(b"step");
+    v.push(0xcd);
+    v.extend_from_slice(&30_000u16.to_be_bytes());
+    v.push(0xa0 | field.len() as u8);
+    v.extend_from_slice(field.as_bytes());
+    v.extend_from_slice(header);
+    v
+}
+
+#[test]
+fn absurd_length_inside_a_message_is_rejected_before_allocating() {
+    let arr32 = [0xdd, 0xff, 0xff, 0xff, 0xff]; // array of 2^32 - 1
+    let str32 = [0xdb, 0xff, 0xff, 0xff, 0xff]; // string of 2^32 - 1 bytes
+    let bin32 = [0xc6, 0xff, 0xff, 0xff, 0xff]; // bytes
+    let map32 = [0xdf, 0xff, 0xff, 0xff, 0xff]; // map
+    for (field, h) in [
+        ("id", &arr32),
+        ("pos", &arr32),
+        ("state_hash", &str32),
+        ("pos", &bin32),
+        ("counters", &map32),
+        ("tracer_chi", &arr32),
+    ] {
+        let data = absurd_payload(field, h);
+        let (res, peak) = largest_allocation(|| decode::<CheckpointMsg>(&data).map(|_| ()));
+        assert!(res.is_err(), "{field}: decoded");
+        assert!(peak < 4 * MIB, "{field}: allocated {peak} bytes");
+        let (res, peak) = largest_allocation(|| decode::<ParticlesMsg>(&data).map(|_| ()));
+        assert!(res.is_err(), "{field}: decoded");
+        assert!(peak < 4 * MIB, "{field}: allocated {peak} bytes");
+        assert_eq!(chanmix::record::message_step(&data), None);
+    }
+
+    // In a recording: the last checkpoint replaced by such a payload.
+    let r = reference(STEPS);
+    let dir = TmpDir::new("absurd-message");
+    let p = dir.join("absurd.mcap");
+    rewrite(
+        &r,
+        &p,
+        |m| {
+            if m.topic == topic::CHECKPOINT && step_of(m) == STEPS {
+                m.data = absurd_payload("pos", &arr32);
+            }
+            true
+        },
+        |_| false,
+    );
+    chanmix([os("replay"), p.as_os_str(), os("--verify")]).fails_with(&["/checkpoint"]);
+    let out = dir.join("out.mcap");
+    let o = chanmix([
+        os("resume"),
+        p.as_os_str(),
+        os("--quiet"),
+        os("-o"),
+        out.as_os_str(),
+    ]);
+    // Either refused clearly, or resumed from the last decodable
+    // checkpoint into the original run.
+    match o.code {
+        Some(0) => assert_same_messages(&r, &out),
+        _ => {
+            o.fails_with(&["checkpoint"]);
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------
+// Truncation at many offsets and random flips never panic.
+
+fn scan_no_panic(p: &Path, what: &str) -> Result<Scan, ReadError> {
+    match std::panic::catch_unwind(|| scan(p)) {
+        Ok(r) => r,
+        Err(_) => panic!("scan panicked on {what}"),
+    }
+}
+
+#[test]
+fn truncation_at_many_offsets_never_panics() {
+    let r = reference(STEPS);
+    let bytes = std::fs::read(&r).unwrap();
+    let orig = messages(&r);
+    let first_chunk = records(&bytes)
+        .iter()
+        .find(|x| x.op == OP_CHUNK)
+        .unwrap()
+        .offset;
+    let dir = TmpDir::new("truncation-sweep");
+    let len = bytes.len();
+    let mut offsets: Vec<usize> = (0..50).map(|k| k * len / 50).collect();
+    offsets.extend([1, 7, 8, 9, 17, len - 9, len - 8, len - 1]);
+    let mut recovered = 0;
+    for off in offsets {
+        let p = dir.join("cut.mcap");
+        std::fs::write(&p, &bytes[..off]).unwrap();
+        let what = format!("a cut at {off}");
+        let s = scan_no_panic(&p, &what);
+        match &s {
+            Ok(s) => {
+                assert!(!s.complete, "{what}: complete");
+                assert!(s.error.is_some() && s.truncated, "{what}: {s:?}");
+            }
+            Err(e) => assert!(
+                (off as u64) < first_chunk,
+                "{what}: scan failed although the identity records are whole: {e}"
+            ),
+        }
+        let info = info_text(&p);
+        assert_eq!(
+            info.code,
+            Some(if s.is_ok() { 0 } else { 1 }),
+            "{what}: {info:#?}"
+        );
+        let out = dir.join("rec.mcap");
+        let rc = chanmix([
+            os("recover"),
+            p.as_os_str(),
+            os("--overwrite"),
+            os("-o"),
+            out.as_os_str(),
+        ]);
+        assert!(matches!(rc.code, Some(0 | 1)), "{what}: {rc:#?}");
+        if rc.code == Some(0) {
+            recovered += 1;
+            let s = scan(&out).unwrap();
+            assert!(s.complete && s.error.is_none(), "{what}: recovered {s:?}");
+            let kept = messages(&out);
+            assert!(
+                kept[..] == orig[..kept.len()],
+                "{what}: recover changed messages"
+            );
+        }
+    }
+    assert!(recovered >= 45, "only {recovered} cuts recovered");
+}
+
+#[test]
+fn random_byte_flips_never_panic() {
+    let r = reference(STEPS);
+    let bytes = std::fs::read(&r).unwrap();
+    let orig = messages(&r);
+    let chunks: Vec<(usize, usize)> = records(&bytes)
+        .iter()
+        .filter(|x| x.op == OP_CHUNK)
+        .map(|x| chunk_data(&bytes, x))
+        .collect();
+    let dir = TmpDir::new("flips");
+    let mut g = Rng(20_240_601);
+    let (mut detected, mut in_data) = (0, 0);
+    for k in 0..300 {
+        let pos = g.below(bytes.len() as u64) as usize;
+        let bit = 1u8 << g.below(8);
+        let mut b = bytes.clone();
+        b[pos] ^= bit;
+        let p = dir.join(&format!("flip{}.mcap", k % 4));
+        std::fs::write(&p, &b).unwrap();
+        let what = format!("flip {k}: bit {bit:#x} at byte {pos}");
+        let s = scan_no_panic(&p, &what);
+        let inside = chunks.iter().any(|&(s, n)| pos >= s && pos < s + n);
+        if inside {
+            in_data += 1;
+            // Chunk CRCs: damage to compressed data is detected, or it did
+            // not change a single message.
+            let damaged = match &s {
+                Ok(s) => s.error.is_some(),
+                Err(_) => true,
+            };
+            if damaged {
+                detected += 1;
+            } else {
+                assert!(messages(&p) == orig, "{what}: undetected damage");
+            }
+        }
+        if k % 3 == 0 {
+            let info = info_text(&p);
+            assert!(matches!(info.code, Some(0 | 1)), "{what}: {info:#?}");
+        }
+    }
+    println!("{in_data} flips in chunk data, {detected} detected");
+    assert!(in_data > 200 && detected * 10 >= in_data * 9);
+}
