@@ -7,7 +7,7 @@
 use crate::config::RunConfig;
 use crate::math::Vector;
 use crate::rng::{Purpose, Stream};
-use crate::sim::{Setup, Simulation};
+use crate::sim::{PhaseTimes, Setup, Simulation, State};
 use anyhow::Result;
 use clap::Args;
 use std::time::Instant;
@@ -18,6 +18,10 @@ pub struct BenchArgs {
     /// Timed steps per case (after 200 warm-up steps).
     #[arg(long, default_value_t = 2000)]
     pub steps: u64,
+    /// Runs per case and thread count (thread counts interleaved); the
+    /// fastest is reported, which filters out slow spells of a shared machine.
+    #[arg(long, default_value_t = 3)]
+    pub repeats: usize,
     /// Thread counts to measure.
     #[arg(long, value_delimiter = ',', default_value = "1,2")]
     pub threads: Vec<usize>,
@@ -27,6 +31,10 @@ pub struct BenchArgs {
     /// Reynolds number.
     #[arg(long, default_value_t = 300.0)]
     pub reynolds: f64,
+    /// Extra config overrides for every case, e.g. `--set numerics.skin=0.6`
+    /// (speed knobs only make sense here: the cases fix the physics).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
 }
 
 /// One measured case.
@@ -46,9 +54,11 @@ pub struct BenchResult {
     pub particle_steps_per_s: f64,
     /// Neighbour-list rebuilds during the timed steps.
     pub rebuilds: u64,
+    /// Wall time per phase during the timed steps.
+    pub phases: PhaseTimes,
 }
 
-fn case_config(name: &str, reynolds: f64) -> Result<RunConfig> {
+fn case_config(name: &str, reynolds: f64, extra: &[String]) -> Result<RunConfig> {
     let (preset, contacts_only) = match name {
         "paper-2d-full" => ("paper-2d", false),
         "paper-2d-contacts" => ("paper-2d", true),
@@ -65,23 +75,21 @@ fn case_config(name: &str, reynolds: f64) -> Result<RunConfig> {
         set.push("turbulence.enabled=false".into());
         set.push("physics.drag=\"none\"".into());
     }
+    set.extend(extra.iter().cloned());
     let cfg = RunConfig::preset(preset, &set)?;
     cfg.validate(false)?;
     Ok(cfg)
 }
 
-fn measure<const D: usize>(
-    cfg: &RunConfig,
-    contacts_only: bool,
-    steps: u64,
-) -> Result<(f64, f64, u64)> {
+/// The benchmark's starting state: the case's filled box with the
+/// velocities of a developed flow, so that the neighbour list ages as it
+/// does in a real run: contacts only, <u_s> + N(0, sigma_u^2) per component;
+/// full model, each particle on its streamline <u_s> + u_t.
+fn prepare<const D: usize>(cfg: &RunConfig, contacts_only: bool) -> Result<(Setup<D>, State<D>)> {
     let mut setup = Setup::<D>::new(cfg);
     // The pool starts in its stationary law; the benchmark skips the burn-in.
     setup.burn_in_steps = 0;
     let sim = Simulation::<D>::with_setup(cfg, setup)?;
-    // Velocities of a developed flow, so that the neighbour list ages as it
-    // does in a real run: contacts only, <u_s> + N(0, sigma_u^2) per
-    // component; full model, each particle on its streamline <u_s> + u_t.
     let setup = sim.setup.clone();
     let mut st = sim.into_state();
     let su = setup.derived.sigma_u2.sqrt();
@@ -98,10 +106,21 @@ fn measure<const D: usize>(
             *v += st.tracers.vel[st.particles.tracer[k] as usize];
         }
     }
-    let mut sim = Simulation::from_state(setup, st);
+    Ok((setup, st))
+}
+
+/// One timed run from the prepared state: 200 untimed warm-up steps, then
+/// `steps` timed ones. Returns (particle-steps, seconds, rebuilds, phases).
+fn measure<const D: usize>(
+    setup: &Setup<D>,
+    state: &State<D>,
+    steps: u64,
+) -> Result<(f64, f64, u64, PhaseTimes)> {
+    let mut sim = Simulation::from_state(setup.clone(), state.clone());
     sim.initialize_forces();
     sim.run(200)?;
     let r0 = sim.rebuilds();
+    sim.enable_timing();
     let mut count = 0.0;
     let t0 = Instant::now();
     for _ in 0..steps {
@@ -109,7 +128,58 @@ fn measure<const D: usize>(
         count += sim.particle_count() as f64;
     }
     let secs = t0.elapsed().as_secs_f64();
-    Ok((count, secs, sim.rebuilds() - r0))
+    Ok((
+        count,
+        secs,
+        sim.rebuilds() - r0,
+        sim.timing().unwrap_or_default(),
+    ))
+}
+
+/// Measures one case at every thread count, `repeats` times, interleaving
+/// the thread counts (so that a slow spell of a shared machine hits all of
+/// them alike), and keeps the fastest run of each.
+fn measure_case<const D: usize>(
+    a: &BenchArgs,
+    case: &str,
+    cfg: &RunConfig,
+) -> Result<Vec<BenchResult>> {
+    let contacts_only = case.ends_with("contacts");
+    let (setup, state) = prepare::<D>(cfg, contacts_only)?;
+    let mut best: Vec<Option<BenchResult>> = vec![None; a.threads.len()];
+    for rep in 0..a.repeats.max(1) {
+        for (k, &t) in a.threads.iter().enumerate() {
+            let pool = super::thread_pool(Some(t))?;
+            let (ps, secs, rebuilds, phases) =
+                pool.install(|| measure::<D>(&setup, &state, a.steps))?;
+            let r = BenchResult {
+                case: case.to_string(),
+                threads: t,
+                particles: ps / a.steps as f64,
+                steps: a.steps,
+                seconds: secs,
+                particle_steps_per_s: ps / secs,
+                rebuilds,
+                phases,
+            };
+            eprintln!(
+                "  {:<18} threads={} N={:.0} {:.3e} particle-steps/s (run {} of {})",
+                r.case,
+                r.threads,
+                r.particles,
+                r.particle_steps_per_s,
+                rep + 1,
+                a.repeats.max(1)
+            );
+            if best[k]
+                .as_ref()
+                .is_none_or(|b| r.particle_steps_per_s > b.particle_steps_per_s)
+            {
+                best[k] = Some(r);
+            }
+        }
+    }
+    Ok(best.into_iter().flatten().collect())
 }
 
 /// Runs the benchmark cases.
@@ -127,29 +197,11 @@ pub fn bench(a: &BenchArgs) -> Result<Vec<BenchResult>> {
     };
     let mut out = Vec::new();
     for case in &cases {
-        let cfg = case_config(case, a.reynolds)?;
-        let contacts_only = case.ends_with("contacts");
-        for &t in &a.threads {
-            let pool = super::thread_pool(Some(t))?;
-            let (ps, secs, rebuilds) = pool.install(|| match cfg.dim {
-                2 => measure::<2>(&cfg, contacts_only, a.steps),
-                _ => measure::<3>(&cfg, contacts_only, a.steps),
-            })?;
-            let r = BenchResult {
-                case: case.clone(),
-                threads: t,
-                particles: ps / a.steps as f64,
-                steps: a.steps,
-                seconds: secs,
-                particle_steps_per_s: ps / secs,
-                rebuilds,
-            };
-            eprintln!(
-                "  {:<18} threads={} N={:.0} {:.3e} particle-steps/s",
-                r.case, r.threads, r.particles, r.particle_steps_per_s
-            );
-            out.push(r);
-        }
+        let cfg = case_config(case, a.reynolds, &a.set)?;
+        out.extend(match cfg.dim {
+            2 => measure_case::<2>(a, case, &cfg)?,
+            _ => measure_case::<3>(a, case, &cfg)?,
+        });
     }
     Ok(out)
 }
@@ -157,16 +209,33 @@ pub fn bench(a: &BenchArgs) -> Result<Vec<BenchResult>> {
 /// Runs `chanmix bench`.
 pub fn run(a: BenchArgs) -> Result<()> {
     eprintln!(
-        "chanmix bench: R = {}, rho_v = 0.2, dt = 1e-7 s, {} timed steps per case",
-        a.reynolds, a.steps
+        "chanmix bench: R = {}, rho_v = 0.2, dt = 1e-7 s, {} timed steps per run, best of {}",
+        a.reynolds,
+        a.steps,
+        a.repeats.max(1)
     );
     let results = bench(&a)?;
-    println!("| case | threads | N | steps | seconds | particle-steps/s | rebuilds |");
-    println!("|---|---|---|---|---|---|---|");
+    println!(
+        "| case | threads | N | steps | seconds | particle-steps/s | rebuilds | tracers | drift | inflow | rebuild | forces |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &results {
+        let p = &r.phases;
+        let pct = |x: f64| format!("{:.0} %", 100.0 * x / r.seconds);
         println!(
-            "| {} | {} | {:.0} | {} | {:.3} | {:.3e} | {} |",
-            r.case, r.threads, r.particles, r.steps, r.seconds, r.particle_steps_per_s, r.rebuilds
+            "| {} | {} | {:.0} | {} | {:.3} | {:.3e} | {} | {} | {} | {} | {} | {} |",
+            r.case,
+            r.threads,
+            r.particles,
+            r.steps,
+            r.seconds,
+            r.particle_steps_per_s,
+            r.rebuilds,
+            pct(p.tracers),
+            pct(p.drift),
+            pct(p.inflow),
+            pct(p.rebuild),
+            pct(p.forces)
         );
     }
     for r in &results {

@@ -77,6 +77,33 @@ struct Work<const D: usize> {
     /// the last step is still owed (applied by the next drift pass or by
     /// `canonical`, with the same floating-point operations either way).
     pending_kick: bool,
+    /// Wall time per phase, when measuring (`Simulation::enable_timing`).
+    timing: Option<PhaseTimes>,
+    /// Per particle, the velocity u_t of its tracer: a copy made when the
+    /// pool steps (every ~0.1 t_eta, thousands of DEM steps) or the order
+    /// changes, kept up to date at wall hits and insertions. It spares the
+    /// force pass a random read into the pool (2N tracers, megabytes) per
+    /// particle and step; the values, and so the results, are identical.
+    fluid: Vec<Vector<D>>,
+    /// Whether `fluid` matches the particles and the pool.
+    fluid_ok: bool,
+}
+
+/// Wall time spent in each phase of the step, for `chanmix bench`'s
+/// breakdown (where the time goes decides what to optimise). Off by default;
+/// timing never changes a result.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct PhaseTimes {
+    /// Tracer pool updates [s].
+    pub tracers: f64,
+    /// Half kick, drift, walls, outflow [s].
+    pub drift: f64,
+    /// Inflow [s].
+    pub inflow: f64,
+    /// Neighbour-list rebuilds (compaction, cell grid, Verlet list) [s].
+    pub rebuild: f64,
+    /// Contact and drag forces [s].
+    pub forces: f64,
 }
 
 impl<const D: usize> Default for Work<D> {
@@ -94,6 +121,9 @@ impl<const D: usize> Default for Work<D> {
             max_disp2: 0.0,
             rebuilds: 0,
             pending_kick: false,
+            timing: None,
+            fluid: Vec::new(),
+            fluid_ok: false,
         }
     }
 }
@@ -272,6 +302,7 @@ impl<const D: usize> Simulation<D> {
             self.work.alive.resize(self.state.particles.len(), true);
             self.work.dead = 0;
             self.work.valid = false;
+            self.work.fluid_ok = false;
         }
     }
 
@@ -307,8 +338,28 @@ impl<const D: usize> Simulation<D> {
         Ok(())
     }
 
+    /// Starts measuring the wall time of each phase (zeroes the totals).
+    pub fn enable_timing(&mut self) {
+        self.work.timing = Some(PhaseTimes::default());
+    }
+
+    /// Wall time per phase since `enable_timing`, if enabled.
+    pub fn timing(&self) -> Option<PhaseTimes> {
+        self.work.timing
+    }
+
     /// One step (see the module doc for the order).
     pub fn step(&mut self) -> Result<(), SimError> {
+        let timed = self.work.timing.is_some();
+        let mut clock = timed.then(std::time::Instant::now);
+        // Adds the time since the last lap to one phase's total.
+        let mut lap = |work: &mut Work<D>, phase: fn(&mut PhaseTimes) -> &mut f64| {
+            if let (Some(t), Some(c)) = (work.timing.as_mut(), clock.as_mut()) {
+                let now = std::time::Instant::now();
+                *phase(t) += (now - *c).as_secs_f64();
+                *c = now;
+            }
+        };
         let step = self.state.step;
         // 1. tracers
         if let Some(p) = &self.setup.turbulence {
@@ -316,12 +367,16 @@ impl<const D: usize> Simulation<D> {
                 self.state
                     .tracers
                     .step(p, self.setup.seed, self.setup.tracer_h());
+                self.work.fluid_ok = false;
             }
         }
+        lap(&mut self.work, |t| &mut t.tracers);
         // 2-3. (owed half kick,) half kick, drift, walls, outflow
         self.drift()?;
+        lap(&mut self.work, |t| &mut t.drift);
         // 4. inflow
         boundary::inflow(self);
+        lap(&mut self.work, |t| &mut t.inflow);
         // 5. neighbours
         if self.setup.contact.is_some() {
             let half_skin = 0.5 * self.setup.skin;
@@ -330,8 +385,10 @@ impl<const D: usize> Simulation<D> {
                 self.rebuild();
             }
         }
+        lap(&mut self.work, |t| &mut t.rebuild);
         // 6. forces (the second half kick is owed to the next drift)
         self.forces(true);
+        lap(&mut self.work, |t| &mut t.forces);
         self.work.pending_kick = true;
         self.state.step += 1;
         Ok(())
@@ -353,16 +410,21 @@ impl<const D: usize> Simulation<D> {
         let p = &mut self.state.particles;
         let (ids, acc) = (&p.id, &p.acc);
         let ref_pos = &self.work.ref_pos;
+        let tvel = &self.state.tracers.vel;
+        // (Stale entries, overwritten by the force pass, when not fluid_ok.)
+        self.work.fluid.resize(p.pos.len(), Vector::<D>::zeros());
+        let bs = CHUNK;
         let out = p
             .pos
-            .par_chunks_mut(CHUNK)
-            .zip(p.vel.par_chunks_mut(CHUNK))
-            .zip(p.tracer.par_chunks_mut(CHUNK))
-            .zip(self.work.alive.par_chunks_mut(CHUNK))
+            .par_chunks_mut(bs)
+            .zip(p.vel.par_chunks_mut(bs))
+            .zip(p.tracer.par_chunks_mut(bs))
+            .zip(self.work.alive.par_chunks_mut(bs))
+            .zip(self.work.fluid.par_chunks_mut(bs))
             .enumerate()
-            .map(|(c, (((xs, vs), trs), alives))| {
+            .map(|(c, ((((xs, vs), trs), alives), fls))| {
                 let mut o = DriftOut::default();
-                let base = c * CHUNK;
+                let base = c * bs;
                 for k in 0..xs.len() {
                     if !alives[k] {
                         continue;
@@ -413,6 +475,7 @@ impl<const D: usize> Simulation<D> {
                                 step,
                             );
                             trs[k] = r.below(pool) as u32;
+                            fls[k] = tvel[trs[k] as usize];
                         }
                     }
                     if x[0] > lx || x[0] < 0.0 {
@@ -463,32 +526,41 @@ impl<const D: usize> Simulation<D> {
         let mut mean = Vector::<D>::zeros();
         mean[0] = s.mean_velocity;
         let use_tracer = s.turbulence.is_some();
-        let tvel = &self.state.tracers.vel;
+        if use_tracer && !self.work.fluid_ok {
+            let tvel = &self.state.tracers.vel;
+            let tracer = &self.state.particles.tracer;
+            self.work.fluid.clear();
+            self.work.fluid.par_extend(
+                tracer
+                    .par_iter()
+                    .with_min_len(CHUNK)
+                    .map(|&t| tvel[t as usize]),
+            );
+            self.work.fluid_ok = true;
+        }
+        let fluid = &self.work.fluid;
         let drag = s.drag;
         let law = s.contact;
         let sigma2 = law.map_or(0.0, |l| l.sigma * l.sigma);
         let alive = &self.work.alive;
         let list = &self.work.list;
         let p = &mut self.state.particles;
-        let (pos, vel, ids, tracer) = (&p.pos, &p.vel, &p.id, &p.tracer);
+        let (pos, vel, ids) = (&p.pos, &p.vel, &p.id);
+        let bs = CHUNK;
         let stats = p
             .acc
-            .par_chunks_mut(CHUNK)
+            .par_chunks_mut(bs)
             .enumerate()
             .map(|(c, accs)| {
                 let mut st = ContactStats::default();
-                let base = c * CHUNK;
+                let base = c * bs;
                 for k in 0..accs.len() {
                     let i = base + k;
                     if !alive[i] {
                         continue;
                     }
                     let (xi, vi) = (pos[i], vel[i]);
-                    let u = if use_tracer {
-                        mean + tvel[tracer[i] as usize]
-                    } else {
-                        mean
-                    };
+                    let u = if use_tracer { mean + fluid[i] } else { mean };
                     let mut a = drag.accel(&u, &vi);
                     if let Some(law) = law {
                         let mut sum = FixedForce::<D>::default();
@@ -542,6 +614,17 @@ impl<const D: usize> Simulation<D> {
     /// reference lies within the list cutoff, exactly as a rebuild would.
     pub(crate) fn register_new(&mut self, i: usize) {
         self.work.alive.push(true);
+        if self.work.fluid_ok {
+            let t = self.state.particles.tracer[i] as usize;
+            let u = self
+                .state
+                .tracers
+                .vel
+                .get(t)
+                .copied()
+                .unwrap_or_else(Vector::<D>::zeros);
+            self.work.fluid.push(u);
+        }
         if !self.work.valid {
             return;
         }
