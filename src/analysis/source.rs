@@ -470,10 +470,13 @@ fn resim_segment<const D: usize>(
     Ok(sampler.counts)
 }
 
-/// Re-simulates the segments between checkpoints that cover (from, until],
-/// `batch` at a time in parallel (memory: `batch` checkpoints), sampling
-/// every `every` steps, and verifies each segment's end against the
-/// recorded checkpoint bit for bit.
+/// Re-simulates the segments between checkpoints that cover (from, until]
+/// in parallel, sampling every `every` steps, and verifies each segment's
+/// end against the recorded checkpoint bit for bit. A reader thread streams
+/// the segments' checkpoints through a channel of `batch` places; each idle
+/// worker takes the next, so reading overlaps simulation and no segment
+/// waits for a batch to finish (memory: about `batch` + threads checkpoints).
+/// The sums are integer counts, so the order of completion cannot matter.
 #[allow(clippy::too_many_arguments)]
 pub fn counts_by_resimulation(
     path: &Path,
@@ -493,60 +496,68 @@ pub fn counts_by_resimulation(
         sample_every: every,
         seconds: 0.0,
     };
-    let mut open: Option<CheckpointMsg> = None;
-    let mut pending: Vec<Job> = Vec::new();
-    let run =
-        |jobs: &mut Vec<Job>, total: &mut Counts, info: &mut ResimInfo| -> Result<(), String> {
-            let results: Vec<Result<Counts, String>> = jobs
-                .par_iter()
-                .map(|j| match g.dim {
-                    2 => resim_segment::<2>(cfg, g, base, j, from, until, every),
-                    _ => resim_segment::<3>(cfg, g, base, j, from, until, every),
-                })
-                .collect();
-            for (j, r) in jobs.iter().zip(results) {
-                total.add(&r?);
-                info.segments += 1;
-                info.steps += j.end - j.start.step;
-            }
-            jobs.clear();
-            Ok(())
-        };
-    let mut done = false;
-    for_each_message(path, |t, _, _, data| {
-        if t != topic::CHECKPOINT {
-            return Ok(true);
-        }
-        let step = message_step(&data).unwrap_or(0);
-        // A segment (c_i, c_{i+1}] is needed if it overlaps (from, until].
-        let needed_start = |s: u64| s < until;
-        let ck: Option<CheckpointMsg> = if needed_start(step) || open.is_some() {
-            Some(decode(&data).map_err(|e| format!("checkpoint at step {step}: {e}"))?)
-        } else {
-            None
-        };
-        if let Some(prev) = open.take() {
-            let ck = ck.as_ref().expect("decoded");
-            if step > from {
-                pending.push(Job {
-                    start: prev,
-                    end: step,
-                    end_hash: ck.state_hash.clone(),
-                });
-            }
-        }
-        if step >= until {
-            done = true;
-            return Ok(false);
-        }
-        open = ck;
-        if pending.len() >= batch {
-            run(&mut pending, &mut total, &mut info)?;
-        }
-        Ok(true)
-    })?;
-    run(&mut pending, &mut total, &mut info)?;
-    if !done {
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Job>(batch.max(1));
+    let (read, results) = std::thread::scope(|scope| {
+        let reader = scope.spawn(move || -> Result<bool, String> {
+            let mut open: Option<CheckpointMsg> = None;
+            let mut done = false;
+            for_each_message(path, |t, _, _, data| {
+                if t != topic::CHECKPOINT {
+                    return Ok(true);
+                }
+                let step = message_step(&data).unwrap_or(0);
+                // A segment (c_i, c_{i+1}] is needed if it overlaps (from, until].
+                let ck: Option<CheckpointMsg> = if step < until || open.is_some() {
+                    Some(decode(&data).map_err(|e| format!("checkpoint at step {step}: {e}"))?)
+                } else {
+                    None
+                };
+                if let Some(prev) = open.take() {
+                    let ck = ck.as_ref().expect("decoded");
+                    if step > from {
+                        let job = Job {
+                            start: prev,
+                            end: step,
+                            end_hash: ck.state_hash.clone(),
+                        };
+                        if tx.send(job).is_err() {
+                            // The workers stopped (an error): stop reading.
+                            return Ok(false);
+                        }
+                    }
+                }
+                if step >= until {
+                    done = true;
+                    return Ok(false);
+                }
+                open = ck;
+                Ok(true)
+            })?;
+            Ok(done)
+        });
+        let results: Vec<Result<(u64, Counts), String>> = rx
+            .into_iter()
+            .par_bridge()
+            .map(|j| {
+                let c = match g.dim {
+                    2 => resim_segment::<2>(cfg, g, base, &j, from, until, every),
+                    _ => resim_segment::<3>(cfg, g, base, &j, from, until, every),
+                }?;
+                Ok((j.end - j.start.step, c))
+            })
+            .collect();
+        let read = reader
+            .join()
+            .unwrap_or_else(|_| Err("the recording reader thread panicked".into()));
+        (read, results)
+    });
+    for r in results {
+        let (steps, c) = r?;
+        total.add(&c);
+        info.segments += 1;
+        info.steps += steps;
+    }
+    if !read? {
         return Err(format!(
             "--until-step = {until} is beyond the last checkpoint of the recording: steps after it cannot be re-simulated and verified"
         ));

@@ -118,9 +118,8 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let pool = thread_pool(a.threads)?;
     // 2. Verify the replay.
     let t0 = Instant::now();
-    let batch = 2 * pool.current_num_threads();
     let v = pool
-        .install(|| crate::replay::verify(&rec, batch, |_| {}))
+        .install(|| crate::replay::verify(&rec, |_| {}))
         .map_err(|e| anyhow!(e))?;
     if let Some((step, what)) = v.mismatch {
         bail!("replay MISMATCH at step {step}: {what}");

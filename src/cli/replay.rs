@@ -26,10 +26,9 @@ pub fn run(a: ReplayArgs) -> Result<()> {
         bail!("replay needs --verify (re-simulate and compare); to continue a run use `chanmix resume`");
     }
     let pool = thread_pool(a.threads)?;
-    let batch = 2 * pool.current_num_threads();
     let t0 = std::time::Instant::now();
     let report = pool
-        .install(|| verify(&a.file, batch, |s| eprint!("\rverified up to step {s}")))
+        .install(|| verify(&a.file, |s| eprint!("\rverified up to step {s}")))
         .map_err(|e| anyhow::anyhow!(e))?;
     eprintln!();
     match report.mismatch {

@@ -172,15 +172,120 @@ pub struct VerifyReport {
     pub tail: Option<(u64, u64, usize)>,
 }
 
-/// Verifies a whole recording, `batch` segments at a time in parallel
-/// (memory: at most `batch` segments of messages). The initial messages
-/// (step 0) are checked against a fresh start from the config.
-pub fn verify(
-    path: &Path,
-    batch: usize,
-    mut progress: impl FnMut(u64),
-) -> Result<VerifyReport, String> {
-    let (mut reader, _meta, toml) = open_recording(path).map_err(|e| e.to_string())?;
+/// Reads a recording segment by segment: the messages up to the first
+/// checkpoint are checked against a fresh start from the config (when the
+/// run starts at step 0), then each closed segment is yielded; the open
+/// segment after the last checkpoint (if any) is left in `tail`.
+/// Work for one verifying worker.
+enum Job {
+    /// The messages of step 0, against a fresh start from the config.
+    Initial(Vec<Recorded>),
+    /// A closed segment.
+    Segment(Segment),
+}
+
+struct SegmentReader<'a> {
+    reader: Reader,
+    path: &'a Path,
+    current: Option<Segment>,
+    initial: Vec<Recorded>,
+    seen_first_checkpoint: bool,
+    done: bool,
+}
+
+impl SegmentReader<'_> {
+    fn next_job(&mut self) -> Result<Option<Job>, String> {
+        if self.done {
+            return Ok(None);
+        }
+        loop {
+            let ev = self.reader.next_event().map_err(|e| e.to_string())?;
+            let Some(ev) = ev else { break };
+            let Event::Message {
+                topic: t,
+                log_time,
+                data,
+                ..
+            } = ev
+            else {
+                if matches!(ev, Event::DataEnd) {
+                    break;
+                }
+                continue;
+            };
+            let step = message_step(&data).ok_or_else(|| format!("{t} message without a step"))?;
+            let rec = Recorded {
+                topic: t.clone(),
+                step,
+                log_time,
+                data,
+            };
+            let is_ck = t == topic::CHECKPOINT;
+            if !self.seen_first_checkpoint {
+                self.initial.push(rec.clone());
+                if is_ck {
+                    self.seen_first_checkpoint = true;
+                    let ck: CheckpointMsg =
+                        decode(&rec.data).map_err(|e| format!("checkpoint at step {step}: {e}"))?;
+                    self.current = Some(Segment {
+                        start: ck,
+                        end: 0,
+                        messages: Vec::new(),
+                    });
+                    if step == 0 {
+                        // Checked by a worker like any segment.
+                        return Ok(Some(Job::Initial(std::mem::take(&mut self.initial))));
+                    }
+                }
+                continue;
+            }
+            let seg = self
+                .current
+                .as_mut()
+                .expect("a segment is open after the first checkpoint");
+            let data_for_next = if is_ck { Some(rec.data.clone()) } else { None };
+            seg.messages.push(rec);
+            if let Some(d) = data_for_next {
+                seg.end = step;
+                let ck: CheckpointMsg =
+                    decode(&d).map_err(|e| format!("checkpoint at step {step}: {e}"))?;
+                let done = self.current.replace(Segment {
+                    start: ck,
+                    end: 0,
+                    messages: Vec::new(),
+                });
+                return Ok(done.map(Job::Segment));
+            }
+        }
+        self.done = true;
+        if !self.seen_first_checkpoint {
+            return Err(if self.initial.is_empty() {
+                format!(
+                    "{}: the recording holds no messages to verify",
+                    self.path.display()
+                )
+            } else {
+                format!(
+                    "{}: the recording holds no checkpoint, so nothing can be verified",
+                    self.path.display()
+                )
+            });
+        }
+        Ok(None)
+    }
+}
+
+/// Verifies a whole recording. Segments are re-simulated in parallel as
+/// they stream in: each worker that falls idle reads the next segment
+/// (so reading overlaps simulation and no batch waits for its slowest
+/// member), and at most about one segment per thread is in memory. The
+/// first mismatch stops the reading; every segment before it has been
+/// verified, so the reported mismatch is the earliest one.
+/// `progress` gets the closing step of each verified segment.
+pub fn verify(path: &Path, progress: impl FnMut(u64) + Send) -> Result<VerifyReport, String> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Mutex;
+    let (reader, _meta, toml) = open_recording(path).map_err(|e| e.to_string())?;
     let cfg = recording_config(&toml)?;
     let mut report = VerifyReport {
         segments: 0,
@@ -188,123 +293,87 @@ pub fn verify(
         mismatch: None,
         tail: None,
     };
-    let mut pending: Vec<Segment> = Vec::new();
-    let mut current: Option<Segment> = None;
-    let mut initial: Vec<Recorded> = Vec::new();
-    let mut seen_first_checkpoint = false;
-    let flush = |pending: &mut Vec<Segment>, report: &mut VerifyReport| -> Result<(), String> {
-        let verdicts: Vec<Result<Verdict, String>> = pending
-            .par_iter()
-            .map(|s| match cfg.dim {
-                2 => verify_segment::<2>(&cfg, s),
-                _ => verify_segment::<3>(&cfg, s),
-            })
-            .collect();
-        for (s, v) in pending.iter().zip(verdicts) {
-            match v? {
-                Verdict::Match { messages } => {
+    let segments = Mutex::new(SegmentReader {
+        reader,
+        path,
+        current: None,
+        initial: Vec::new(),
+        seen_first_checkpoint: false,
+        done: false,
+    });
+    let stop = AtomicBool::new(false);
+    let read_error: Mutex<Option<String>> = Mutex::new(None);
+    let progress = Mutex::new(progress);
+    let feed = std::iter::from_fn(|| {
+        if stop.load(Ordering::Relaxed) {
+            return None;
+        }
+        let next = segments.lock().expect("segment reader").next_job();
+        match next {
+            Ok(s) => s,
+            Err(e) => {
+                *read_error.lock().expect("error slot") = Some(e);
+                None
+            }
+        }
+    });
+    let verdicts: Vec<(u64, Result<Verdict, String>)> = feed
+        .par_bridge()
+        .map(|job| {
+            let (end, v) = match job {
+                Job::Initial(msgs) => (
+                    0,
+                    match cfg.dim {
+                        2 => verify_initial::<2>(&cfg, &msgs),
+                        _ => verify_initial::<3>(&cfg, &msgs),
+                    }
+                    .map(|v| match v {
+                        // Its messages are counted with the segments'.
+                        Verdict::Match { .. } => Verdict::Match { messages: 0 },
+                        m => m,
+                    }),
+                ),
+                Job::Segment(s) => (
+                    s.end,
+                    match cfg.dim {
+                        2 => verify_segment::<2>(&cfg, &s),
+                        _ => verify_segment::<3>(&cfg, &s),
+                    },
+                ),
+            };
+            if !matches!(v, Ok(Verdict::Match { .. })) {
+                stop.store(true, Ordering::Relaxed);
+            }
+            (progress.lock().expect("progress"))(end);
+            (end, v)
+        })
+        .collect();
+    let mut verdicts = verdicts;
+    verdicts.sort_by_key(|(end, _)| *end);
+    for (end, v) in verdicts {
+        match v? {
+            Verdict::Match { messages } => {
+                if end > 0 {
                     report.segments += 1;
-                    report.messages += messages;
                 }
-                Verdict::Mismatch { step, what } => {
-                    if report.mismatch.as_ref().is_none_or(|(s0, _)| step < *s0) {
-                        report.mismatch = Some((step, what));
-                    }
-                }
+                report.messages += messages;
             }
-            let _ = s;
-        }
-        pending.clear();
-        Ok(())
-    };
-    loop {
-        let ev = reader.next_event().map_err(|e| e.to_string())?;
-        let Some(ev) = ev else { break };
-        let Event::Message {
-            topic: t,
-            log_time,
-            data,
-            ..
-        } = ev
-        else {
-            if matches!(ev, Event::DataEnd) {
-                break;
-            }
-            continue;
-        };
-        let step = message_step(&data).ok_or_else(|| format!("{t} message without a step"))?;
-        let rec = Recorded {
-            topic: t.clone(),
-            step,
-            log_time,
-            data,
-        };
-        if !seen_first_checkpoint {
-            let is_ck = t == topic::CHECKPOINT;
-            initial.push(rec.clone());
-            if is_ck {
-                seen_first_checkpoint = true;
-                let ck: CheckpointMsg =
-                    decode(&rec.data).map_err(|e| format!("checkpoint at step {step}: {e}"))?;
-                if step == 0 {
-                    let v = match cfg.dim {
-                        2 => verify_initial::<2>(&cfg, &initial)?,
-                        _ => verify_initial::<3>(&cfg, &initial)?,
-                    };
-                    if let Verdict::Mismatch { step, what } = v {
-                        report.mismatch = Some((step, what));
-                        return Ok(report);
-                    }
-                }
-                current = Some(Segment {
-                    start: ck,
-                    end: 0,
-                    messages: Vec::new(),
-                });
-            }
-            continue;
-        }
-        let seg = current
-            .as_mut()
-            .expect("a segment is open after the first checkpoint");
-        let is_ck = t == topic::CHECKPOINT;
-        let data_for_next = if is_ck { Some(rec.data.clone()) } else { None };
-        seg.messages.push(rec);
-        if let Some(d) = data_for_next {
-            seg.end = step;
-            let ck: CheckpointMsg =
-                decode(&d).map_err(|e| format!("checkpoint at step {step}: {e}"))?;
-            let done = current.replace(Segment {
-                start: ck,
-                end: 0,
-                messages: Vec::new(),
-            });
-            pending.push(done.expect("open segment"));
-            if pending.len() >= batch {
-                flush(&mut pending, &mut report)?;
-                progress(step);
-                if report.mismatch.is_some() {
-                    return Ok(report);
+            Verdict::Mismatch { step, what } => {
+                if report.mismatch.as_ref().is_none_or(|(s0, _)| step < *s0) {
+                    report.mismatch = Some((step, what));
                 }
             }
         }
     }
-    flush(&mut pending, &mut report)?;
-    if !seen_first_checkpoint {
-        return Err(if initial.is_empty() {
-            format!(
-                "{}: the recording holds no messages to verify",
-                path.display()
-            )
-        } else {
-            format!(
-                "{}: the recording holds no checkpoint, so nothing can be verified",
-                path.display()
-            )
-        });
+    if let Some(e) = read_error.into_inner().expect("error slot") {
+        return Err(e);
     }
-    if let Some(seg) = current {
-        if !seg.messages.is_empty() && report.mismatch.is_none() {
+    let segments = segments.into_inner().expect("segment reader");
+    if report.mismatch.is_some() {
+        return Ok(report);
+    }
+    if let Some(seg) = segments.current {
+        if !seg.messages.is_empty() {
             let from = seg.start.step;
             let last = seg.messages.last().map_or(from, |m| m.step);
             let v = match cfg.dim {
