@@ -182,7 +182,10 @@ pub struct RecordConfig {
     /// `/slices` and `/diagnostics` once per window of this many steps.
     #[serde(default = "d_window")]
     pub slice_window: u64,
-    /// Base-grid counts sampled every this many steps.
+    /// Base-grid counts sampled every this many steps. The default, 50
+    /// steps (5 us at dt = 1e-7 s: a particle moves 0.2 r at <u_s>), keeps
+    /// samples close against any box width while the sampling pass, which
+    /// visits every particle, stays a small part of a recorded run.
     #[serde(default = "d_sample")]
     pub sample_every: u64,
     /// `/checkpoint` every this many steps (a multiple of `slice_window`,
@@ -201,7 +204,7 @@ fn d_window() -> u64 {
     1_000
 }
 fn d_sample() -> u64 {
-    10
+    50
 }
 fn d_grid() -> Vec<u32> {
     vec![50, 20, 4]

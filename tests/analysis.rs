@@ -39,14 +39,19 @@ fn record(name: &str, steps: u64, set: &[&str]) -> PathBuf {
     out
 }
 
-/// quick-2d, 12000 steps, checkpoints every 3000 (4 segments).
+/// quick-2d, 12000 steps, checkpoints every 3000 (4 segments), base-grid
+/// samples every 10 steps.
 fn short() -> &'static Path {
     static P: OnceLock<PathBuf> = OnceLock::new();
     P.get_or_init(|| {
         record(
             "short.mcap",
             12_000,
-            &["record.checkpoint_every=3000", "record.frame_every=1000"],
+            &[
+                "record.checkpoint_every=3000",
+                "record.frame_every=1000",
+                "record.sample_every=10",
+            ],
         )
     })
 }

@@ -78,18 +78,24 @@ impl Observer {
 
     fn sample_counts<const D: usize>(&mut self, sim: &Simulation<D>) {
         let lengths = sim.setup.lengths;
-        let grid = &self.grid;
+        // Per-axis constants hoisted out of the particle loop (it runs every
+        // `sample_every` steps over every particle: the recorder's main cost).
         let mut scale = [0.0; D];
+        let mut last = [0usize; D];
+        let mut stride = [0usize; D];
+        let mut st = 1usize;
         for d in 0..D {
-            scale[d] = grid[d] as f64 / lengths[d];
+            let g = self.grid[d] as usize;
+            scale[d] = g as f64 / lengths[d];
+            last[d] = g - 1;
+            stride[d] = st;
+            st *= g;
         }
         let [c1, c2] = &mut self.counts;
         sim.for_each_alive(|species, x| {
             let mut k = 0usize;
-            for d in (0..D).rev() {
-                let g = grid[d] as usize;
-                let c = ((x[d] * scale[d]) as usize).min(g - 1);
-                k = k * g + c;
+            for d in 0..D {
+                k += ((x[d] * scale[d]) as usize).min(last[d]) * stride[d];
             }
             if species == 1 {
                 c1[k] += 1;

@@ -709,9 +709,9 @@ impl<const D: usize> Simulation<D> {
     /// storage order, without compacting (observers sample often).
     pub fn for_each_alive(&self, mut f: impl FnMut(u8, &Vector<D>)) {
         let p = &self.state.particles;
-        for i in 0..p.len() {
-            if self.work.alive[i] {
-                f(p.species[i], &p.pos[i]);
+        for ((&alive, &species), x) in self.work.alive.iter().zip(&p.species).zip(&p.pos) {
+            if alive {
+                f(species, x);
             }
         }
     }
