@@ -181,7 +181,7 @@ enum Job {
     /// The messages of step 0, against a fresh start from the config.
     Initial(Vec<Recorded>),
     /// A closed segment.
-    Segment(Segment),
+    Segment(Box<Segment>),
 }
 
 struct SegmentReader<'a> {
@@ -254,7 +254,7 @@ impl SegmentReader<'_> {
                     end: 0,
                     messages: Vec::new(),
                 });
-                return Ok(done.map(Job::Segment));
+                return Ok(done.map(|s| Job::Segment(Box::new(s))));
             }
         }
         self.done = true;
