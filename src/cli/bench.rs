@@ -35,6 +35,15 @@ pub struct BenchArgs {
     /// (speed knobs only make sense here: the cases fix the physics).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Instead of the cases: the cost of recording. Runs PRESET twice side
+    /// by side on one thread, unrecorded and recorded (to a temporary
+    /// file, at the preset's cadence), alternating blocks of 10000 steps so
+    /// that a slow spell of a shared machine hits both alike.
+    #[arg(long, value_name = "PRESET", num_args = 0..=1, default_missing_value = "quick-2d")]
+    pub record_overhead: Option<String>,
+    /// Steps of each run of --record-overhead.
+    #[arg(long, default_value_t = 300_000)]
+    pub record_steps: u64,
 }
 
 /// One measured case.
@@ -206,8 +215,79 @@ pub fn bench(a: &BenchArgs) -> Result<Vec<BenchResult>> {
     Ok(out)
 }
 
+fn overhead_dim<const D: usize>(cfg: &RunConfig, steps: u64) -> Result<(f64, f64, Vec<f64>)> {
+    use crate::record::writer::{Background, Recorder, SyncFile};
+    use crate::record::{observer_for, run_meta};
+    let path = std::env::temp_dir().join(format!("chanmix-bench-{}.mcap", std::process::id()));
+    let file = std::fs::File::create(&path)?;
+    let rec = Recorder::create(SyncFile::new(file), &run_meta(cfg, steps), &cfg.to_toml())?;
+    let mut rec = Background::spawn(rec);
+    let mut plain = Simulation::<D>::new(cfg)?;
+    let mut recorded = Simulation::<D>::new(cfg)?;
+    let mut obs = observer_for(cfg);
+    for m in obs.observe(&mut recorded, true, steps == 0) {
+        rec.write(m)?;
+    }
+    let block = 10_000u64;
+    let (mut t_plain, mut t_rec) = (0.0, 0.0);
+    let mut ratios = Vec::new();
+    while plain.step_index() < steps {
+        let until = (plain.step_index() + block).min(steps);
+        let t0 = Instant::now();
+        while plain.step_index() < until {
+            plain.step()?;
+        }
+        let a = t0.elapsed().as_secs_f64();
+        let t0 = Instant::now();
+        while recorded.step_index() < until {
+            recorded.step()?;
+            let s = recorded.step_index();
+            for m in obs.observe(&mut recorded, false, s == steps) {
+                rec.write(m)?;
+            }
+        }
+        let b = t0.elapsed().as_secs_f64();
+        t_plain += a;
+        t_rec += b;
+        ratios.push(b / a);
+    }
+    let t0 = Instant::now();
+    rec.finish()?;
+    t_rec += t0.elapsed().as_secs_f64();
+    let _ = std::fs::remove_file(&path);
+    if plain.state_hash() != recorded.state_hash() {
+        anyhow::bail!("the recorded run diverged from the unrecorded one (a recorder bug)");
+    }
+    Ok((t_plain, t_rec, ratios))
+}
+
+fn record_overhead(preset: &str, steps: u64) -> Result<()> {
+    let cfg = RunConfig::preset(preset, &[])?;
+    cfg.validate(false)?;
+    eprintln!(
+        "chanmix bench --record-overhead: preset {preset}, {steps} steps unrecorded and recorded, alternating blocks of 10000 steps, 1 thread"
+    );
+    let pool = super::thread_pool(Some(1))?;
+    let (a, b, mut r) = pool.install(|| match cfg.dim {
+        2 => overhead_dim::<2>(&cfg, steps),
+        _ => overhead_dim::<3>(&cfg, steps),
+    })?;
+    r.sort_by(f64::total_cmp);
+    let median = if r.is_empty() { 1.0 } else { r[r.len() / 2] };
+    println!("| run | seconds |\n|---|---|\n| unrecorded | {a:.3} |\n| recorded (incl. final flush) | {b:.3} |");
+    println!(
+        "bench case=record-overhead-{preset} threads=1 unrecorded_s={a:.4} recorded_s={b:.4} overhead_pct={:.2} median_block_overhead_pct={:.2}",
+        100.0 * (b / a - 1.0),
+        100.0 * (median - 1.0)
+    );
+    Ok(())
+}
+
 /// Runs `chanmix bench`.
 pub fn run(a: BenchArgs) -> Result<()> {
+    if let Some(p) = &a.record_overhead {
+        return record_overhead(p, a.record_steps);
+    }
     eprintln!(
         "chanmix bench: R = {}, rho_v = 0.2, dt = 1e-7 s, {} timed steps per run, best of {}",
         a.reynolds,

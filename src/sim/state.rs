@@ -128,17 +128,43 @@ pub struct State<const D: usize> {
 }
 
 /// Feeds the exact bits of values into a BLAKE3 hasher.
-struct BitHasher(blake3::Hasher);
+/// Feeds numbers to BLAKE3 through a buffer: the hash is the same as
+/// feeding them one by one, but one `update` per 8 bytes costs more than
+/// the hashing itself (it made the per-window state hash of a recording
+/// several percent of the run).
+struct BitHasher {
+    h: blake3::Hasher,
+    buf: Vec<u8>,
+}
 
 impl BitHasher {
+    const CAP: usize = 16 * 1024;
+
+    fn new() -> Self {
+        BitHasher {
+            h: blake3::Hasher::new(),
+            buf: Vec::with_capacity(Self::CAP),
+        }
+    }
+    fn bytes(&mut self, b: &[u8]) {
+        if self.buf.len() + b.len() > Self::CAP {
+            self.h.update(&self.buf);
+            self.buf.clear();
+        }
+        self.buf.extend_from_slice(b);
+    }
     fn u64(&mut self, x: u64) {
-        self.0.update(&x.to_le_bytes());
+        self.bytes(&x.to_le_bytes());
     }
     fn f64(&mut self, x: f64) {
         self.u64(x.to_bits());
     }
     fn tag(&mut self, t: &str) {
-        self.0.update(t.as_bytes());
+        self.bytes(t.as_bytes());
+    }
+    fn finalize(mut self) -> blake3::Hash {
+        self.h.update(&self.buf);
+        self.h.finalize()
     }
 }
 
@@ -149,7 +175,7 @@ impl<const D: usize> State<D> {
     /// pool (step count, then per tracer chi, acc, vel), every number as its
     /// little-endian bits. Printed as the first 16 bytes in hex.
     pub fn hash_hex(&self) -> String {
-        let mut h = BitHasher(blake3::Hasher::new());
+        let mut h = BitHasher::new();
         h.tag("chanmix-state");
         h.u64(STATE_FORMAT_VERSION as u64);
         h.u64(D as u64);
@@ -166,7 +192,7 @@ impl<const D: usize> State<D> {
         ] {
             h.u64(x);
         }
-        h.0.update(&c.overlap_sum_fixed.to_le_bytes());
+        h.bytes(&c.overlap_sum_fixed.to_le_bytes());
         h.u64(c.contacts_now);
         h.u64(c.overlap_max_bits);
         h.tag("particles");
@@ -195,7 +221,7 @@ impl<const D: usize> State<D> {
                 h.f64(t.vel[k][d]);
             }
         }
-        let out = h.0.finalize();
+        let out = h.finalize();
         out.as_bytes()[..16]
             .iter()
             .map(|b| format!("{b:02x}"))
