@@ -659,16 +659,34 @@ impl<const D: usize> Simulation<D> {
     }
 
     /// Diagnostics of the current step.
+    ///
+    /// Computed on the canonical view of the state (alive particles, owed
+    /// half kick applied on the fly, the same floating-point operations)
+    /// without canonicalising it: a recording takes diagnostics every
+    /// window, and compaction would cost a neighbour-list rebuild each time.
     pub fn diagnostics(&mut self) -> Diagnostics {
         let (mass, dt) = (self.setup.mass, self.setup.dt);
-        let st = self.state();
+        let st = &self.state;
+        let p = &st.particles;
+        let alive = &self.work.alive;
+        let kick = self.work.pending_kick.then_some(0.5 * dt);
+        let mut species = [0u64; 2];
+        let mut e = 0.0;
+        for i in (0..p.len()).filter(|&i| alive[i]) {
+            species[(p.species[i] as usize).clamp(1, 2) - 1] += 1;
+            let mut v = p.vel[i];
+            if let Some(k) = kick {
+                v += p.acc[i] * k;
+            }
+            e += v.dot(&v);
+        }
         Diagnostics {
             step: st.step,
             time: st.step as f64 * dt,
-            species: st.species_counts(),
+            species,
             counters: st.counters.clone(),
-            kinetic_energy: st.kinetic_energy(mass),
-            state_hash: st.hash_hex(),
+            kinetic_energy: 0.5 * mass * e,
+            state_hash: st.hash_view(Some(alive), kick),
         }
     }
 

@@ -175,6 +175,15 @@ impl<const D: usize> State<D> {
     /// pool (step count, then per tracer chi, acc, vel), every number as its
     /// little-endian bits. Printed as the first 16 bytes in hex.
     pub fn hash_hex(&self) -> String {
+        self.hash_view(None, None)
+    }
+
+    /// The hash of the canonical state that this raw one stands for: only
+    /// the particles flagged alive (if `alive`), with velocities v + a h
+    /// (if `kick` = h: the owed half kick, computed exactly as
+    /// `Simulation` applies it). Lets diagnostics hash without compacting,
+    /// which would force a neighbour-list rebuild.
+    pub(crate) fn hash_view(&self, alive: Option<&[bool]>, kick: Option<f64>) -> String {
         let mut h = BitHasher::new();
         h.tag("chanmix-state");
         h.u64(STATE_FORMAT_VERSION as u64);
@@ -197,14 +206,19 @@ impl<const D: usize> State<D> {
         h.u64(c.overlap_max_bits);
         h.tag("particles");
         let p = &self.particles;
-        h.u64(p.len() as u64);
-        for i in 0..p.len() {
+        let keep = |i: usize| alive.is_none_or(|a| a[i]);
+        h.u64((0..p.len()).filter(|&i| keep(i)).count() as u64);
+        for i in (0..p.len()).filter(|&i| keep(i)) {
             h.u64(p.id[i]);
             h.u64(p.species[i] as u64);
             h.u64(p.tracer[i] as u64);
-            for v in [&p.pos[i], &p.vel[i], &p.acc[i]] {
+            let mut v = p.vel[i];
+            if let Some(k) = kick {
+                v += p.acc[i] * k;
+            }
+            for w in [&p.pos[i], &v, &p.acc[i]] {
                 for d in 0..D {
-                    h.f64(v[d]);
+                    h.f64(w[d]);
                 }
             }
         }
