@@ -413,18 +413,17 @@ impl<const D: usize> Simulation<D> {
         let tvel = &self.state.tracers.vel;
         // (Stale entries, overwritten by the force pass, when not fluid_ok.)
         self.work.fluid.resize(p.pos.len(), Vector::<D>::zeros());
-        let bs = CHUNK;
         let out = p
             .pos
-            .par_chunks_mut(bs)
-            .zip(p.vel.par_chunks_mut(bs))
-            .zip(p.tracer.par_chunks_mut(bs))
-            .zip(self.work.alive.par_chunks_mut(bs))
-            .zip(self.work.fluid.par_chunks_mut(bs))
+            .par_chunks_mut(CHUNK)
+            .zip(p.vel.par_chunks_mut(CHUNK))
+            .zip(p.tracer.par_chunks_mut(CHUNK))
+            .zip(self.work.alive.par_chunks_mut(CHUNK))
+            .zip(self.work.fluid.par_chunks_mut(CHUNK))
             .enumerate()
             .map(|(c, ((((xs, vs), trs), alives), fls))| {
                 let mut o = DriftOut::default();
-                let base = c * bs;
+                let base = c * CHUNK;
                 for k in 0..xs.len() {
                     if !alives[k] {
                         continue;
@@ -546,14 +545,13 @@ impl<const D: usize> Simulation<D> {
         let list = &self.work.list;
         let p = &mut self.state.particles;
         let (pos, vel, ids) = (&p.pos, &p.vel, &p.id);
-        let bs = CHUNK;
         let stats = p
             .acc
-            .par_chunks_mut(bs)
+            .par_chunks_mut(CHUNK)
             .enumerate()
             .map(|(c, accs)| {
                 let mut st = ContactStats::default();
-                let base = c * bs;
+                let base = c * CHUNK;
                 for k in 0..accs.len() {
                     let i = base + k;
                     if !alive[i] {
@@ -615,15 +613,9 @@ impl<const D: usize> Simulation<D> {
     pub(crate) fn register_new(&mut self, i: usize) {
         self.work.alive.push(true);
         if self.work.fluid_ok {
+            // (fluid_ok implies a non-empty pool: it is only set by the drag.)
             let t = self.state.particles.tracer[i] as usize;
-            let u = self
-                .state
-                .tracers
-                .vel
-                .get(t)
-                .copied()
-                .unwrap_or_else(Vector::<D>::zeros);
-            self.work.fluid.push(u);
+            self.work.fluid.push(self.state.tracers.vel[t]);
         }
         if !self.work.valid {
             return;
@@ -667,26 +659,15 @@ impl<const D: usize> Simulation<D> {
     pub fn diagnostics(&mut self) -> Diagnostics {
         let (mass, dt) = (self.setup.mass, self.setup.dt);
         let st = &self.state;
-        let p = &st.particles;
-        let alive = &self.work.alive;
+        let alive = Some(self.work.alive.as_slice());
         let kick = self.work.pending_kick.then_some(0.5 * dt);
-        let mut species = [0u64; 2];
-        let mut e = 0.0;
-        for i in (0..p.len()).filter(|&i| alive[i]) {
-            species[(p.species[i] as usize).clamp(1, 2) - 1] += 1;
-            let mut v = p.vel[i];
-            if let Some(k) = kick {
-                v += p.acc[i] * k;
-            }
-            e += v.dot(&v);
-        }
         Diagnostics {
             step: st.step,
             time: st.step as f64 * dt,
-            species,
+            species: st.species_counts_view(alive),
             counters: st.counters.clone(),
-            kinetic_energy: 0.5 * mass * e,
-            state_hash: st.hash_view(Some(alive), kick),
+            kinetic_energy: st.kinetic_energy_view(mass, alive, kick),
+            state_hash: st.hash_view(alive, kick),
         }
     }
 

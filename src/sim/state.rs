@@ -206,16 +206,12 @@ impl<const D: usize> State<D> {
         h.u64(c.overlap_max_bits);
         h.tag("particles");
         let p = &self.particles;
-        let keep = |i: usize| alive.is_none_or(|a| a[i]);
-        h.u64((0..p.len()).filter(|&i| keep(i)).count() as u64);
-        for i in (0..p.len()).filter(|&i| keep(i)) {
+        h.u64(self.kept(alive).count() as u64);
+        for i in self.kept(alive) {
             h.u64(p.id[i]);
             h.u64(p.species[i] as u64);
             h.u64(p.tracer[i] as u64);
-            let mut v = p.vel[i];
-            if let Some(k) = kick {
-                v += p.acc[i] * k;
-            }
+            let v = self.kicked_vel(i, kick);
             for w in [&p.pos[i], &v, &p.acc[i]] {
                 for d in 0..D {
                     h.f64(w[d]);
@@ -242,20 +238,52 @@ impl<const D: usize> State<D> {
             .collect()
     }
 
+    /// Indices of the particles of the canonical view: all, or those
+    /// flagged alive.
+    fn kept<'a>(&'a self, alive: Option<&'a [bool]>) -> impl Iterator<Item = usize> + 'a {
+        (0..self.particles.len()).filter(move |&i| alive.is_none_or(|a| a[i]))
+    }
+
+    /// Velocity of particle i in the canonical view: v + a h with the owed
+    /// half kick h (the same operations as `Simulation` applies it).
+    fn kicked_vel(&self, i: usize, kick: Option<f64>) -> Vector<D> {
+        let p = &self.particles;
+        match kick {
+            Some(h) => p.vel[i] + p.acc[i] * h,
+            None => p.vel[i],
+        }
+    }
+
     /// Kinetic energy sum (1/2) m v^2 in id order [J].
     pub fn kinetic_energy(&self, mass: f64) -> f64 {
+        self.kinetic_energy_view(mass, None, None)
+    }
+
+    /// Kinetic energy of the canonical view (see `hash_view`).
+    pub(crate) fn kinetic_energy_view(
+        &self,
+        mass: f64,
+        alive: Option<&[bool]>,
+        kick: Option<f64>,
+    ) -> f64 {
         let mut e = 0.0;
-        for v in &self.particles.vel {
-            e += v.dot(v);
+        for i in self.kept(alive) {
+            let v = self.kicked_vel(i, kick);
+            e += v.dot(&v);
         }
         0.5 * mass * e
     }
 
     /// Particles per species (1, 2).
     pub fn species_counts(&self) -> [u64; 2] {
+        self.species_counts_view(None)
+    }
+
+    /// Particles per species of the canonical view (see `hash_view`).
+    pub(crate) fn species_counts_view(&self, alive: Option<&[bool]>) -> [u64; 2] {
         let mut c = [0u64; 2];
-        for &s in &self.particles.species {
-            c[(s as usize).clamp(1, 2) - 1] += 1;
+        for i in self.kept(alive) {
+            c[(self.particles.species[i] as usize).clamp(1, 2) - 1] += 1;
         }
         c
     }
