@@ -1,11 +1,9 @@
-//! The `chanmix` binary: parse, dispatch, print errors.
+//! The `chanmix` binary: parse, dispatch, print errors, exit with the
+//! documented code (`chanmix --help` lists them).
 
 use clap::Parser;
 
 fn main() {
-    let args = chanmix::cli::Cli::parse();
-    if let Err(e) = chanmix::cli::dispatch(args) {
-        eprintln!("Error: {e:#}");
-        std::process::exit(1);
-    }
+    let cli = chanmix::cli::Cli::parse();
+    std::process::exit(chanmix::cli::main(cli));
 }

@@ -42,19 +42,46 @@ pub struct Stream {
     spare: Option<f64>,
 }
 
-/// The 32-byte ChaCha key for a run seed (the seed spread over the key with
-/// a fixed odd multiplier so that nearby seeds give unrelated keys).
-fn key(seed: u64) -> [u8; 32] {
-    let mut k = [0u8; 32];
-    let mut x = seed ^ 0x6368_616e_6d69_7821; // "chanmix!"
-    for chunk in k.chunks_mut(8) {
-        // splitmix64 finaliser
-        x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = x;
+/// splitmix64 (Steele, Lea & Flood 2014): a tiny generator whose outputs
+/// are well mixed even for nearby states. It spreads a run seed over the
+/// ChaCha key here; tests use it for reproducible inputs. Not for physics:
+/// every physical draw comes from a [`Stream`].
+#[derive(Clone, Debug)]
+pub struct SplitMix64(pub u64);
+
+impl SplitMix64 {
+    /// The next 64 bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        chunk.copy_from_slice(&z.to_le_bytes());
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1) with 53 random bits.
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Uniform in [a, b).
+    pub fn range(&mut self, a: f64, b: f64) -> f64 {
+        a + (b - a) * self.uniform()
+    }
+
+    /// An integer in [0, n) (modulo: slightly biased for huge n; for test inputs).
+    pub fn below(&mut self, n: u64) -> u64 {
+        self.next_u64() % n
+    }
+}
+
+/// The 32-byte ChaCha key for a run seed: four splitmix64 outputs from the
+/// seed, so that nearby seeds give unrelated keys.
+fn key(seed: u64) -> [u8; 32] {
+    let mut k = [0u8; 32];
+    let mut g = SplitMix64(seed ^ 0x6368_616e_6d69_7821); // "chanmix!"
+    for chunk in k.chunks_mut(8) {
+        chunk.copy_from_slice(&g.next_u64().to_le_bytes());
     }
     k
 }

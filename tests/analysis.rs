@@ -8,9 +8,10 @@ use chanmix::analysis::source::{
     counts_by_resimulation, counts_from_base, detect_steady, frame_pass, scan_recording, Counts,
 };
 use chanmix::analysis::stats::{erfinv, fit_line, fit_origin};
-use chanmix::analysis::{analyze, output, AnalysisError, Options};
-use chanmix::cli::record::RecordArgs;
-use chanmix::cli::ConfigArgs;
+use chanmix::analysis::{analyze, output, Options};
+use chanmix::config::RunConfig;
+use chanmix::record::{RecordOptions, Recording, RunOutcome};
+use chanmix::{Error, ErrorKind};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -20,22 +21,25 @@ fn tmp(name: &str) -> PathBuf {
     d.join(name)
 }
 
+/// Records quick-2d with overrides through the library API (2 threads).
 fn record(name: &str, steps: u64, set: &[&str]) -> PathBuf {
     let out = tmp(name);
-    chanmix::cli::record::run(RecordArgs {
-        config: ConfigArgs {
-            preset: Some("quick-2d".into()),
-            set: set.iter().map(|s| s.to_string()).collect(),
-            ..Default::default()
-        },
-        steps: Some(steps),
-        until: None,
-        threads: Some(2),
-        output: out.clone(),
+    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+    let cfg = RunConfig::preset("quick-2d", &set).unwrap();
+    cfg.validate(false).unwrap();
+    let opts = RecordOptions {
         overwrite: true,
-        quiet: true,
-    })
-    .expect("recording succeeds");
+        ..Default::default()
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    pool.install(|| {
+        let mut rec = Recording::create(&out, &cfg, steps, opts).unwrap();
+        assert_eq!(rec.run(&mut |_| {}).unwrap(), RunOutcome::Reached);
+        rec.finish().unwrap();
+    });
     out
 }
 
@@ -299,7 +303,7 @@ fn base_grid_and_resimulation_agree_where_both_apply() {
         let g = resolve(&spec, &info.base).unwrap();
         let base = counts_from_base(p, &g, &info.base, 2000, 12_000).unwrap();
         let (resim, ri) =
-            counts_by_resimulation(p, &info.cfg, &g, &info.base, 2000, 12_000, 10, 4).unwrap();
+            counts_by_resimulation(p, &info.cfg, &g, &info.base, 2000, 12_000, 10).unwrap();
         assert_eq!(ri.segments, 4);
         assert_same_counts(&base, &resim);
         assert_eq!(base.samples, 1000);
@@ -365,8 +369,7 @@ fn resimulation_agrees_with_dense_frames_off_the_base_grid() {
     };
     let g = resolve(&spec, &info.base).unwrap();
     assert!(chanmix::analysis::geometry::base_map(&g, &info.base).is_err());
-    let (resim, _) =
-        counts_by_resimulation(p, &info.cfg, &g, &info.base, 500, 4000, 50, 2).unwrap();
+    let (resim, _) = counts_by_resimulation(p, &info.cfg, &g, &info.base, 500, 4000, 50).unwrap();
     let frames = frame_pass(p, &g, &info.base, 500, 4000, 50).unwrap();
     assert_eq!(frames.frames, 70);
     assert_same_counts(&resim, &frames.counts);
@@ -410,16 +413,18 @@ fn a_damaged_checkpoint_chain_is_detected_by_resimulation() {
     let mut info = scan_recording(p).unwrap();
     info.cfg.seed += 1;
     let g = resolve(&GeometrySpec::default(), &info.base).unwrap();
-    let e = counts_by_resimulation(p, &info.cfg, &g, &info.base, 0, 3000, 10, 1).unwrap_err();
+    let e = counts_by_resimulation(p, &info.cfg, &g, &info.base, 0, 3000, 10).unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Mismatch, "{e}");
     assert!(
-        e.contains("does not reproduce the recorded checkpoint"),
+        e.to_string()
+            .contains("does not reproduce the recorded checkpoint"),
         "{e}"
     );
 }
 
 fn input_error(p: &Path, o: Options) -> String {
     match analyze(p, &o) {
-        Err(AnalysisError::Input(e)) => e.to_string(),
+        Err(Error::OutOfRange(e)) => e.to_string(),
         other => panic!("expected an input error, got {:?}", other.map(|r| r.source)),
     }
 }
@@ -554,7 +559,7 @@ fn three_d_geometry_averages_over_z_and_checks_nz() {
         &base,
     )
     .unwrap();
-    let e = base_map(&g3, &base).unwrap_err();
+    let e = base_map(&g3, &base).unwrap_err().to_string();
     assert!(
         e.contains("--nz = 3") && e.contains("4 boxes along z"),
         "{e}"

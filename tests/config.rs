@@ -4,6 +4,7 @@
 mod common;
 
 use chanmix::config::{ConfigError, RunConfig, PRESETS};
+use chanmix::error::OutOfRange;
 use chanmix::math::Vector;
 use chanmix::sim::SimError;
 use common::*;
@@ -16,16 +17,23 @@ fn preset(name: &str, overrides: &[&str]) -> RunConfig {
 /// Validation must fail with an out-of-range error on `field`, whose
 /// message names the field, shows `value` and contains `limit`.
 fn rejects(c: &RunConfig, field: &str, value: &str, limit: &str) {
-    match c.validate(false) {
-        Err(e @ ConfigError::OutOfRange { .. }) => {
-            let ConfigError::OutOfRange {
+    out_of_range(c.validate(false).map(drop), field, value, limit);
+}
+
+/// Parsing must fail with an out-of-range error (as `rejects`).
+fn rejects_parse(preset: &str, overrides: &[&str], field: &str, value: &str, limit: &str) {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    out_of_range(RunConfig::preset(preset, &o).map(drop), field, value, limit);
+}
+
+fn out_of_range(r: Result<(), ConfigError>, field: &str, value: &str, limit: &str) {
+    match r {
+        Err(ConfigError::OutOfRange(e)) => {
+            let OutOfRange {
                 field: f,
                 value: v,
                 limit: l,
-            } = &e
-            else {
-                unreachable!()
-            };
+            } = &e;
             assert_eq!(f, field, "{e}");
             assert_eq!(v, value, "{e}");
             assert!(l.contains(limit), "limit '{l}' should mention '{limit}'");
@@ -179,16 +187,33 @@ fn box_must_hold_four_diameters() {
 
 #[test]
 fn dimension_and_lz() {
-    rejects(
-        &preset("quick-2d", &["domain.lz=0.001"]),
+    // The dimension is the box's: `dim` and `domain.lz` must agree when the
+    // text is read (a RunConfig with one but not the other cannot exist).
+    rejects_parse(
+        "quick-2d",
+        &["domain.lz=0.001"],
         "domain.lz",
         "0.001",
         "only allowed in 3D",
     );
-    let mut c = preset("paper-3d", &[]);
-    c.domain.lz = None;
-    rejects(&c, "domain.lz", "missing", "required in 3D");
-    rejects(&preset("quick-2d", &["dim=4"]), "dim", "4", "2 or 3");
+    rejects_parse(
+        "quick-2d",
+        &["dim=3"],
+        "domain.lz",
+        "missing",
+        "required in 3D",
+    );
+    rejects_parse("quick-2d", &["dim=4"], "dim", "4", "2 or 3");
+    let c = preset("quick-2d", &["dim=3", "domain.lz=0.0003"]);
+    assert_eq!(c.dim().n(), 3);
+    assert_eq!(c.domain.lengths(), vec![0.002, 0.0005, 0.0003]);
+    rejects_parse(
+        "paper-3d",
+        &["dim=2"],
+        "domain.lz",
+        "0.0003",
+        "only allowed in 3D",
+    );
 }
 
 #[test]
@@ -243,6 +268,8 @@ fn presets_validate_and_round_trip() {
             &[
                 "turbulence.pool_size=100000000",
                 "turbulence.tracer_every=1",
+                "record.checkpoint_every=\"0.05 transit\"",
+                "record.frame_every=\"2 ms\"",
             ][..],
         ] {
             let c = preset(name, extra);

@@ -151,7 +151,7 @@ fn check_resume<const D: usize>(c: &RunConfig, start: Option<&State<D>>, n: u64)
 fn checkpoint_resume_is_bit_identical() {
     let c = cfg("quick-2d", &[]);
     // 2n = 10,000 steps spans the tracer step at 9,170.
-    assert!(c.tracer_every() > 5000 && c.tracer_every() < 10_000);
+    assert!(c.sde_every() > 5000 && c.sde_every() < 10_000);
     check_resume::<2>(&c, None, 5000);
     // Odd n, and a stirred closed box where lists are rebuilt often.
     let closed = cfg(

@@ -1,4 +1,4 @@
-//! Bad input and faults: each a clear error (exit code 1, a message that
+//! Bad input and faults: each a clear error (its documented exit code, a message that
 //! names the problem), no panic, and nothing lost that could be kept: not an
 //! MCAP file, a foreign MCAP, truncation (and `recover`), a corrupted chunk,
 //! a checkpoint of another config or format version, an existing output, a
@@ -10,7 +10,7 @@ mod rec;
 
 use chanmix::record::observer::Message;
 use chanmix::record::reader::{Event, ReadError, Reader, RECORD_LIMIT};
-use chanmix::record::wire::{decode, encode, topic, CheckpointMsg, DiagnosticsMsg, ParticlesMsg};
+use chanmix::record::wire::{decode, encode, CheckpointMsg, DiagnosticsMsg, ParticlesMsg, Topic};
 use chanmix::record::writer::{RecordError, Recorder, RunMeta};
 use chanmix::record::{scan, Scan};
 use rec::*;
@@ -100,18 +100,26 @@ fn not_an_mcap_file() {
     let random: Vec<u8> = (0..10_000).map(|_| g.next_u64() as u8).collect();
     let mut magic_garbage = b"\x89MCAP0\r\n".to_vec();
     magic_garbage.extend_from_slice(&random[..500]);
-    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
-        ("text.mcap", b"hello, world\n".to_vec(), "not an MCAP file"),
-        ("empty.mcap", Vec::new(), "not an MCAP file"),
-        ("random.mcap", random.clone(), "not an MCAP file"),
+    // Not an MCAP file is bad input (2); an MCAP file cut or damaged right
+    // after its magic is a corrupt recording (3).
+    let cases: Vec<(&str, Vec<u8>, &str, i32)> = vec![
+        (
+            "text.mcap",
+            b"hello, world\n".to_vec(),
+            "not an MCAP file",
+            2,
+        ),
+        ("empty.mcap", Vec::new(), "not an MCAP file", 2),
+        ("random.mcap", random.clone(), "not an MCAP file", 2),
         (
             "magic-only.mcap",
             b"\x89MCAP0\r\n".to_vec(),
             "truncated at byte 8",
+            3,
         ),
-        ("magic-garbage.mcap", magic_garbage, "at byte 8"),
+        ("magic-garbage.mcap", magic_garbage, "at byte 8", 3),
     ];
-    for (name, bytes, needle) in &cases {
+    for (name, bytes, needle, code) in &cases {
         let p = dir.join(name);
         std::fs::write(&p, bytes).unwrap();
         assert!(scan(&p).is_err(), "{name} scanned");
@@ -123,13 +131,13 @@ fn not_an_mcap_file() {
             vec![os("resume"), p.as_os_str(), os("-o"), out.as_os_str()],
             vec![os("recover"), p.as_os_str(), os("-o"), out.as_os_str()],
         ] {
-            let r = chanmix(&args).fails_with(&[needle, name]);
+            let r = chanmix(&args).fails(*code, &[needle, name]);
             assert!(r.stdout.is_empty(), "{args:?} printed {}", r.stdout);
             assert!(!out.exists() && !dir.join("out.mcap.partial").exists());
         }
     }
     chanmix([os("info"), dir.join("missing.mcap").as_os_str()])
-        .fails_with(&["missing.mcap", "No such file"]);
+        .fails(2, &["missing.mcap", "No such file"]);
 }
 
 #[test]
@@ -204,10 +212,9 @@ fn an_mcap_from_another_tool() {
             vec![os("replay"), f.as_os_str(), os("--verify")],
             vec![os("resume"), f.as_os_str(), os("-o"), out.as_os_str()],
         ] {
-            chanmix(&args).fails_with(&needles);
+            chanmix(&args).fails(2, &needles);
         }
-        chanmix([os("recover"), f.as_os_str(), os("-o"), out.as_os_str()])
-            .fails_with(&[needles[1]]);
+        chanmix([os("recover"), f.as_os_str(), os("-o"), out.as_os_str()]).fails(2, &[needles[1]]);
         assert!(!out.exists(), "recover wrote {}", out.display());
         assert!(
             !dir.join("out.mcap.partial").exists(),
@@ -298,7 +305,7 @@ fn recovered_file_with_messages_after_its_last_checkpoint() {
     let r = reference(STEPS);
     let dir = TmpDir::new("tail");
     let split = dir.join("split.mcap");
-    let at_15000 = |m: &Msg| m.topic == topic::PARTICLES && step_of(m) == 15_000;
+    let at_15000 = |m: &Msg| m.topic == Topic::Particles.name() && step_of(m) == 15_000;
     rewrite(&r, &split, |_| true, at_15000);
     let bytes = std::fs::read(&split).unwrap();
     let chunks: Vec<Rec> = records(&bytes)
@@ -335,7 +342,7 @@ fn recovered_file_with_messages_after_its_last_checkpoint() {
         &rec,
         &bad,
         |m| {
-            if m.topic == topic::DIAGNOSTICS && step_of(m) == 13_000 {
+            if m.topic == Topic::Diagnostics.name() && step_of(m) == 13_000 {
                 let mut d: DiagnosticsMsg = decode(&m.data).unwrap();
                 d.kinetic_energy = f64::from_bits(d.kinetic_energy.to_bits() ^ 1);
                 m.data = encode(&d);
@@ -345,7 +352,7 @@ fn recovered_file_with_messages_after_its_last_checkpoint() {
         |_| false,
     );
     chanmix([os("replay"), bad.as_os_str(), os("--verify")])
-        .fails_with(&["MISMATCH at step 13000", "/diagnostics"]);
+        .fails(4, &["MISMATCH at step 13000", "/diagnostics"]);
 
     // And resume completes it to the uninterrupted run.
     let full = dir.join("full.mcap");
@@ -405,7 +412,7 @@ fn corrupted_chunk_names_its_offset_and_resume_keeps_the_rest() {
         assert_eq!(s.good_until, chunks[1].end());
     }
     let o = chanmix([os("replay"), p.as_os_str(), os("--verify")])
-        .fails_with(&[&format!("corrupted chunk at byte {}", c.offset)]);
+        .fails(3, &[&format!("corrupted chunk at byte {}", c.offset)]);
     assert!(!o.stdout.contains("verified"));
     // Nothing lost: resume continues from the last intact checkpoint and
     // reproduces the original run.
@@ -437,12 +444,15 @@ fn checkpoint_of_another_config_is_refused_with_a_diff() {
         os("-o"),
         out.as_os_str(),
     ])
-    .fails_with(&[
-        "does not match",
-        "turbulence.reynolds: recorded 300.0, now 310.0",
-        "config_hash",
-        "--force",
-    ]);
+    .fails(
+        2,
+        &[
+            "does not match",
+            "turbulence.reynolds: recorded 300.0, now 310.0",
+            "config_hash",
+            "--force",
+        ],
+    );
     // Only the field that changed is listed (besides the hash).
     let listed = o.stderr.lines().filter(|l| l.starts_with("  ")).count();
     assert_eq!(listed, 2, "{}", o.stderr);
@@ -498,7 +508,7 @@ fn checkpoint_of_another_format_version_or_damaged_state() {
         &r,
         &fv,
         |m| {
-            if m.topic == topic::CHECKPOINT {
+            if m.topic == Topic::Checkpoint.name() {
                 let mut c: CheckpointMsg = decode(&m.data).unwrap();
                 c.format_version = 2;
                 m.data = encode(&c);
@@ -508,8 +518,10 @@ fn checkpoint_of_another_format_version_or_damaged_state() {
         |_| false,
     );
     let out = dir.join("out.mcap");
-    chanmix([os("resume"), fv.as_os_str(), os("-o"), out.as_os_str()])
-        .fails_with(&["format_version: checkpoint 2 vs this chanmix 1", "--force"]);
+    chanmix([os("resume"), fv.as_os_str(), os("-o"), out.as_os_str()]).fails(
+        2,
+        &["format_version: checkpoint 2 vs this chanmix 1", "--force"],
+    );
     assert!(!out.exists());
     let o = chanmix([
         os("resume"),
@@ -530,7 +542,7 @@ fn checkpoint_of_another_format_version_or_damaged_state() {
         &r,
         &dmg,
         |m| {
-            if m.topic == topic::CHECKPOINT && step_of(m) == STEPS {
+            if m.topic == Topic::Checkpoint.name() && step_of(m) == STEPS {
                 let mut c: CheckpointMsg = decode(&m.data).unwrap();
                 c.vel[3] = -c.vel[3];
                 m.data = encode(&c);
@@ -541,7 +553,7 @@ fn checkpoint_of_another_format_version_or_damaged_state() {
     );
     let out2 = dir.join("out2.mcap");
     chanmix([os("resume"), dmg.as_os_str(), os("-o"), out2.as_os_str()])
-        .fails_with(&["checkpoint at step 30000 is damaged"]);
+        .fails(3, &["/checkpoint at step 30000", "the state is damaged"]);
     assert!(!out2.exists() && !dir.join("out2.mcap.partial").exists());
 }
 
@@ -562,7 +574,7 @@ fn existing_output_is_refused_without_overwrite() {
         vec![os("resume"), r.as_os_str(), os("-o"), out.as_os_str()],
         vec![os("recover"), r.as_os_str(), os("-o"), out.as_os_str()],
     ] {
-        chanmix(&args).fails_with(&["exists", "--overwrite"]);
+        chanmix(&args).fails(2, &["exists", "--overwrite"]);
         assert_eq!(std::fs::read(&out).unwrap(), b"precious");
         assert!(!dir.join("out.mcap.partial").exists());
     }
@@ -589,7 +601,7 @@ fn existing_output_is_refused_without_overwrite() {
         os("-o"),
         out2.as_os_str(),
     ])
-    .fails_with(&["out2.mcap.partial exists", "chanmix resume"]);
+    .fails(2, &["out2.mcap.partial exists", "chanmix resume"]);
     assert_eq!(std::fs::read(&partial).unwrap(), b"interrupted");
 }
 
@@ -614,7 +626,10 @@ fn two_writers_of_one_output_are_refused_by_a_lock() {
             out.as_os_str(),
         ];
         a.extend_from_slice(extra);
-        chanmix(&a).fails_with(&["another process is writing", "out.mcap.partial", "lock"]);
+        chanmix(&a).fails(
+            5,
+            &["another process is writing", "out.mcap.partial", "lock"],
+        );
         assert_eq!(std::fs::read(&partial).unwrap(), b"someone else's data");
     }
     held.unlock().unwrap();
@@ -660,7 +675,7 @@ fn two_writers_of_one_output_are_refused_by_a_lock() {
         first.try_wait().unwrap().is_none(),
         "the first writer ended too soon"
     );
-    second.fails_with(&["another process is writing", "two.mcap.partial"]);
+    second.fails(5, &["another process is writing", "two.mcap.partial"]);
     assert!(first.wait().unwrap().success());
     assert_same_messages(&r, &out2);
 }
@@ -744,7 +759,7 @@ fn disk_full_in_process_keeps_the_previous_checkpoint() {
                 let mut err = None;
                 for m in &msgs {
                     let m = Message {
-                        topic: static_topic(&m.topic),
+                        topic: topic_of(&m.topic),
                         step: step_of(m),
                         log_time: m.log_time,
                         data: m.data.clone(),
@@ -869,7 +884,7 @@ fn disk_full_on_a_small_tmpfs() {
         os("-o"),
         out.as_os_str(),
     ])
-    .fails_with(&["No space left on device", "run.mcap.partial", "kept"]);
+    .fails(1, &["No space left on device", "run.mcap.partial", "kept"]);
     let partial = mnt.join("run.mcap.partial");
     assert!(partial.exists() && !out.exists());
     let t = info_text(&partial).ok();
@@ -939,7 +954,7 @@ fn absurd_record_length_is_rejected_before_allocating() {
         other => panic!("expected BadLength, got {other:?}"),
     }
     assert!(peak < 4 * MIB, "allocated {peak} bytes");
-    chanmix([os("info"), p.as_os_str()]).fails_with(&["claims 1099511627776 bytes"]);
+    chanmix([os("info"), p.as_os_str()]).fails(3, &["claims 1099511627776 bytes"]);
 
     // The header itself claiming 2^40 bytes, and just under the limit
     // (more than the file holds: a truncation, nothing allocated).
@@ -983,7 +998,7 @@ fn absurd_record_length_is_rejected_before_allocating() {
         os("-o"),
         dir.join("x.mcap").as_os_str(),
     ])
-    .fails_with(&["no readable checkpoint"]);
+    .fails(3, &["no readable checkpoint"]);
 
     // A chunk header claiming a decompressed size of 2^40, and of just
     // under the limit, and a message record inside a chunk claiming 2^40.
@@ -1066,14 +1081,14 @@ fn absurd_length_inside_a_message_is_rejected_before_allocating() {
         &r,
         &p,
         |m| {
-            if m.topic == topic::CHECKPOINT && step_of(m) == STEPS {
+            if m.topic == Topic::Checkpoint.name() && step_of(m) == STEPS {
                 m.data = absurd_payload("pos", &arr32);
             }
             true
         },
         |_| false,
     );
-    chanmix([os("replay"), p.as_os_str(), os("--verify")]).fails_with(&["/checkpoint"]);
+    chanmix([os("replay"), p.as_os_str(), os("--verify")]).fails(3, &["/checkpoint"]);
     let out = dir.join("out.mcap");
     let o = chanmix([
         os("resume"),
@@ -1087,7 +1102,7 @@ fn absurd_length_inside_a_message_is_rejected_before_allocating() {
     match o.code {
         Some(0) => assert_same_messages(&r, &out),
         _ => {
-            o.fails_with(&["checkpoint"]);
+            o.fails(3, &["checkpoint"]);
         }
     }
 }
@@ -1133,11 +1148,12 @@ fn truncation_at_many_offsets_never_panics() {
             ),
         }
         let info = info_text(&p);
-        assert_eq!(
-            info.code,
-            Some(if s.is_ok() { 0 } else { 1 }),
-            "{what}: {info:#?}"
-        );
+        // Bad input (2: no magic, no identity records) or corrupt (3).
+        if s.is_ok() {
+            assert_eq!(info.code, Some(0), "{what}: {info:#?}");
+        } else {
+            assert!(matches!(info.code, Some(2 | 3)), "{what}: {info:#?}");
+        }
         let out = dir.join("rec.mcap");
         let rc = chanmix([
             os("recover"),
@@ -1146,7 +1162,7 @@ fn truncation_at_many_offsets_never_panics() {
             os("-o"),
             out.as_os_str(),
         ]);
-        assert!(matches!(rc.code, Some(0 | 1)), "{what}: {rc:#?}");
+        assert!(matches!(rc.code, Some(0 | 2 | 3)), "{what}: {rc:#?}");
         if rc.code == Some(0) {
             recovered += 1;
             let s = scan(&out).unwrap();
@@ -1200,7 +1216,7 @@ fn random_byte_flips_never_panic() {
         }
         if k % 3 == 0 {
             let info = info_text(&p);
-            assert!(matches!(info.code, Some(0 | 1)), "{what}: {info:#?}");
+            assert!(matches!(info.code, Some(0 | 2 | 3)), "{what}: {info:#?}");
         }
     }
     println!("{in_data} flips in chunk data, {detected} detected");

@@ -61,9 +61,9 @@ fn sigkill_during_record_then_resume_equals_the_uninterrupted_run() {
         // before the first checkpoint is durable.
         let span = (0.85 * t_run - 0.1).max(0.1) / 6.0;
         let delay = if k < 6 {
-            g.uniform(0.1 + k as f64 * span, 0.1 + (k + 1) as f64 * span)
+            g.range(0.1 + k as f64 * span, 0.1 + (k + 1) as f64 * span)
         } else {
-            g.uniform(0.002, 0.02)
+            g.range(0.002, 0.02)
         };
         let out = dir.join(&format!("k{k}.mcap"));
         let partial = dir.join(&format!("k{k}.mcap.partial"));
@@ -85,7 +85,11 @@ fn sigkill_during_record_then_resume_equals_the_uninterrupted_run() {
             // refuses clearly, and the run is recorded afresh.
             if partial.exists() {
                 let name = format!("k{k}.mcap.partial");
-                let o = chanmix([OsStr::new("resume"), partial.as_os_str()]).fails_with(&[&name]);
+                let o = chanmix([OsStr::new("resume"), partial.as_os_str()]);
+                // A truncated (3) or empty (2: no MCAP magic yet) partial.
+                let code = o.code.unwrap_or(-1);
+                assert!(code == 2 || code == 3, "{o:#?}");
+                let o = o.fails(code, &[&name]);
                 let why = o
                     .stderr
                     .lines()
@@ -119,7 +123,7 @@ fn sigkill_during_record_then_resume_equals_the_uninterrupted_run() {
             if k % 3 == 1 {
                 // Kill the resume too, then resume what it left.
                 let left = (N - s.checkpoints.last().unwrap()) as f64 / N as f64 * t_run;
-                let d2 = g.uniform(0.05, (0.8 * left).max(0.1));
+                let d2 = g.range(0.05, (0.8 * left).max(0.1));
                 if kill_after(&resume_args, d2) {
                     line += &format!(" resume finished before its kill at {d2:.2} s;");
                     input = out.clone();

@@ -8,7 +8,7 @@ mod rec;
 
 use chanmix::record::observer::Message;
 use chanmix::record::reader::{Event, Reader};
-use chanmix::record::wire::{decode, encode, topic, ParticlesMsg};
+use chanmix::record::wire::{decode, encode, ParticlesMsg, Topic};
 use chanmix::record::writer::{Recorder, RunMeta};
 use rec::*;
 use std::collections::BTreeMap;
@@ -76,7 +76,7 @@ fn info_reports_channels_counts_checkpoints_and_verify_passes() {
         out.stderr
     );
     // replay needs --verify.
-    chanmix([std::ffi::OsStr::new("replay"), r.as_os_str()]).fails_with(&["--verify"]);
+    chanmix([std::ffi::OsStr::new("replay"), r.as_os_str()]).fails(2, &["--verify"]);
 }
 
 fn odd_floats(n: usize, salt: u64) -> Vec<f64> {
@@ -116,8 +116,8 @@ fn recorder_on_a_cursor_round_trips_byte_for_byte() {
     for k in 0..300u64 {
         // Steps beyond u32 test that the sequence wraps, not the step.
         let step = if k < 150 { k * 1000 } else { (1 << 32) + k };
-        let t = topic::ALL[(k % 5) as usize];
-        let data = if t == topic::PARTICLES {
+        let t = Topic::RECORDED[(k % 5) as usize];
+        let data = if t == Topic::Particles {
             let n = 1 + (k as usize % 40);
             encode(&ParticlesMsg {
                 step,
@@ -187,7 +187,7 @@ fn recorder_on_a_cursor_round_trips_byte_for_byte() {
     assert!(chunks > 60, "{chunks} chunks");
     assert_eq!(got.len(), sent.len());
     for (m, (t, seq, lt, data)) in sent.iter().zip(&got) {
-        assert_eq!(t, m.topic);
+        assert_eq!(t, m.topic.name());
         assert_eq!(*seq, m.step as u32);
         assert_eq!(*lt, m.log_time);
         assert!(data == &m.data, "payload of {} at step {}", m.topic, m.step);
@@ -209,7 +209,7 @@ fn recorder_on_a_cursor_round_trips_byte_for_byte() {
     let mut n = 0;
     for (m, s) in mcap::MessageStream::new(&bytes).unwrap().zip(&sent) {
         let m = m.unwrap();
-        assert_eq!(m.channel.topic, s.topic);
+        assert_eq!(m.channel.topic, s.topic.name());
         assert_eq!(m.channel.message_encoding, "msgpack");
         assert_eq!(m.log_time, s.log_time);
         assert_eq!(&m.data[..], &s.data[..]);
@@ -359,7 +359,7 @@ fn resume_branches_and_extends() {
         "-o".as_ref(),
         bad.as_os_str(),
     ])
-    .fails_with(&["--from-step 15000", "no checkpoint"]);
+    .fails(2, &["--from-step = 15000", "no checkpoint"]);
     chanmix([
         std::ffi::OsStr::new("resume"),
         r.as_os_str(),
@@ -370,7 +370,7 @@ fn resume_branches_and_extends() {
         "-o".as_ref(),
         bad.as_os_str(),
     ])
-    .fails_with(&["15000", "20000"]);
+    .fails(2, &["15000", "20000"]);
     let left: Vec<_> = std::fs::read_dir(&dir.0)
         .unwrap()
         .flatten()
@@ -397,7 +397,7 @@ fn verify_names_step_particle_and_field_of_a_tampered_frame() {
         &r,
         &bad,
         |m| {
-            if m.topic == topic::PARTICLES && step_of(m) == 15000 {
+            if m.topic == Topic::Particles.name() && step_of(m) == 15000 {
                 let mut p: ParticlesMsg = decode(&m.data).unwrap();
                 let x = &mut p.pos[2 * k + comp];
                 *x = f64::from_bits(x.to_bits() ^ 1); // one ulp
@@ -415,9 +415,12 @@ fn verify_names_step_particle_and_field_of_a_tampered_frame() {
         "--verify".as_ref(),
     ]);
     assert_ne!(out.code, Some(0), "a tampered file verified: {out:#?}");
-    out.fails_with(&[
-        "MISMATCH at step 15000",
-        "/particles",
-        &format!("particle {id}, field pos[{comp}]"),
-    ]);
+    out.fails(
+        4,
+        &[
+            "MISMATCH at step 15000",
+            "/particles",
+            &format!("particle {id}, field pos[{comp}]"),
+        ],
+    );
 }

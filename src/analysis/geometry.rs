@@ -3,49 +3,16 @@
 //! binning of positions (the same integer arithmetic as the recorder's, so
 //! that both sources give identical counts where both apply).
 
+use crate::error::OutOfRange;
 use serde::Serialize;
-use std::fmt;
 
 /// Relative tolerance for "on a base-grid box edge" (in units of a box).
 pub const ALIGN_TOL: f64 = 1e-6;
-
-/// An analysis input that is out of range; names the option, the value
-/// and the limit.
-#[derive(Debug, Clone, PartialEq)]
-pub struct InputError {
-    /// The option, e.g. `--ny`.
-    pub option: String,
-    /// The offending value as text.
-    pub value: String,
-    /// The limit it violates, in words.
-    pub limit: String,
-}
-
-impl fmt::Display for InputError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "{} = {} is out of range: {}",
-            self.option, self.value, self.limit
-        )
-    }
-}
-
-impl std::error::Error for InputError {}
 
 /// A length in metres for messages, without binary noise (0.002125, not 0.0021249999999999997).
 pub fn m(v: f64) -> String {
     let r = libm::round(v * 1e12) / 1e12;
     format!("{r}")
-}
-
-/// Builds an `InputError`.
-pub fn input_err(option: &str, value: impl fmt::Display, limit: impl Into<String>) -> InputError {
-    InputError {
-        option: option.to_string(),
-        value: value.to_string(),
-        limit: limit.into(),
-    }
 }
 
 /// The requested geometry, as given on the command line (all optional).
@@ -133,13 +100,13 @@ impl Geometry {
     }
 }
 
-fn finite_positive(option: &str, v: f64, limit_hi: Option<(f64, &str)>) -> Result<(), InputError> {
+fn finite_positive(option: &str, v: f64, limit_hi: Option<(f64, &str)>) -> Result<(), OutOfRange> {
     if !v.is_finite() || v <= 0.0 {
-        return Err(input_err(option, v, "must be a finite length > 0 m"));
+        return Err(OutOfRange::new(option, v, "must be a finite length > 0 m"));
     }
     if let Some((hi, what)) = limit_hi {
         if v > hi * (1.0 + 1e-9) {
-            return Err(input_err(
+            return Err(OutOfRange::new(
                 option,
                 v,
                 format!("must be at most {what} = {hi} m"),
@@ -151,11 +118,11 @@ fn finite_positive(option: &str, v: f64, limit_hi: Option<(f64, &str)>) -> Resul
 
 /// Resolves a spec against the recording's base grid (its defaults: one
 /// slice per base column, the base grid's intervals across y and z).
-pub fn resolve(spec: &GeometrySpec, base: &BaseGrid) -> Result<Geometry, InputError> {
+pub fn resolve(spec: &GeometrySpec, base: &BaseGrid) -> Result<Geometry, OutOfRange> {
     let dim = base.dim();
     let lx = base.lengths[0];
     if spec.slices_at.is_some() && spec.slice_spacing.is_some() {
-        return Err(input_err(
+        return Err(OutOfRange::new(
             "--slices-at",
             "(given together with --slice-spacing)",
             "give either --slices-at or --slice-spacing, not both",
@@ -173,15 +140,23 @@ pub fn resolve(spec: &GeometrySpec, base: &BaseGrid) -> Result<Geometry, InputEr
     let mut slices = Vec::new();
     if let Some(xs) = &spec.slices_at {
         if xs.is_empty() {
-            return Err(input_err("--slices-at", "(empty)", "needs at least one x"));
+            return Err(OutOfRange::new(
+                "--slices-at",
+                "(empty)",
+                "needs at least one x",
+            ));
         }
         for &x in xs {
             if !x.is_finite() {
-                return Err(input_err("--slices-at", x, "must be a finite position [m]"));
+                return Err(OutOfRange::new(
+                    "--slices-at",
+                    x,
+                    "must be a finite position [m]",
+                ));
             }
             let (lo, hi) = (x - 0.5 * width, x + 0.5 * width);
             if lo < -tol || hi > lx + tol {
-                return Err(input_err(
+                return Err(OutOfRange::new(
                     "--slices-at",
                     x,
                     format!(
@@ -214,7 +189,7 @@ pub fn resolve(spec: &GeometrySpec, base: &BaseGrid) -> Result<Geometry, InputEr
             });
             k += 1;
             if k > 1_000_000 {
-                return Err(input_err(
+                return Err(OutOfRange::new(
                     "--slice-spacing",
                     dx,
                     "gives more than 1e6 slices",
@@ -234,7 +209,7 @@ pub fn resolve(spec: &GeometrySpec, base: &BaseGrid) -> Result<Geometry, InputEr
         }
     }
     if slices.is_empty() {
-        return Err(input_err(
+        return Err(OutOfRange::new(
             "--slice-width",
             width,
             format!("no slice of this width fits in L_x = {lx} m"),
@@ -242,24 +217,24 @@ pub fn resolve(spec: &GeometrySpec, base: &BaseGrid) -> Result<Geometry, InputEr
     }
     let ny = spec.ny.unwrap_or(base.n[1]);
     if ny < 2 {
-        return Err(input_err(
+        return Err(OutOfRange::new(
             "--ny",
             ny,
             "n_s must be >= 2 (mu_i compares intervals across the channel)",
         ));
     }
     if ny > 100_000 {
-        return Err(input_err("--ny", ny, "must be <= 100000"));
+        return Err(OutOfRange::new("--ny", ny, "must be <= 100000"));
     }
     let nz = if dim == 3 {
         let nz = spec.nz.unwrap_or(base.n[2]);
         if nz == 0 || nz > 100_000 {
-            return Err(input_err("--nz", nz, "must be in [1, 100000]"));
+            return Err(OutOfRange::new("--nz", nz, "must be in [1, 100000]"));
         }
         nz
     } else {
         if let Some(nz) = spec.nz {
-            return Err(input_err(
+            return Err(OutOfRange::new(
                 "--nz",
                 nz,
                 "a 3D option, but this recording is 2D (no z axis)",
@@ -269,7 +244,7 @@ pub fn resolve(spec: &GeometrySpec, base: &BaseGrid) -> Result<Geometry, InputEr
     };
     let boxes = slices.len() as u64 * ny as u64 * nz as u64;
     if boxes > 50_000_000 {
-        return Err(input_err(
+        return Err(OutOfRange::new(
             "--ny",
             ny,
             format!(
@@ -300,8 +275,41 @@ pub struct BaseMap {
     pub per_z: usize,
 }
 
-/// Why a geometry cannot be built from the base grid.
-pub fn base_map(g: &Geometry, base: &BaseGrid) -> Result<BaseMap, String> {
+/// Why a geometry cannot be summed from the base grid (it needs re-simulation).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum OffGrid {
+    /// A slice edge is not a base-grid box edge.
+    #[error("slice {index} at x = {} m spans [{}, {}) m, which is not on the base grid's box edges (every {} m along x, {boxes} boxes)", m(*center), m(*lo), m(*hi), m(*cell))]
+    Slice {
+        /// Index of the slice.
+        index: usize,
+        /// Its centre [m].
+        center: f64,
+        /// Its lower edge [m].
+        lo: f64,
+        /// Its upper edge [m].
+        hi: f64,
+        /// The base grid's box width [m].
+        cell: f64,
+        /// The base grid's boxes along x.
+        boxes: usize,
+    },
+    /// The intervals across an axis do not group whole base boxes.
+    #[error("{option} = {n} does not divide the base grid's {base} boxes along {axis}")]
+    Intervals {
+        /// `--ny` or `--nz`.
+        option: &'static str,
+        /// The requested intervals.
+        n: usize,
+        /// The base grid's boxes.
+        base: usize,
+        /// `y` or `z`.
+        axis: &'static str,
+    },
+}
+
+/// How a geometry maps onto the base grid, or why it does not.
+pub fn base_map(g: &Geometry, base: &BaseGrid) -> Result<BaseMap, OffGrid> {
     let cell = base.cell(0);
     let mut columns = Vec::with_capacity(g.slices.len());
     for (k, s) in g.slices.iter().enumerate() {
@@ -309,31 +317,35 @@ pub fn base_map(g: &Geometry, base: &BaseGrid) -> Result<BaseMap, String> {
         let b = s.x_hi / cell;
         let (ia, ib) = (a.round(), b.round());
         if (a - ia).abs() > ALIGN_TOL || (b - ib).abs() > ALIGN_TOL || ib <= ia {
-            return Err(format!(
-                "slice {k} at x = {} m spans [{}, {}) m, which is not on the base grid's box edges (every {} m along x, {} boxes)",
-                m(s.center()),
-                m(s.x_lo),
-                m(s.x_hi),
-                m(cell),
-                base.n[0]
-            ));
+            return Err(OffGrid::Slice {
+                index: k,
+                center: s.center(),
+                lo: s.x_lo,
+                hi: s.x_hi,
+                cell,
+                boxes: base.n[0],
+            });
         }
         columns.push((ia as usize, (ib as usize).min(base.n[0])));
     }
     let nyb = base.n[1];
     if !nyb.is_multiple_of(g.ny) {
-        return Err(format!(
-            "--ny = {} does not divide the base grid's {nyb} boxes along y",
-            g.ny
-        ));
+        return Err(OffGrid::Intervals {
+            option: "--ny",
+            n: g.ny,
+            base: nyb,
+            axis: "y",
+        });
     }
     let per_z = if g.dim == 3 {
         let nzb = base.n[2];
         if !nzb.is_multiple_of(g.nz) {
-            return Err(format!(
-                "--nz = {} does not divide the base grid's {nzb} boxes along z",
-                g.nz
-            ));
+            return Err(OffGrid::Intervals {
+                option: "--nz",
+                n: g.nz,
+                base: nzb,
+                axis: "z",
+            });
         }
         nzb / g.nz
     } else {

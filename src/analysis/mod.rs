@@ -17,31 +17,65 @@ pub mod output;
 pub mod source;
 pub mod stats;
 
-use geometry::{base_map, input_err, resolve, Geometry, GeometrySpec, InputError};
+use crate::error::{OutOfRange, Result};
+use geometry::{base_map, resolve, Geometry, GeometrySpec, OffGrid};
 use measures::{clustering, measure, Clustering, Measures};
 use msd::{msd_table, Msd};
 use serde::Serialize;
 use source::{
-    counts_by_resimulation, counts_from_base, detect_steady, frame_pass, scan_recording,
-    RecordingInfo, ResimInfo, Snapshot, Steady,
+    counts_by_resimulation, counts_from_base, detect_steady, frame_pass, scan_recording, Counts,
+    FramePass, RecordingInfo, ResimInfo, Snapshot, Steady,
 };
 use std::path::Path;
 
-/// Why an analysis could not be done.
+/// The default reference position of D(x)/D(x_ref), as a fraction of L_x:
+/// far enough downstream that D has settled, short of the outlet.
+pub const X_REF_FRACTION: f64 = 0.8;
+
+/// Why an analysis cannot be done on this recording with these options.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum AnalysisError {
-    /// An option out of range (names the option, the value and the limit).
-    #[error(transparent)]
-    Input(#[from] InputError),
-    /// The recording cannot be read or re-simulated.
-    #[error("{0}")]
-    Recording(String),
-}
-
-impl From<String> for AnalysisError {
-    fn from(s: String) -> Self {
-        AnalysisError::Recording(s)
-    }
+    /// The particle count never settles.
+    #[error("no steady state in the recording: the particle count never stays within a few % of its later mean; pass --from-step (it ends at step {last_step})")]
+    NoSteadyState {
+        /// The recording's last step.
+        last_step: u64,
+    },
+    /// The steady part is empty.
+    #[error("the recording is too short: steady state starts at step {from} (particle count settled at step {count_step}, one transit = {transit_steps} steps after the first step {first_step}), but the analysis would end at step {until}; record longer or pass --from-step")]
+    TooShort {
+        /// Where steady state starts.
+        from: u64,
+        /// Where the analysis ends.
+        until: u64,
+        /// Where the count settled.
+        count_step: u64,
+        /// One transit [steps].
+        transit_steps: u64,
+        /// The recording's first step.
+        first_step: u64,
+    },
+    /// No whole base-grid window in range.
+    #[error("no /slices window lies within steps ({from}, {until}]: windows are {window} steps long; widen the range or use --resimulate")]
+    NoWindow {
+        /// Range start.
+        from: u64,
+        /// Range end.
+        until: u64,
+        /// Window length [steps].
+        window: u64,
+    },
+    /// `base_only` with a geometry off the base grid.
+    #[error("this geometry needs --resimulate: {0}")]
+    NeedsResimulation(OffGrid),
+    /// No sample in range.
+    #[error("no sample lies within steps ({from}, {until}]")]
+    NoSamples {
+        /// Range start.
+        from: u64,
+        /// Range end.
+        until: u64,
+    },
 }
 
 /// What to analyse and how.
@@ -60,10 +94,9 @@ pub struct Options {
     /// Re-simulation samples every this many steps (default: the
     /// recording's `record.sample_every`).
     pub sample_every: Option<u64>,
-    /// Reference position for D(x)/D(x_ref) [m] (default 0.8 L_x).
+    /// Reference position for D(x)/D(x_ref) [m] (default
+    /// [`X_REF_FRACTION`] L_x).
     pub x_ref: Option<f64>,
-    /// Segments re-simulated at once (default 2 x threads).
-    pub batch: Option<usize>,
 }
 
 /// The result of an analysis.
@@ -119,22 +152,19 @@ pub struct Report {
 }
 
 /// Analyses a recording.
-pub fn analyze(path: &Path, opt: &Options) -> Result<Report, AnalysisError> {
+pub fn analyze(path: &Path, opt: &Options) -> Result<Report> {
     let info = scan_recording(path)?;
     analyze_with(path, &info, opt)
 }
 
 /// The analysis range (from, until] and how it was chosen.
-fn range(
-    info: &RecordingInfo,
-    opt: &Options,
-) -> Result<(u64, u64, String, Option<Steady>), AnalysisError> {
+fn range(info: &RecordingInfo, opt: &Options) -> Result<(u64, u64, String, Option<Steady>)> {
     let last = info.last_step;
     let first = info.first_step;
-    let window = info.cfg.record.slice_window;
+    let window = info.cfg.cadences()?.slice_window;
     let until = match opt.until_step {
         Some(u) if u > last => {
-            return Err(input_err(
+            return Err(OutOfRange::new(
                 "--until-step",
                 u,
                 format!("the recording ends at step {last}"),
@@ -142,7 +172,7 @@ fn range(
             .into())
         }
         Some(u) if u <= first => {
-            return Err(input_err(
+            return Err(OutOfRange::new(
                 "--until-step",
                 u,
                 format!("must be after the recording's first step {first}"),
@@ -154,7 +184,7 @@ fn range(
     };
     if let Some(f) = opt.from_step {
         if f >= until {
-            return Err(input_err(
+            return Err(OutOfRange::new(
                 "--from-step",
                 f,
                 format!("must be below the last analysed step {until} (--until-step or the recording's end)"),
@@ -163,19 +193,19 @@ fn range(
         }
         return Ok((f, until, "--from-step".into(), None));
     }
-    let d = info.cfg.derived();
-    let transit = (info.cfg.domain.lx / d.mean_velocity / info.cfg.numerics.dt).ceil() as u64;
-    let steady = detect_steady(&info.diagnostics, first, transit).ok_or_else(|| {
-        AnalysisError::Recording(format!(
-            "no steady state in the recording: the particle count never stays within a few % of its later mean; pass --from-step (it ends at step {last})"
-        ))
-    })?;
+    let transit = info.cfg.transit_steps();
+    let steady = detect_steady(&info.diagnostics, first, transit)
+        .ok_or(AnalysisError::NoSteadyState { last_step: last })?;
     let from = steady.step.div_ceil(window) * window;
     if from >= until {
-        return Err(AnalysisError::Recording(format!(
-            "the recording is too short: steady state starts at step {from} (particle count settled at step {}, one transit = {} steps after the first step {first}), but the analysis would end at step {until}; record longer or pass --from-step",
-            steady.count_step, steady.transit_steps
-        )));
+        return Err(AnalysisError::TooShort {
+            from,
+            until,
+            count_step: steady.count_step,
+            transit_steps: steady.transit_steps,
+            first_step: first,
+        }
+        .into());
     }
     let rule = format!(
         "steady state from /diagnostics: particle count within {:.1} % of its later mean {:.1} (largest deviation {:.1} %) from step {}, and one transit ({} steps) after step {first}; rounded up to a /slices window",
@@ -188,142 +218,142 @@ fn range(
     Ok((from, until, rule, Some(steady)))
 }
 
-/// As `analyze`, with the first pass already done.
-pub fn analyze_with(
-    path: &Path,
-    info: &RecordingInfo,
-    opt: &Options,
-) -> Result<Report, AnalysisError> {
-    let cfg = &info.cfg;
-    let g = resolve(&opt.geometry, &info.base)?;
+/// Checks the options that do not depend on the range.
+fn check_options(opt: &Options, lx: f64) -> Result<()> {
     if let Some(0) = opt.sample_every {
-        return Err(input_err("--sample-every", 0, "must be >= 1 step").into());
+        return Err(OutOfRange::new("--sample-every", 0, "must be >= 1 step").into());
     }
     if let Some(x) = opt.x_ref {
-        if !x.is_finite() || x <= 0.0 || x > cfg.domain.lx {
-            return Err(input_err(
-                "--x-ref",
-                x,
-                format!("must lie in (0, L_x = {}] m", cfg.domain.lx),
-            )
-            .into());
+        if !x.is_finite() || x <= 0.0 || x > lx {
+            return Err(
+                OutOfRange::new("--x-ref", x, format!("must lie in (0, L_x = {lx}] m")).into(),
+            );
         }
     }
-    let (mut from, mut until, start_rule, steady) = range(info, opt)?;
-    let d = cfg.derived();
-    let mut notes = Vec::new();
-    let on_base = base_map(&g, &info.base);
-    let use_base = !opt.resimulate && on_base.is_ok();
-    if opt.base_only && !use_base {
-        let why = on_base
-            .err()
-            .unwrap_or_else(|| "--resimulate was given".into());
-        return Err(AnalysisError::Recording(format!(
-            "this geometry needs --resimulate: {why}"
-        )));
+    if opt.base_only && opt.resimulate {
+        return Err(OutOfRange::new(
+            "--base-only",
+            "given with --resimulate",
+            "give at most one of them",
+        )
+        .into());
     }
-    let (counts, resim, reason, source_name) = if use_base {
-        // Whole /slices windows within (from, until].
-        let used: Vec<&(u64, u64, u32)> = info
-            .windows
-            .iter()
-            .filter(|w| w.0 > from && w.1 <= until && w.2 > 0)
-            .collect();
-        if used.is_empty() {
-            return Err(AnalysisError::Recording(format!(
-                "no /slices window lies within steps ({from}, {until}]: windows are {} steps long; widen the range or use --resimulate",
-                cfg.record.slice_window
-            )));
+    Ok(())
+}
+
+/// Where the counts came from.
+struct Sourced {
+    counts: Counts,
+    resim: Option<ResimInfo>,
+    reason: Option<String>,
+    name: String,
+    /// The range actually covered.
+    from: u64,
+    until: u64,
+}
+
+/// The counts of (from, until] at `g`: summed from the base grid when the
+/// geometry lies on it (narrowed to whole windows), else re-simulated.
+fn gather(
+    path: &Path,
+    info: &RecordingInfo,
+    g: &Geometry,
+    opt: &Options,
+    (from, until): (u64, u64),
+    notes: &mut Vec<String>,
+) -> Result<Sourced> {
+    let on_base = base_map(g, &info.base);
+    match on_base {
+        Ok(_) if !opt.resimulate => {
+            // Whole /slices windows within (from, until].
+            let used: Vec<&(u64, u64, u32)> = info
+                .windows
+                .iter()
+                .filter(|w| w.0 > from && w.1 <= until && w.2 > 0)
+                .collect();
+            let (Some(first), Some(last)) = (used.first(), used.last()) else {
+                return Err(AnalysisError::NoWindow {
+                    from,
+                    until,
+                    window: info.cfg.cadences()?.slice_window,
+                }
+                .into());
+            };
+            let (f0, u0) = (first.0 - info.sample_every, last.1);
+            if f0 != from || u0 != until {
+                notes.push(format!(
+                    "the base grid sums whole /slices windows: steps ({from}, {until}] were narrowed to ({f0}, {u0}]"
+                ));
+            }
+            Ok(Sourced {
+                counts: counts_from_base(path, g, &info.base, f0, u0)?,
+                resim: None,
+                reason: None,
+                name: "base grid (/slices)".into(),
+                from: f0,
+                until: u0,
+            })
         }
-        let (f0, u0) = (used[0].0 - info.sample_every, used[used.len() - 1].1);
-        if f0 != from || u0 != until {
-            notes.push(format!(
-                "the base grid sums whole /slices windows: steps ({from}, {until}] were narrowed to ({f0}, {u0}]"
-            ));
-        }
-        (from, until) = (f0, u0);
-        let c = counts_from_base(path, &g, &info.base, from, until)?;
-        (c, None, None, "base grid (/slices)".to_string())
-    } else {
-        let every = opt.sample_every.unwrap_or(info.sample_every);
-        let last_ck = info.checkpoints.last().copied().unwrap_or(0);
-        let first_ck = info.checkpoints.first().copied().unwrap_or(u64::MAX);
-        if until > last_ck {
-            return Err(input_err(
-                "--until-step",
+        Err(why) if opt.base_only => Err(AnalysisError::NeedsResimulation(why).into()),
+        _ => {
+            let every = opt.sample_every.unwrap_or(info.sample_every);
+            let last_ck = info.checkpoints.last().copied().unwrap_or(0);
+            let first_ck = info.checkpoints.first().copied().unwrap_or(u64::MAX);
+            if until > last_ck {
+                return Err(OutOfRange::new(
+                    "--until-step",
+                    until,
+                    format!("re-simulation needs a closing checkpoint, and the last one is at step {last_ck}"),
+                )
+                .into());
+            }
+            let from = from.max(first_ck);
+            let reason = match on_base {
+                Err(why) => why.to_string(),
+                Ok(_) => "--resimulate".to_string(),
+            };
+            let (counts, ri) =
+                counts_by_resimulation(path, &info.cfg, g, &info.base, from, until, every)?;
+            Ok(Sourced {
+                counts,
+                resim: Some(ri),
+                reason: Some(reason),
+                name: "re-simulation".into(),
+                from,
                 until,
-                format!(
-                    "re-simulation needs a closing checkpoint, and the last one is at step {last_ck}"
-                ),
-            )
-            .into());
+            })
         }
-        if from < first_ck {
-            from = first_ck;
-        }
-        let reason = if opt.resimulate {
-            "--resimulate".to_string()
-        } else {
-            on_base.err().unwrap_or_default()
-        };
-        let batch = opt
-            .batch
-            .unwrap_or_else(|| 2 * rayon::current_num_threads())
-            .max(1);
-        let (c, ri) = counts_by_resimulation(path, cfg, &g, &info.base, from, until, every, batch)?;
-        (c, Some(ri), Some(reason), "re-simulation".to_string())
-    };
-    if counts.samples == 0 {
-        return Err(AnalysisError::Recording(format!(
-            "no sample lies within steps ({from}, {until}]"
-        )));
     }
-    // Frames: per-frame counts (clustering from the base grid), MSD, snapshot.
-    let fp = frame_pass(path, &g, &info.base, from, until, 1)?;
-    let clust = if resim.is_some() {
-        Some(clustering(
-            &counts,
-            &format!(
-                "re-simulation: {} samples, every {} steps",
-                counts.samples,
-                resim.as_ref().map(|r| r.sample_every).unwrap_or(0)
-            ),
-        ))
+}
+
+/// The clustering measure: from the re-simulation's per-sample counts, or
+/// from the frames (the base grid holds only sums).
+fn clustering_of(
+    src: &Sourced,
+    fp: &FramePass,
+    frame_every: u64,
+    notes: &mut Vec<String>,
+) -> (Option<Clustering>, bool) {
+    if let Some(r) = &src.resim {
+        let what = format!(
+            "re-simulation: {} samples, every {} steps",
+            src.counts.samples, r.sample_every
+        );
+        (Some(clustering(&src.counts, &what)), true)
     } else if fp.frames >= 2 {
-        Some(clustering(
-            &fp.counts,
-            &format!(
-                "/particles frames: {} frames, every {} steps (the base grid holds only sums)",
-                fp.frames, cfg.record.frame_every
-            ),
-        ))
+        let what = format!(
+            "/particles frames: {} frames, every {frame_every} steps (the base grid holds only sums)",
+            fp.frames
+        );
+        (Some(clustering(&fp.counts, &what)), false)
     } else {
         notes.push("clustering: fewer than 2 /particles frames in range and no re-simulation, so no per-sample counts".into());
-        None
-    };
-    let clust_counts = if resim.is_some() {
-        Some(&counts)
-    } else if fp.frames >= 2 {
-        Some(&fp.counts)
-    } else {
-        None
-    };
-    let x_ref = opt.x_ref.unwrap_or(0.8 * cfg.domain.lx);
-    let m = measure(&g, &counts, clust_counts, d.mean_velocity, x_ref);
-    let msd = (fp.msd.followed() > 0).then(|| {
-        msd_table(
-            &fp.msd,
-            cfg.numerics.dt,
-            cfg.domain.ly,
-            &format!(
-                "/particles frames every {} steps; y(0) at first appearance",
-                cfg.record.frame_every
-            ),
-        )
-    });
-    if msd.is_none() {
-        notes.push("MSD: no particle entered during the frames in range".into());
+        (None, false)
     }
+}
+
+/// Remarks on what the measures left undefined or how they were made.
+fn measure_notes(m: &Measures, dim: usize, notes: &mut Vec<String>) {
     let left_out = m.lambda.iter().filter(|r| !r.in_fit).count();
     if left_out > 0 {
         notes.push(format!(
@@ -336,12 +366,53 @@ pub fn analyze_with(
             "D undefined at {no_d} slice(s): fewer than one interval with 0 < rho < 1, or a profile of the wrong sign"
         ));
     }
-    if g.dim == 3 {
+    if dim == 3 {
         notes.push("3D: counts averaged over z first (rho_{i,k} = <N_{i,k}>_z / sum_k <N_{i,k}>_z), as in the paper".into());
     }
     notes.push(
         "D from erfinv(1 - 2 rho_1) = y / (2 sqrt(D x/<u_s>)) fitted through the origin (y from the channel centre); the walls reflect, so the erf profile holds only while the mixing zone is narrower than L_y".into(),
     );
+}
+
+/// As `analyze`, with the first pass already done.
+pub fn analyze_with(path: &Path, info: &RecordingInfo, opt: &Options) -> Result<Report> {
+    let cfg = &info.cfg;
+    let g = resolve(&opt.geometry, &info.base)?;
+    check_options(opt, cfg.domain.lx)?;
+    let (from, until, start_rule, steady) = range(info, opt)?;
+    let d = cfg.derived();
+    let cad = cfg.cadences()?;
+    let mut notes = Vec::new();
+    let src = gather(path, info, &g, opt, (from, until), &mut notes)?;
+    let (from, until) = (src.from, src.until);
+    if src.counts.samples == 0 {
+        return Err(AnalysisError::NoSamples { from, until }.into());
+    }
+    // Frames: per-frame counts (clustering from the base grid), MSD, snapshot.
+    let fp = frame_pass(path, &g, &info.base, from, until, 1)?;
+    let (clust, from_resim) = clustering_of(&src, &fp, cad.frame_every, &mut notes);
+    let clust_counts = match (&clust, from_resim) {
+        (None, _) => None,
+        (Some(_), true) => Some(&src.counts),
+        (Some(_), false) => Some(&fp.counts),
+    };
+    let x_ref = opt.x_ref.unwrap_or(X_REF_FRACTION * cfg.domain.lx);
+    let m = measure(&g, &src.counts, clust_counts, d.mean_velocity, x_ref);
+    let msd = (fp.msd.followed() > 0).then(|| {
+        msd_table(
+            &fp.msd,
+            cfg.numerics.dt,
+            cfg.domain.ly,
+            &format!(
+                "/particles frames every {} steps; y(0) at first appearance",
+                cad.frame_every
+            ),
+        )
+    });
+    if msd.is_none() {
+        notes.push("MSD: no particle entered during the frames in range".into());
+    }
+    measure_notes(&m, g.dim, &mut notes);
     Ok(Report {
         file: path.display().to_string(),
         dim: g.dim,
@@ -352,14 +423,14 @@ pub fn analyze_with(
         mean_velocity: d.mean_velocity,
         taylor_diffusivity: d.taylor_diffusivity,
         radius: cfg.material.radius,
-        source: source_name,
-        resimulation_reason: reason,
-        resimulation: resim,
+        source: src.name,
+        resimulation_reason: src.reason,
+        resimulation: src.resim,
         from_step: from,
         until_step: until,
         start_rule,
         steady,
-        samples: counts.samples,
+        samples: src.counts.samples,
         geometry: g,
         measures: m,
         clustering: clust,

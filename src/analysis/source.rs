@@ -7,11 +7,11 @@
 use super::geometry::{base_map, BaseGrid, Binner, Geometry};
 use super::msd::MsdAccumulator;
 use crate::config::RunConfig;
-use crate::record::wire::{decode, topic, CheckpointMsg, DiagnosticsMsg, ParticlesMsg, SlicesMsg};
-use crate::record::{for_each_message, message_step, open_recording};
-use crate::replay::recording_config;
-use crate::sim::{Setup, Simulation};
-use rayon::prelude::*;
+use crate::error::{Error, MessageError, OutOfRange, Result};
+use crate::record::wire::{DiagnosticsMsg, ParticlesMsg, SlicesMsg, Topic};
+use crate::record::{for_each_message, open_recording, recording_config};
+use crate::replay::{run_parallel, Job, SegmentOptions, Segments};
+use crate::sim::Flow;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -141,26 +141,21 @@ struct SliceHead {
 
 /// Reads the identity, cadences, checkpoints and diagnostics of a recording
 /// (one streaming pass, decoding only small headers).
-pub fn scan_recording(path: &Path) -> Result<RecordingInfo, String> {
-    let (_r, _meta, toml) = open_recording(path).map_err(|e| e.to_string())?;
-    let cfg = recording_config(&toml)?;
-    let dim = cfg.dim;
-    let mut lengths = vec![cfg.domain.lx, cfg.domain.ly];
-    if dim == 3 {
-        lengths.push(cfg.domain.lz.unwrap_or(0.0));
-    }
+pub fn scan_recording(path: &Path) -> Result<RecordingInfo> {
+    let (_r, _meta, toml) = open_recording(path)?;
+    let cfg = recording_config(&toml).map_err(|e| MessageError::new("config.toml", None, e))?;
     let base = BaseGrid {
         n: cfg
             .record
             .grid
             .iter()
-            .take(dim)
+            .take(cfg.dim().n())
             .map(|&g| g as usize)
             .collect(),
-        lengths,
+        lengths: cfg.domain.lengths(),
     };
     let mut info = RecordingInfo {
-        sample_every: cfg.record.sample_every,
+        sample_every: cfg.cadences()?.sample_every,
         cfg,
         base,
         windows: Vec::new(),
@@ -170,37 +165,43 @@ pub fn scan_recording(path: &Path) -> Result<RecordingInfo, String> {
         first_step: u64::MAX,
         last_step: 0,
     };
-    for_each_message(path, |t, _, _, data| {
-        let step = message_step(&data).ok_or_else(|| format!("{t} message without a step"))?;
+    for_each_message(path, |m| {
+        let step = m.step;
         info.first_step = info.first_step.min(step);
         info.last_step = info.last_step.max(step);
-        match t {
-            topic::SLICES => {
-                let h: SliceHead =
-                    decode(&data).map_err(|e| format!("/slices at step {step}: {e}"))?;
+        match m.topic {
+            Topic::Slices => {
+                let h: SliceHead = m.decode()?;
                 let grid: Vec<usize> = h.grid.iter().map(|&g| g as usize).collect();
                 if grid != info.base.n || h.lengths != info.base.lengths {
-                    return Err(format!(
-                        "/slices at step {} has grid {:?} over {:?} m, the config says {:?} over {:?} m",
-                        h.step, grid, h.lengths, info.base.n, info.base.lengths
-                    ));
+                    return Err(MessageError::new(
+                        Topic::Slices.name(),
+                        Some(h.step),
+                        format!(
+                            "grid {:?} over {:?} m, the config says {:?} over {:?} m",
+                            grid, h.lengths, info.base.n, info.base.lengths
+                        ),
+                    )
+                    .into());
                 }
                 info.sample_every = h.sample_every;
                 info.windows.push((h.first_step, h.step, h.samples));
             }
-            topic::DIAGNOSTICS => {
-                let d: DiagnosticsMsg =
-                    decode(&data).map_err(|e| format!("/diagnostics at step {step}: {e}"))?;
+            Topic::Diagnostics => {
+                let d: DiagnosticsMsg = m.decode()?;
                 info.diagnostics.push((d.step, d.species.iter().sum()));
             }
-            topic::CHECKPOINT => info.checkpoints.push(step),
-            topic::PARTICLES => info.frames.push(step),
-            _ => {}
+            Topic::Checkpoint => info.checkpoints.push(step),
+            Topic::Particles => info.frames.push(step),
+            Topic::Tracers | Topic::Stop => {}
         }
         Ok(true)
     })?;
     if info.first_step == u64::MAX {
-        return Err(format!("{} holds no messages", path.display()));
+        return Err(Error::NotResumable {
+            path: path.to_path_buf(),
+            why: "holds no messages to analyse".into(),
+        });
     }
     Ok(info)
 }
@@ -269,15 +270,15 @@ pub fn detect_steady(diag: &[(u64, u64)], first_step: u64, transit_steps: u64) -
 }
 
 /// Sums the `/slices` windows lying within (from, until] into the
-/// geometry's boxes. Returns the counts and the steps actually covered.
+/// geometry's boxes (which must lie on the base grid).
 pub fn counts_from_base(
     path: &Path,
     g: &Geometry,
     base: &BaseGrid,
     from: u64,
     until: u64,
-) -> Result<Counts, String> {
-    let map = base_map(g, base)?;
+) -> Result<Counts> {
+    let map = base_map(g, base).map_err(super::AnalysisError::NeedsResimulation)?;
     let mut c = Counts::new(g.boxes(), false);
     let (nxb, nyb) = (base.n[0], base.n[1]);
     let nzb = if g.dim == 3 { base.n[2] } else { 1 };
@@ -288,15 +289,14 @@ pub fn counts_from_base(
             f.push(s);
         }
     }
-    for_each_message(path, |t, _, _, data| {
-        if t != topic::SLICES {
+    for_each_message(path, |msg| {
+        if msg.topic != Topic::Slices {
             return Ok(true);
         }
-        let step = message_step(&data).unwrap_or(0);
-        if step > until {
+        if msg.step > until {
             return Ok(false);
         }
-        let m: SlicesMsg = decode(&data).map_err(|e| format!("/slices at step {step}: {e}"))?;
+        let m: SlicesMsg = msg.decode()?;
         if m.first_step <= from || m.samples == 0 {
             return Ok(true);
         }
@@ -364,28 +364,32 @@ pub fn frame_pass(
     from: u64,
     until: u64,
     every: u64,
-) -> Result<FramePass, String> {
+) -> Result<FramePass> {
     let dim = g.dim;
     let mut sampler = Sampler::new(g, base);
     let mut msd = MsdAccumulator::new();
     let mut frames = 0u64;
-    let mut last: Option<Vec<u8>> = None;
-    for_each_message(path, |t, _, _, data| {
-        if t != topic::PARTICLES {
+    let mut last: Option<crate::record::Recorded> = None;
+    for_each_message(path, |msg| {
+        if msg.topic != Topic::Particles {
             return Ok(true);
         }
-        let step = message_step(&data).unwrap_or(0);
+        let step = msg.step;
         if step > until {
             return Ok(false);
         }
         if step < from {
-            last = Some(data);
+            last = Some(msg);
             return Ok(true);
         }
-        let m: ParticlesMsg =
-            decode(&data).map_err(|e| format!("/particles at step {step}: {e}"))?;
+        let m: ParticlesMsg = msg.decode()?;
         if m.pos.len() != m.id.len() * dim || m.species.len() != m.id.len() {
-            return Err(format!("/particles at step {step}: array lengths disagree"));
+            return Err(MessageError::new(
+                Topic::Particles.name(),
+                Some(step),
+                "array lengths disagree",
+            )
+            .into());
         }
         if step > from && step.is_multiple_of(every) {
             for (i, &sp) in m.species.iter().enumerate() {
@@ -395,12 +399,12 @@ pub fn frame_pass(
             frames += 1;
         }
         msd.frame(step, &m.id, |i| m.pos[i * dim + 1]);
-        last = Some(data);
+        last = Some(msg);
         Ok(true)
     })?;
     let snapshot = match last {
         Some(d) => {
-            let m: ParticlesMsg = decode(&d).map_err(|e| format!("/particles: {e}"))?;
+            let m: ParticlesMsg = d.decode()?;
             let n = m.id.len();
             Some(Snapshot {
                 step: m.step,
@@ -433,51 +437,11 @@ pub struct ResimInfo {
     pub seconds: f64,
 }
 
-struct Job {
-    start: CheckpointMsg,
-    end: u64,
-    end_hash: String,
-}
-
-fn resim_segment<const D: usize>(
-    cfg: &RunConfig,
-    g: &Geometry,
-    base: &BaseGrid,
-    job: &Job,
-    from: u64,
-    until: u64,
-    every: u64,
-) -> Result<Counts, String> {
-    let state = job.start.to_state::<D>()?;
-    let mut sim = Simulation::from_state(Setup::<D>::new(cfg), state);
-    let mut sampler = Sampler::new(g, base);
-    while sim.step_index() < job.end {
-        sim.step()
-            .map_err(|e| format!("re-simulating from step {}: {e}", job.start.step))?;
-        let s = sim.step_index();
-        if s > from && s <= until && s.is_multiple_of(every) {
-            sim.for_each_alive(|sp, x| sampler.particle(sp, x.as_slice()));
-            sampler.end_sample();
-        }
-    }
-    let h = sim.state().hash_hex();
-    if h != job.end_hash {
-        return Err(format!(
-            "re-simulation of the segment {}..{} does not reproduce the recorded checkpoint at step {} (state hash {h}, recorded {}): the recording and this chanmix disagree",
-            job.start.step, job.end, job.end, job.end_hash
-        ));
-    }
-    Ok(sampler.counts)
-}
-
 /// Re-simulates the segments between checkpoints that cover (from, until]
-/// in parallel, sampling every `every` steps, and verifies each segment's
-/// end against the recorded checkpoint bit for bit. A reader thread streams
-/// the segments' checkpoints through a channel of `batch` places; each idle
-/// worker takes the next, so reading overlaps simulation and no segment
-/// waits for a batch to finish (memory: about `batch` + threads checkpoints).
-/// The sums are integer counts, so the order of completion cannot matter.
-#[allow(clippy::too_many_arguments)]
+/// in parallel (the pipeline of [`crate::replay`]), sampling every `every`
+/// steps, and verifies each segment's end against the recorded checkpoint
+/// bit for bit. The sums are integer counts, so the order in which segments
+/// finish cannot matter.
 pub fn counts_by_resimulation(
     path: &Path,
     cfg: &RunConfig,
@@ -486,9 +450,61 @@ pub fn counts_by_resimulation(
     from: u64,
     until: u64,
     every: u64,
-    batch: usize,
-) -> Result<(Counts, ResimInfo), String> {
+) -> Result<(Counts, ResimInfo)> {
     let t0 = std::time::Instant::now();
+    let segments = Segments::open(
+        path,
+        SegmentOptions {
+            from,
+            until,
+            messages: false,
+            initial: false,
+            tail: false,
+        },
+    )?;
+    let (parts, segments) = run_parallel(
+        segments,
+        |job| {
+            let Job::Segment(seg) = job else {
+                return Ok(None);
+            };
+            let mut sim = seg.start.to_sim(cfg)?;
+            let mut sampler = Sampler::new(g, base);
+            sim.advance(seg.end_step(), |sim| -> Result<Flow> {
+                let s = sim.step_index();
+                if s > from && s <= until && s.is_multiple_of(every) {
+                    sim.for_each_alive(|sp, x| sampler.particle(sp, x));
+                    sampler.end_sample();
+                }
+                Ok(Flow::Continue)
+            })?;
+            let h = sim.state_hash();
+            if let crate::replay::End::Checkpoint { step, state_hash } = &seg.end {
+                if &h != state_hash {
+                    return Err(Error::Mismatch {
+                        step: *step,
+                        what: format!(
+                            "re-simulation of the segment {}..{step} does not reproduce the recorded checkpoint (state hash {h}, recorded {state_hash}): the recording and this chanmix disagree",
+                            seg.start.step
+                        ),
+                    });
+                }
+            }
+            Ok(Some((seg.end_step() - seg.start.step, sampler.counts)))
+        },
+        |_| false,
+    )?;
+    if segments.reached() < until {
+        return Err(OutOfRange::new(
+            "--until-step",
+            until,
+            format!(
+                "re-simulation needs a closing checkpoint, and the recording's checkpoints reach step {}",
+                segments.reached()
+            ),
+        )
+        .into());
+    }
     let mut total = Counts::new(g.boxes(), true);
     let mut info = ResimInfo {
         segments: 0,
@@ -496,71 +512,10 @@ pub fn counts_by_resimulation(
         sample_every: every,
         seconds: 0.0,
     };
-    let (tx, rx) = std::sync::mpsc::sync_channel::<Job>(batch.max(1));
-    let (read, results) = std::thread::scope(|scope| {
-        let reader = scope.spawn(move || -> Result<bool, String> {
-            let mut open: Option<CheckpointMsg> = None;
-            let mut done = false;
-            for_each_message(path, |t, _, _, data| {
-                if t != topic::CHECKPOINT {
-                    return Ok(true);
-                }
-                let step = message_step(&data).unwrap_or(0);
-                // A segment (c_i, c_{i+1}] is needed if it overlaps (from, until].
-                let ck: Option<CheckpointMsg> = if step < until || open.is_some() {
-                    Some(decode(&data).map_err(|e| format!("checkpoint at step {step}: {e}"))?)
-                } else {
-                    None
-                };
-                if let Some(prev) = open.take() {
-                    let ck = ck.as_ref().expect("decoded");
-                    if step > from {
-                        let job = Job {
-                            start: prev,
-                            end: step,
-                            end_hash: ck.state_hash.clone(),
-                        };
-                        if tx.send(job).is_err() {
-                            // The workers stopped (an error): stop reading.
-                            return Ok(false);
-                        }
-                    }
-                }
-                if step >= until {
-                    done = true;
-                    return Ok(false);
-                }
-                open = ck;
-                Ok(true)
-            })?;
-            Ok(done)
-        });
-        let results: Vec<Result<(u64, Counts), String>> = rx
-            .into_iter()
-            .par_bridge()
-            .map(|j| {
-                let c = match g.dim {
-                    2 => resim_segment::<2>(cfg, g, base, &j, from, until, every),
-                    _ => resim_segment::<3>(cfg, g, base, &j, from, until, every),
-                }?;
-                Ok((j.end - j.start.step, c))
-            })
-            .collect();
-        let read = reader
-            .join()
-            .unwrap_or_else(|_| Err("the recording reader thread panicked".into()));
-        (read, results)
-    });
-    for r in results {
-        let (steps, c) = r?;
+    for (steps, c) in parts.into_iter().flatten() {
         total.add(&c);
         info.segments += 1;
         info.steps += steps;
-    }
-    if !read? {
-        return Err(format!(
-            "--until-step = {until} is beyond the last checkpoint of the recording: steps after it cannot be re-simulated and verified"
-        ));
     }
     info.seconds = t0.elapsed().as_secs_f64();
     Ok((total, info))

@@ -43,7 +43,7 @@ pub struct AnalysisArgs {
     /// Re-simulation samples every K steps (default: the recording's record.sample_every).
     #[arg(long, value_name = "K")]
     pub sample_every: Option<u64>,
-    /// Reference position of D(x)/D(x_ref) [m] (default 0.8 L_x).
+    /// Reference position of D(x)/D(x_ref) [m] (default 0.8 L_x, `analysis::X_REF_FRACTION`).
     #[arg(long)]
     pub x_ref: Option<f64>,
     /// Worker threads for re-simulation (default: all cores).
@@ -68,7 +68,6 @@ impl AnalysisArgs {
             base_only: self.base_only,
             sample_every: self.sample_every,
             x_ref: self.x_ref,
-            batch: None,
         }
     }
 
@@ -100,8 +99,9 @@ pub struct AnalyzeArgs {
 /// Writes tables and figures into `dir`; returns the files written.
 pub fn write_outputs(r: &Report, dir: &Path) -> Result<Vec<PathBuf>> {
     let mut files = output::write_tables(r, dir)
-        .with_context(|| format!("writing tables into {}", dir.display()))?;
-    files.extend(crate::plot::write_figures(r, dir).map_err(anyhow::Error::msg)?);
+        .map_err(|e| crate::Error::io(dir, e))
+        .context("writing tables")?;
+    files.extend(crate::plot::write_figures(r, dir).map_err(crate::Error::from)?);
     Ok(files)
 }
 

@@ -73,7 +73,14 @@ fn case_config(name: &str, reynolds: f64, extra: &[String]) -> Result<RunConfig>
         "paper-2d-contacts" => ("paper-2d", true),
         "paper-3d-full" => ("paper-3d", false),
         "paper-3d-contacts" => ("paper-3d", true),
-        other => anyhow::bail!("unknown bench case '{other}'"),
+        other => {
+            return Err(crate::error::OutOfRange::new(
+                "--cases",
+                other,
+                "known: paper-2d-full, paper-2d-contacts, paper-3d-full, paper-3d-contacts",
+            )
+            .into())
+        }
     };
     let mut set = vec![
         format!("turbulence.reynolds={reynolds}"),
@@ -207,24 +214,23 @@ pub fn bench(a: &BenchArgs) -> Result<Vec<BenchResult>> {
     let mut out = Vec::new();
     for case in &cases {
         let cfg = case_config(case, a.reynolds, &a.set)?;
-        out.extend(match cfg.dim {
-            2 => measure_case::<2>(a, case, &cfg)?,
-            _ => measure_case::<3>(a, case, &cfg)?,
-        });
+        out.extend(crate::with_dim!(cfg.dim(), D => measure_case::<D>(a, case, &cfg)?));
     }
     Ok(out)
 }
 
-fn overhead_dim<const D: usize>(cfg: &RunConfig, steps: u64) -> Result<(f64, f64, Vec<f64>)> {
+fn overhead(cfg: &RunConfig, steps: u64) -> Result<(f64, f64, Vec<f64>)> {
+    use crate::record::observer::Observer;
+    use crate::record::run_meta;
     use crate::record::writer::{Background, Recorder, SyncFile};
-    use crate::record::{observer_for, run_meta};
+    use crate::sim::AnySim;
     let path = std::env::temp_dir().join(format!("chanmix-bench-{}.mcap", std::process::id()));
     let file = std::fs::File::create(&path)?;
-    let rec = Recorder::create(SyncFile::new(file), &run_meta(cfg, steps), &cfg.to_toml())?;
+    let rec = Recorder::create(SyncFile::new(file), &run_meta(cfg, steps)?, &cfg.to_toml())?;
     let mut rec = Background::spawn(rec);
-    let mut plain = Simulation::<D>::new(cfg)?;
-    let mut recorded = Simulation::<D>::new(cfg)?;
-    let mut obs = observer_for(cfg);
+    let mut plain = AnySim::new(cfg)?;
+    let mut recorded = AnySim::new(cfg)?;
+    let mut obs = Observer::of(cfg)?;
     for m in obs.observe(&mut recorded, true, steps == 0) {
         rec.write(m)?;
     }
@@ -268,10 +274,7 @@ fn record_overhead(preset: &str, steps: u64) -> Result<()> {
         "chanmix bench --record-overhead: preset {preset}, {steps} steps unrecorded and recorded, alternating blocks of 10000 steps, 1 thread"
     );
     let pool = super::thread_pool(Some(1))?;
-    let (a, b, mut r) = pool.install(|| match cfg.dim {
-        2 => overhead_dim::<2>(&cfg, steps),
-        _ => overhead_dim::<3>(&cfg, steps),
-    })?;
+    let (a, b, mut r) = pool.install(|| overhead(&cfg, steps))?;
     r.sort_by(f64::total_cmp);
     let median = if r.is_empty() { 1.0 } else { r[r.len() / 2] };
     println!("| run | seconds |\n|---|---|\n| unrecorded | {a:.3} |\n| recorded (incl. final flush) | {b:.3} |");

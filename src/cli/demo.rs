@@ -4,15 +4,13 @@
 //! from the base grid, one by re-simulation), writing tables and figures.
 
 use super::analyze::{write_outputs, AnalysisArgs};
-use super::record::RecordArgs;
-use super::run::print_diagnostics;
-use super::{thread_pool, ConfigArgs};
+use super::run::{print_diagnostics, progress};
+use super::thread_pool;
 use crate::analysis::output::sig;
 use crate::analysis::Report;
 use crate::config::RunConfig;
-use crate::record::{read_checkpoint, scan};
-use crate::sim::{Setup, Simulation};
-use anyhow::{anyhow, bail, Result};
+use crate::record::{RecordOptions, Recording};
+use anyhow::Result;
 use clap::Args;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -69,11 +67,71 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let set: Vec<String> = DEMO_SET.iter().map(|s| s.to_string()).collect();
     let cfg = RunConfig::preset("quick-2d", &set)?;
     cfg.validate(false)?;
+    let n = demo_steps(&cfg)?;
+    print_header(&cfg, n);
+    std::fs::create_dir_all(&a.out).map_err(|e| crate::Error::io(&a.out, e))?;
+    let pool = thread_pool(a.threads)?;
+    let rec = pool.install(|| record(&cfg, n, &a.out.join("quick-2d.mcap")))?;
+    pool.install(|| verify_replay(&rec))?;
+    // 3. Analyse on the base grid (the recording's 40 x 20 boxes).
+    let base = AnalysisArgs {
+        threads: a.threads,
+        ..Default::default()
+    };
+    let (rb, files_b, base_dir) = analyse(&rec, &base, &a.out.join("base-grid"))?;
+    println!(
+        "3. analysed from the base grid ({} slices x n_s = {}, steps ({}, {}], {:.2} s): {}",
+        rb.geometry.slices.len(),
+        rb.geometry.ny,
+        rb.from_step,
+        rb.until_step,
+        rb.seconds,
+        finding(&rb.report)
+    );
+    println!("   steady state: {}", rb.start_rule);
+    // 4. Analyse at a geometry off the base grid: narrower slices, n_s = 16.
+    let fine = AnalysisArgs {
+        slice_spacing: Some(1.0e-4),
+        slice_width: Some(2.5e-5),
+        ny: Some(16),
+        threads: a.threads,
+        ..Default::default()
+    };
+    let (rr, files_r, resim_dir) = analyse(&rec, &fine, &a.out.join("resimulated"))?;
+    let ri = rr.resimulation.as_ref().ok_or_else(|| {
+        crate::Error::Usage("the second geometry was expected to need re-simulation".into())
+    })?;
+    println!(
+        "4. analysed by re-simulation ({} slices of width {} mm x n_s = {}; {} segments, {} steps, each verified against its checkpoint; {:.2} s): {}",
+        rr.geometry.slices.len(),
+        sig(rr.geometry.width * 1e3, 3),
+        rr.geometry.ny,
+        ri.segments,
+        ri.steps,
+        rr.seconds,
+        finding(&rr.report)
+    );
+    print_findings(&rb.report, cfg.derived().reynolds);
+    print_files("base grid", &base_dir, &files_b);
+    print_files("re-simulation", &resim_dir, &files_r);
+    println!(
+        "demo done in {:.1} s; the recording is {}",
+        t_all.elapsed().as_secs_f64(),
+        rec.display()
+    );
+    Ok(())
+}
+
+/// About 2.5 transits, ending on a checkpoint.
+fn demo_steps(cfg: &RunConfig) -> Result<u64> {
+    let transit = cfg.transit_time() / cfg.numerics.dt;
+    let ck = cfg.cadences()?.checkpoint_every;
+    Ok(((2.5 * transit / ck as f64).round() as u64).max(1) * ck)
+}
+
+fn print_header(cfg: &RunConfig, n: u64) {
     let d = cfg.derived();
-    let transit = cfg.domain.lx / d.mean_velocity / cfg.numerics.dt;
-    // About 2.5 transits, ending on a checkpoint.
-    let ck = cfg.record.checkpoint_every;
-    let n = ((2.5 * transit / ck as f64).round() as u64).max(1) * ck;
+    let transit = cfg.transit_time() / cfg.numerics.dt;
     println!(
         "chanmix demo: preset quick-2d ({} x {} m, R_lambda = {}, rho_v = {})",
         cfg.domain.lx, cfg.domain.ly, d.reynolds, cfg.particles.volume_fraction
@@ -90,39 +148,37 @@ pub fn run(a: DemoArgs) -> Result<()> {
         n as f64 / transit,
         transit
     );
-    std::fs::create_dir_all(&a.out)?;
-    let rec = a.out.join("quick-2d.mcap");
+}
 
-    // 1. Record.
-    let t0 = Instant::now();
-    super::record::run(RecordArgs {
-        config: ConfigArgs {
-            preset: Some("quick-2d".into()),
-            set: set.clone(),
-            ..Default::default()
-        },
-        steps: Some(n),
-        until: None,
-        threads: a.threads,
-        output: rec.clone(),
+/// 1. Records the run (through the library API), prints its last diagnostics.
+fn record(cfg: &RunConfig, n: u64, out: &Path) -> Result<PathBuf> {
+    let opts = RecordOptions {
         overwrite: true,
-        quiet: false,
-    })?;
-    println!(
-        "1. recorded {} in {:.2} s",
-        rec.display(),
-        t0.elapsed().as_secs_f64()
+        ..Default::default()
+    };
+    let pb = progress(n, false, "record");
+    let mut rec = Recording::create(out, cfg, n, opts)?;
+    rec.run(&mut |s| pb.set_position(s))?;
+    pb.finish_and_clear();
+    let s = rec.finish()?;
+    eprintln!(
+        "recorded {} steps in {:.2} s into {} ({:.2} MB)",
+        s.steps,
+        s.seconds,
+        s.path.display(),
+        s.bytes as f64 / 1e6
     );
-    print_final_diagnostics(&rec, &cfg)?;
+    println!("1. recorded {} in {:.2} s", s.path.display(), s.seconds);
+    print_diagnostics(&s.diagnostics, cfg.material.radius);
+    Ok(s.path)
+}
 
-    let pool = thread_pool(a.threads)?;
-    // 2. Verify the replay.
+/// 2. Verifies the replay bit for bit.
+fn verify_replay(rec: &Path) -> Result<()> {
     let t0 = Instant::now();
-    let v = pool
-        .install(|| crate::replay::verify(&rec, |_| {}))
-        .map_err(|e| anyhow!(e))?;
+    let v = crate::replay::verify(rec, |_| {})?;
     if let Some((step, what)) = v.mismatch {
-        bail!("replay MISMATCH at step {step}: {what}");
+        return Err(crate::Error::Mismatch { step, what }.into());
     }
     println!(
         "2. replay --verify: {} segments, {} messages match bit for bit ({:.2} s)",
@@ -130,57 +186,35 @@ pub fn run(a: DemoArgs) -> Result<()> {
         v.messages,
         t0.elapsed().as_secs_f64()
     );
+    Ok(())
+}
 
-    // 3. Analyse on the base grid (the recording's 40 x 20 boxes).
-    let base_dir = a.out.join("base-grid");
-    let base_args = AnalysisArgs {
-        threads: a.threads,
-        ..Default::default()
-    };
+/// An analysis with its wall time.
+struct Timed {
+    report: Report,
+    seconds: f64,
+}
+
+impl std::ops::Deref for Timed {
+    type Target = Report;
+    fn deref(&self) -> &Report {
+        &self.report
+    }
+}
+
+/// Analyses `rec` with `args` and writes tables and figures into `dir`.
+fn analyse(rec: &Path, args: &AnalysisArgs, dir: &Path) -> Result<(Timed, Vec<PathBuf>, PathBuf)> {
     let t0 = Instant::now();
-    let rb = base_args.run(&rec)?;
-    let files_b = write_outputs(&rb, &base_dir)?;
-    println!(
-        "3. analysed from the base grid ({} slices x n_s = {}, steps ({}, {}], {:.2} s): {}",
-        rb.geometry.slices.len(),
-        rb.geometry.ny,
-        rb.from_step,
-        rb.until_step,
-        t0.elapsed().as_secs_f64(),
-        finding(&rb)
-    );
-    println!("   steady state: {}", rb.start_rule);
+    let report = args.run(rec)?;
+    let files = write_outputs(&report, dir)?;
+    let seconds = t0.elapsed().as_secs_f64();
+    Ok((Timed { report, seconds }, files, dir.to_path_buf()))
+}
 
-    // 4. Analyse at a geometry off the base grid: narrower slices, n_s = 16.
-    let resim_dir = a.out.join("resimulated");
-    let resim_args = AnalysisArgs {
-        slice_spacing: Some(1.0e-4),
-        slice_width: Some(2.5e-5),
-        ny: Some(16),
-        threads: a.threads,
-        ..Default::default()
-    };
-    let t0 = Instant::now();
-    let rr = resim_args.run(&rec)?;
-    let files_r = write_outputs(&rr, &resim_dir)?;
-    let ri = rr
-        .resimulation
-        .as_ref()
-        .ok_or_else(|| anyhow!("the second geometry was expected to need re-simulation"))?;
-    println!(
-        "4. analysed by re-simulation ({} slices of width {} mm x n_s = {}; {} segments, {} steps, each verified against its checkpoint; {:.2} s): {}",
-        rr.geometry.slices.len(),
-        sig(rr.geometry.width * 1e3, 3),
-        rr.geometry.ny,
-        ri.segments,
-        ri.steps,
-        t0.elapsed().as_secs_f64(),
-        finding(&rr)
-    );
-
-    // What it found.
+/// What the base-grid analysis found, in words.
+fn print_findings(rb: &Report, reynolds: f64) {
     println!();
-    println!("what it found (quick-2d, R_lambda = {}):", d.reynolds);
+    println!("what it found (quick-2d, R_lambda = {reynolds}):");
     if let Some(f) = &rb.measures.lambda_fit {
         println!(
             "  the mixing zone grows linearly along the channel: dLambda/dx = {} +- {} 1/m (n_s = {}), Lambda/n_s reaches {} at the outlet",
@@ -211,13 +245,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
             ms.fit_range
                 .map(|(a, b)| format!("{} .. {} ms", sig(a * 1e3, 2), sig(b * 1e3, 2)))
                 .unwrap_or_default(),
-            match ms.exponent {
-                Some(x) if x > 2.2 => "faster than ballistic: particles enter with the mean flow's velocity and are still being accelerated laterally by the drag within one transit",
-                Some(x) if x > 1.5 => "close to ballistic",
-                Some(x) if x > 0.7 => "close to diffusive",
-                Some(_) => "sub-diffusive",
-                None => "-",
-            }
+            msd_regime(ms.exponent)
         );
     }
     if let Some(c) = &rb.clustering {
@@ -228,14 +256,17 @@ pub fn run(a: DemoArgs) -> Result<()> {
         );
     }
     println!();
-    print_files("base grid", &base_dir, &files_b);
-    print_files("re-simulation", &resim_dir, &files_r);
-    println!(
-        "demo done in {:.1} s; the recording is {}",
-        t_all.elapsed().as_secs_f64(),
-        rec.display()
-    );
-    Ok(())
+}
+
+/// The regime an MSD exponent indicates.
+fn msd_regime(exponent: Option<f64>) -> &'static str {
+    match exponent {
+        Some(x) if x > 2.2 => "faster than ballistic: particles enter with the mean flow's velocity and are still being accelerated laterally by the drag within one transit",
+        Some(x) if x > 1.5 => "close to ballistic",
+        Some(x) if x > 0.7 => "close to diffusive",
+        Some(_) => "sub-diffusive",
+        None => "-",
+    }
 }
 
 fn print_files(what: &str, dir: &Path, files: &[PathBuf]) {
@@ -244,18 +275,4 @@ fn print_files(what: &str, dir: &Path, files: &[PathBuf]) {
         .filter_map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned()))
         .collect();
     println!("  {what}: {}/ {}", dir.display(), names.join(" "));
-}
-
-/// Prints the diagnostics of the recording's last checkpoint.
-fn print_final_diagnostics(rec: &Path, cfg: &RunConfig) -> Result<()> {
-    let s = scan(rec)?;
-    let last = *s
-        .checkpoints
-        .last()
-        .ok_or_else(|| anyhow!("the recording has no checkpoint"))?;
-    let ck = read_checkpoint(rec, last).map_err(|e| anyhow!(e))?;
-    let st = ck.to_state::<2>().map_err(|e| anyhow!(e))?;
-    let mut sim = Simulation::from_state(Setup::<2>::new(cfg), st);
-    print_diagnostics(&sim.diagnostics(), cfg.material.radius);
-    Ok(())
 }

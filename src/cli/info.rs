@@ -1,7 +1,7 @@
 //! `chanmix info`: what a recording holds.
 
-use crate::record::scan;
-use crate::replay::recording_config;
+use crate::record::wire::Topic;
+use crate::record::{recording_config, scan};
 use anyhow::Result;
 use clap::Args;
 use std::path::PathBuf;
@@ -47,6 +47,14 @@ pub fn run(a: InfoArgs) -> Result<()> {
     if let Some(e) = &s.error {
         println!("problem         {e}");
     }
+    if let Some(sp) = &s.stopped {
+        println!(
+            "stopped         at step {} ({}); continue it with `chanmix resume {}`",
+            sp.step,
+            sp.reason,
+            a.file.display()
+        );
+    }
     for k in [
         "tool_version",
         "format_version",
@@ -63,10 +71,14 @@ pub fn run(a: InfoArgs) -> Result<()> {
     }
     if let Ok(cfg) = recording_config(&s.config_toml) {
         let d = cfg.derived();
-        let lz = cfg.domain.lz.map(|z| format!(" x {z}")).unwrap_or_default();
+        let lz = cfg
+            .domain
+            .lz()
+            .map(|z| format!(" x {z}"))
+            .unwrap_or_default();
         println!(
             "config          {}D box {} x {}{} m, R_lambda = {}, rho_v = {}, initial = {:?}",
-            cfg.dim,
+            cfg.dim(),
             cfg.domain.lx,
             cfg.domain.ly,
             lz,
@@ -74,15 +86,24 @@ pub fn run(a: InfoArgs) -> Result<()> {
             cfg.particles.volume_fraction,
             cfg.particles.initial
         );
-        println!(
-            "cadence         frames/{} tracers/{} slices+diagnostics/{} (sampled /{}) checkpoints/{} steps, grid {:?}",
-            cfg.record.frame_every,
-            cfg.record.tracer_every,
-            cfg.record.slice_window,
-            cfg.record.sample_every,
-            cfg.record.checkpoint_every,
-            cfg.record.grid
-        );
+        if let Ok(c) = cfg.cadences() {
+            println!(
+                "cadence         frames/{} tracers/{} slices+diagnostics/{} (sampled /{}) checkpoints/{} steps, grid {:?}",
+                c.frame_every,
+                c.tracer_frame_every,
+                c.slice_window,
+                c.sample_every,
+                c.checkpoint_every,
+                cfg.record.grid
+            );
+            if !cfg.record.all_in_steps() {
+                let r = &cfg.record;
+                println!(
+                    "                (as configured: frames {}, tracers {}, slices {}, samples {}, checkpoints {})",
+                    r.frame_every, r.tracer_frame_every, r.slice_window, r.sample_every, r.checkpoint_every
+                );
+            }
+        }
     }
     if let (Some(f), Some(l)) = (s.first_step, s.last_step) {
         println!(
@@ -94,12 +115,16 @@ pub fn run(a: InfoArgs) -> Result<()> {
         );
     }
     println!("channels");
-    for t in crate::record::wire::topic::ALL {
+    for t in Topic::ALL {
+        let n = s.counts.get(t.name()).copied().unwrap_or(0);
+        if t == Topic::Stop && n == 0 {
+            continue;
+        }
         println!(
             "  {:<14} {:>8} messages {:>12} bytes",
-            t,
-            s.counts.get(t).copied().unwrap_or(0),
-            s.bytes.get(t).copied().unwrap_or(0)
+            t.name(),
+            n,
+            s.bytes.get(t.name()).copied().unwrap_or(0)
         );
     }
     let ck = &s.checkpoints;

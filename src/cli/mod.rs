@@ -1,5 +1,7 @@
 //! Command-line interface: one module per subcommand, each exposing
-//! `run(args) -> anyhow::Result<()>`.
+//! `run(args) -> anyhow::Result<()>` that parses nothing itself, calls the
+//! library and prints. Errors keep the library's typed error inside their
+//! context, which [`main`] maps to the documented exit codes.
 
 pub mod analyze;
 pub mod bench;
@@ -14,11 +16,18 @@ pub mod resume;
 pub mod run;
 
 use crate::config::RunConfig;
-use anyhow::{bail, Context, Result};
+use crate::error::{kind_of, ErrorKind, OutOfRange};
+use crate::record::{parse_duration, Deadline, Recording, RunOutcome, Stopped, Summary};
+use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
+use std::time::Duration;
 
 /// chanmix: particle mixing in turbulent channel flow (Burgener, Kadau & Herrmann),
 /// simulated deterministically.
+///
+/// Exit codes: 0 success, 1 run failed, 2 bad input, 3 corrupt or truncated
+/// recording, 4 verification mismatch, 5 output locked by another process,
+/// 75 stopped early and resumable, 130 aborted by a second Ctrl-C.
 #[derive(Parser, Debug)]
 #[command(name = "chanmix", version, about, long_about = None)]
 pub struct Cli {
@@ -71,6 +80,24 @@ pub fn dispatch(cli: Cli) -> Result<()> {
     }
 }
 
+/// Runs a parsed command line and returns the process exit code, having
+/// printed the error (or, for a graceful stop, the one line that says where
+/// it stopped and how to resume).
+pub fn main(cli: Cli) -> i32 {
+    match dispatch(cli) {
+        Ok(()) => 0,
+        Err(e) => {
+            let kind = kind_of(&e);
+            if kind == ErrorKind::Stopped {
+                eprintln!("chanmix: {e}");
+            } else {
+                eprintln!("Error: {e:#}");
+            }
+            kind.exit_code()
+        }
+    }
+}
+
 /// Where a run's configuration comes from.
 #[derive(Args, Debug, Clone, Default)]
 pub struct ConfigArgs {
@@ -98,16 +125,15 @@ impl ConfigArgs {
         if let Some(s) = self.seed {
             overrides.push(format!("seed={s}"));
         }
-        let cfg = match (&self.preset, &self.config) {
-            (Some(p), None) => RunConfig::preset(p, &overrides)?,
-            (None, Some(f)) => {
+        let cfg = match &self.config {
+            Some(f) => {
                 let text = std::fs::read_to_string(f)
-                    .with_context(|| format!("cannot read config file {}", f.display()))?;
+                    .map_err(|e| crate::Error::io(f, e))
+                    .context("cannot read the config file")?;
                 RunConfig::from_toml_with(&text, &overrides)
                     .with_context(|| format!("in config file {}", f.display()))?
             }
-            (None, None) => RunConfig::preset("quick-2d", &overrides)?,
-            (Some(_), Some(_)) => bail!("give either --preset or --config, not both"),
+            None => RunConfig::preset(self.preset.as_deref().unwrap_or("quick-2d"), &overrides)?,
         };
         for w in cfg.validate(self.force)? {
             eprintln!("{w}");
@@ -116,12 +142,50 @@ impl ConfigArgs {
     }
 }
 
+/// When a recorded run stops early, resumably (see `record::stop`).
+#[derive(Args, Debug, Clone, Default)]
+pub struct StopArgs {
+    /// Stop gracefully before this much wall time has passed, e.g. 23h30m,
+    /// 90m, 3600 (seconds); also ACTION_WALLTIME_IN_MINUTES (row) and
+    /// SLURM_JOB_END_TIME are honoured, whichever ends first.
+    #[arg(long, value_name = "DURATION", value_parser = duration)]
+    pub max_wall: Option<Duration>,
+    /// Safety margin before the wall-time limit (default: 1 minute, or a
+    /// tenth of the time left if that is shorter).
+    #[arg(long, value_name = "DURATION", value_parser = duration)]
+    pub stop_margin: Option<Duration>,
+}
+
+fn duration(s: &str) -> std::result::Result<Duration, String> {
+    parse_duration(s)
+        .ok_or_else(|| format!("'{s}' is not a duration (e.g. 23h30m, 90m, 45s, 1.5h, or seconds)"))
+}
+
+impl StopArgs {
+    /// The deadline these options and the environment set, if any.
+    pub fn deadline(&self) -> Result<Option<Deadline>> {
+        Ok(Deadline::from_limits(self.max_wall, self.stop_margin)?)
+    }
+}
+
+/// Finishes a recording that reached its target, or suspends one whose
+/// stop was requested (returned as an error of kind `Stopped`, exit 75).
+pub fn conclude(rec: Recording, outcome: RunOutcome) -> Result<Summary> {
+    match outcome {
+        RunOutcome::Reached => Ok(rec.finish()?),
+        RunOutcome::StopRequested(why) => {
+            let stopped: Stopped = rec.suspend(why)?;
+            Err(stopped.into())
+        }
+    }
+}
+
 /// Builds a rayon pool with `threads` threads (default: all cores).
 pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
     let mut b = rayon::ThreadPoolBuilder::new();
     if let Some(t) = threads {
         if t == 0 {
-            bail!("--threads = 0 is out of range: must be >= 1");
+            return Err(OutOfRange::new("--threads", 0, "must be >= 1").into());
         }
         b = b.num_threads(t);
     }

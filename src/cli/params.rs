@@ -2,10 +2,11 @@
 //! cells where the printed table differs from the formulas marked.
 
 use crate::config::RunConfig;
+use crate::error::OutOfRange;
 use crate::params::{
     matches_printed, printed_digits, Derived, Material, PAPER_TABLE_I, PAPER_TABLE_I_TEXT,
 };
-use anyhow::{bail, Result};
+use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
 
@@ -43,8 +44,9 @@ pub struct Row {
     pub contact_time: f64,
     /// DEM time step in use [s].
     pub dt: f64,
-    /// Tracer step in DEM steps.
-    pub tracer_every: u64,
+    /// The tracer SDE's step in DEM steps (`turbulence.tracer_every`).
+    #[serde(rename = "tracer_every")]
+    pub sde_every: u64,
     /// Columns where the paper's printed Table I differs: (column, printed).
     pub paper_differs: Vec<(String, f64)>,
 }
@@ -73,7 +75,7 @@ pub fn paper_differences(d: &Derived) -> Vec<(String, f64)> {
 /// Runs `chanmix params`.
 pub fn run(a: ParamsArgs) -> Result<()> {
     if a.dim != 2 && a.dim != 3 {
-        bail!("--dim = {} is out of range: must be 2 or 3", a.dim);
+        return Err(OutOfRange::new("--dim", a.dim, "must be 2 or 3").into());
     }
     let reynolds: Vec<f64> = if a.reynolds.is_empty() {
         PAPER_TABLE_I.iter().map(|r| r.0).collect()
@@ -85,7 +87,9 @@ pub fn run(a: ParamsArgs) -> Result<()> {
     let mut rows = Vec::new();
     for &r in &reynolds {
         if !(r.is_finite() && r >= 3.41) {
-            bail!("--reynolds = {r} is out of range: must be >= 3.41 (sigma_chi^2 >= 0)");
+            return Err(
+                OutOfRange::new("--reynolds", r, "must be >= 3.41 (sigma_chi^2 >= 0)").into(),
+            );
         }
         let cfg = RunConfig::preset(
             preset,
@@ -98,11 +102,11 @@ pub fn run(a: ParamsArgs) -> Result<()> {
         cfg.validate(true)?;
         let d = Derived::new(r, &m);
         rows.push(Row {
-            transit_time: cfg.domain.lx / d.mean_velocity,
+            transit_time: cfg.transit_time(),
             particles: cfg.expected_particles(),
             contact_time: m.contact_time().unwrap_or(f64::NAN),
             dt: a.dt,
-            tracer_every: cfg.tracer_every(),
+            sde_every: cfg.sde_every(),
             paper_differs: paper_differences(&d),
             derived: d,
         });
@@ -122,7 +126,7 @@ pub fn run(a: ParamsArgs) -> Result<()> {
                     "{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:.0},{:e},{:e},{},{}",
                     d.reynolds, d.stokes, d.mean_velocity, d.mean_dissipation, d.sigma_u2, d.tau_eta,
                     d.sigma_chi2, d.t_lagrangian, d.t_eta, d.t_chi, d.taylor_diffusivity, r.transit_time,
-                    r.particles, r.contact_time, r.dt, r.tracer_every, diff.join(";")
+                    r.particles, r.contact_time, r.dt, r.sde_every, diff.join(";")
                 );
             }
         }
@@ -193,7 +197,7 @@ fn print_table(rows: &[Row], a: &ParamsArgs) {
             format!("{:.3e}", d.taylor_diffusivity),
             format!("{:.3e}", r.transit_time),
             format!("{:.0}", r.particles),
-            format!("{}", r.tracer_every),
+            format!("{}", r.sde_every),
         ]);
     }
     let widths: Vec<usize> = (0..header.len())

@@ -22,7 +22,7 @@ pub struct PlotArgs {
 /// Runs `chanmix plot`.
 pub fn run(a: PlotArgs) -> Result<()> {
     let r = a.analysis.run(&a.file)?;
-    let files = crate::plot::write_figures(&r, &a.out).map_err(anyhow::Error::msg)?;
+    let files = crate::plot::write_figures(&r, &a.out).map_err(crate::Error::from)?;
     for f in &files {
         println!("{}", f.display());
     }

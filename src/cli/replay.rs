@@ -2,8 +2,9 @@
 //! (in parallel) and check every recorded message bit for bit.
 
 use super::thread_pool;
+use crate::error::{Error, OutOfRange};
 use crate::replay::verify;
-use anyhow::{bail, Result};
+use anyhow::Result;
 use clap::Args;
 use std::path::PathBuf;
 
@@ -23,29 +24,36 @@ pub struct ReplayArgs {
 /// Runs `chanmix replay`.
 pub fn run(a: ReplayArgs) -> Result<()> {
     if !a.verify {
-        bail!("replay needs --verify (re-simulate and compare); to continue a run use `chanmix resume`");
+        return Err(OutOfRange::new(
+            "--verify",
+            "missing",
+            "replay needs --verify (re-simulate and compare); to continue a run use `chanmix resume`",
+        )
+        .into());
     }
     let pool = thread_pool(a.threads)?;
     let t0 = std::time::Instant::now();
-    let report = pool
-        .install(|| verify(&a.file, |s| eprint!("\rverified up to step {s}")))
-        .map_err(|e| anyhow::anyhow!(e))?;
+    let report = pool.install(|| verify(&a.file, |s| eprint!("\rverified up to step {s}")))?;
     eprintln!();
-    match report.mismatch {
-        Some((step, what)) => bail!("MISMATCH at step {step}: {what}"),
-        None => {
-            println!(
-                "verified: {} segments, {} messages match bit for bit ({:.2} s)",
-                report.segments,
-                report.messages,
-                t0.elapsed().as_secs_f64()
-            );
-            if let Some((from, last, n)) = report.tail {
-                println!(
-                    "note: the recording ends without a closing checkpoint: its {n} messages after the last checkpoint (step {from}) up to step {last} were re-simulated from that checkpoint and match (counted above); resume it from step {from} to complete it"
-                );
-            }
-            Ok(())
-        }
+    if let Some((step, what)) = report.mismatch {
+        return Err(Error::Mismatch { step, what }.into());
     }
+    println!(
+        "verified: {} segments, {} messages match bit for bit ({:.2} s)",
+        report.segments,
+        report.messages,
+        t0.elapsed().as_secs_f64()
+    );
+    if let Some((from, last, n)) = report.tail {
+        println!(
+            "note: the recording ends without a closing checkpoint: its {n} messages after the last checkpoint (step {from}) up to step {last} were re-simulated from that checkpoint and match (counted above); resume it from step {from} to complete it"
+        );
+    }
+    if let Some((from, stop, n)) = report.stopped {
+        println!(
+            "note: the run was stopped early at step {stop}: its {n} messages after the last checkpoint (step {from}) and the stop point's state were re-simulated and match; `chanmix resume {}` continues it",
+            a.file.display()
+        );
+    }
+    Ok(())
 }

@@ -3,8 +3,9 @@
 
 use super::{thread_pool, ConfigArgs};
 use crate::config::RunConfig;
-use crate::sim::{Diagnostics, Simulation};
-use anyhow::{bail, Result};
+use crate::error::OutOfRange;
+use crate::sim::{AnySim, Diagnostics};
+use anyhow::Result;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::time::Instant;
@@ -34,16 +35,15 @@ pub struct RunArgs {
 
 /// Number of steps requested by --steps / --until (default one transit).
 pub fn steps_for(cfg: &RunConfig, steps: Option<u64>, until: Option<f64>) -> Result<u64> {
-    let dt = cfg.numerics.dt;
     match (steps, until) {
         (Some(n), _) => Ok(n),
         (None, Some(t)) => {
             if !(t.is_finite() && t >= 0.0) {
-                bail!("--until = {t} is out of range: must be a finite time >= 0 s");
+                return Err(OutOfRange::new("--until", t, "must be a finite time >= 0 s").into());
             }
-            Ok((t / dt).round() as u64)
+            Ok((t / cfg.numerics.dt).round() as u64)
         }
-        (None, None) => Ok((cfg.domain.lx / cfg.derived().mean_velocity / dt).ceil() as u64),
+        (None, None) => Ok(cfg.transit_steps()),
     }
 }
 
@@ -72,9 +72,9 @@ pub struct Outcome {
     pub steps: u64,
 }
 
-/// Runs `cfg` for `n` steps in dimension D.
-pub fn simulate<const D: usize>(cfg: &RunConfig, n: u64, pb: &ProgressBar) -> Result<Outcome> {
-    let mut sim = Simulation::<D>::new(cfg)?;
+/// Runs `cfg` for `n` steps.
+pub fn simulate(cfg: &RunConfig, n: u64, pb: &ProgressBar) -> Result<Outcome> {
+    let mut sim = AnySim::new(cfg)?;
     let t0 = Instant::now();
     let chunk = 1000u64;
     let mut done = 0;
@@ -130,10 +130,7 @@ pub fn run(a: RunArgs) -> Result<()> {
     let n = steps_for(&cfg, a.steps, a.until)?;
     let pool = thread_pool(a.threads)?;
     let pb = progress(n, a.quiet, "run");
-    let out = pool.install(|| match cfg.dim {
-        2 => simulate::<2>(&cfg, n, &pb),
-        _ => simulate::<3>(&cfg, n, &pb),
-    })?;
+    let out = pool.install(|| simulate(&cfg, n, &pb))?;
     if a.format == "json" {
         println!("{}", serde_json::to_string_pretty(&out.diagnostics)?);
         return Ok(());

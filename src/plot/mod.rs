@@ -22,10 +22,26 @@ fn init_font() {
     });
 }
 
-type Res = Result<(), String>;
+/// A figure that could not be drawn or written.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// The drawing backend failed (its message).
+    #[error("plotting failed: {0}")]
+    Draw(String),
+    /// The output directory cannot be created.
+    #[error("cannot create {}: {source}", path.display())]
+    Dir {
+        /// The directory.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+}
 
-fn e<E: std::fmt::Debug>(err: E) -> String {
-    format!("plotting failed: {err:?}")
+type Res = Result<(), PlotError>;
+
+fn e<E: std::fmt::Debug>(err: E) -> PlotError {
+    PlotError::Draw(format!("{err:?}"))
 }
 
 const C1: RGBColor = RGBColor(31, 119, 180);
@@ -59,10 +75,12 @@ macro_rules! render {
 }
 
 /// Writes every figure the report allows into `dir`; returns the files.
-pub fn write_figures(r: &Report, dir: &Path) -> Result<Vec<PathBuf>, String> {
+pub fn write_figures(r: &Report, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
     init_font();
-    std::fs::create_dir_all(dir)
-        .map_err(|err| format!("cannot create {}: {err}", dir.display()))?;
+    std::fs::create_dir_all(dir).map_err(|source| PlotError::Dir {
+        path: dir.to_path_buf(),
+        source,
+    })?;
     let mut out = Vec::new();
     if r.snapshot.is_some() {
         let size = snapshot_size(r);
@@ -174,7 +192,11 @@ fn fig_snapshot<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -
     Ok(())
 }
 
-/// Indices of the slices nearest 0.3 L_x and 0.8 L_x that have data.
+/// Where the mu profiles of Fig. 2 are drawn, as fractions of L_x: one
+/// slice near the inlet's end of the channel, one at the analyser's x_ref.
+const PROFILE_FRACTIONS: [f64; 2] = [0.3, crate::analysis::X_REF_FRACTION];
+
+/// Indices of the slices nearest the [`PROFILE_FRACTIONS`] of L_x that have data.
 fn two_slices(r: &Report) -> Vec<usize> {
     let lx = r.lengths[0];
     let ok: Vec<usize> = r
@@ -185,7 +207,7 @@ fn two_slices(r: &Report) -> Vec<usize> {
         .map(|l| l.slice)
         .collect();
     let mut pick = Vec::new();
-    for f in [0.3, 0.8] {
+    for f in PROFILE_FRACTIONS {
         if let Some(&s) = ok.iter().min_by(|&&a, &&b| {
             let xa = r.geometry.slices[a].center();
             let xb = r.geometry.slices[b].center();

@@ -3,10 +3,12 @@
 //! the state and bins positions; it knows no physics.
 
 use super::wire::{
-    encode, topic, CheckpointMsg, DiagnosticsMsg, ParticlesMsg, SlicesMsg, TracersMsg,
+    encode, CheckpointMsg, DiagnosticsMsg, ParticlesMsg, SlicesMsg, StopMsg, Topic, TracersMsg,
+    WindowWire,
 };
-use crate::config::RecordConfig;
-use crate::sim::Simulation;
+use crate::config::{Cadences, ConfigError, RunConfig};
+use crate::error::MessageError;
+use crate::sim::{AnySim, Simulation};
 
 /// A periodic trigger: fires at steps that are multiples of `period`.
 #[derive(Clone, Copy, Debug)]
@@ -23,7 +25,7 @@ impl Periodic {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Message {
     /// Topic.
-    pub topic: &'static str,
+    pub topic: Topic,
     /// Step (sequence, wrapped to u32 on disk).
     pub step: u64,
     /// Simulated time in ns (log_time).
@@ -54,21 +56,61 @@ pub fn log_time(step: u64, dt: f64) -> u64 {
 impl Observer {
     /// An observer for a run with these cadences, starting at a checkpoint
     /// step (accumulators empty, which the cadence rules guarantee).
-    pub fn new(rc: &RecordConfig, dim: usize, config_hash: &str) -> Self {
-        let grid: Vec<u32> = rc.grid.iter().take(dim).copied().collect();
+    pub fn new(c: &Cadences, grid: &[u32], dim: usize, config_hash: &str) -> Self {
+        let grid: Vec<u32> = grid.iter().take(dim).copied().collect();
         let boxes: usize = grid.iter().map(|&g| g as usize).product();
         Observer {
-            frames: Periodic(rc.frame_every),
-            tracers: Periodic(rc.tracer_every),
-            window: Periodic(rc.slice_window),
-            sample: Periodic(rc.sample_every),
-            checkpoint: Periodic(rc.checkpoint_every),
+            frames: Periodic(c.frame_every),
+            tracers: Periodic(c.tracer_frame_every),
+            window: Periodic(c.slice_window),
+            sample: Periodic(c.sample_every),
+            checkpoint: Periodic(c.checkpoint_every),
             grid,
             config_hash: config_hash.to_string(),
             counts: [vec![0; boxes], vec![0; boxes]],
             samples: 0,
             first_step: 0,
         }
+    }
+
+    /// The observer of a (validated) configuration.
+    pub fn of(cfg: &RunConfig) -> Result<Self, ConfigError> {
+        Ok(Observer::new(
+            &cfg.cadences()?,
+            &cfg.record.grid,
+            cfg.dim().n(),
+            &cfg.hash_hex(),
+        ))
+    }
+
+    /// The open `/slices` window (what a `/stop` message keeps).
+    pub fn window(&self) -> WindowWire {
+        WindowWire {
+            first_step: self.first_step,
+            samples: self.samples,
+            counts1: self.counts[0].clone(),
+            counts2: self.counts[1].clone(),
+        }
+    }
+
+    /// Continues an open window (from a `/stop` message at `step`).
+    pub fn restore_window(&mut self, w: &WindowWire, step: u64) -> Result<(), MessageError> {
+        let boxes = self.counts[0].len();
+        if w.counts1.len() != boxes || w.counts2.len() != boxes {
+            return Err(MessageError::new(
+                Topic::Stop.name(),
+                Some(step),
+                format!(
+                    "window counts have {} and {} boxes, the base grid {boxes}",
+                    w.counts1.len(),
+                    w.counts2.len()
+                ),
+            ));
+        }
+        self.counts = [w.counts1.clone(), w.counts2.clone()];
+        self.samples = w.samples;
+        self.first_step = w.first_step;
+        Ok(())
     }
 
     /// Whether `step` is a checkpoint step.
@@ -114,7 +156,16 @@ impl Observer {
     /// checkpoint off-cadence (the last step of a run). `initial` marks the
     /// first observation of a segment: samples are not taken there (they
     /// belong to the window that ended at it).
-    pub fn observe<const D: usize>(
+    pub fn observe(
+        &mut self,
+        sim: &mut AnySim,
+        initial: bool,
+        force_checkpoint: bool,
+    ) -> Vec<Message> {
+        crate::on_sim!(sim, s => self.observe_d(s, initial, force_checkpoint))
+    }
+
+    fn observe_d<const D: usize>(
         &mut self,
         sim: &mut Simulation<D>,
         initial: bool,
@@ -124,7 +175,7 @@ impl Observer {
         let dt = sim.setup.dt;
         let lt = log_time(step, dt);
         let mut out = Vec::new();
-        let mut push = |topic: &'static str, data: Vec<u8>| {
+        let mut push = |topic: Topic, data: Vec<u8>| {
             out.push(Message {
                 topic,
                 step,
@@ -136,10 +187,10 @@ impl Observer {
             self.sample_counts(sim);
         }
         if self.frames.fires(step) {
-            push(topic::PARTICLES, encode(&ParticlesMsg::of(sim.state(), dt)));
+            push(Topic::Particles, encode(&ParticlesMsg::of(sim.state(), dt)));
         }
         if self.tracers.fires(step) {
-            push(topic::TRACERS, encode(&TracersMsg::of(sim.state(), dt)));
+            push(Topic::Tracers, encode(&TracersMsg::of(sim.state(), dt)));
         }
         if !initial && self.window.fires(step) {
             let boxes = self.counts[0].len();
@@ -156,18 +207,58 @@ impl Observer {
                 counts2: std::mem::replace(&mut self.counts[1], vec![0; boxes]),
             };
             self.samples = 0;
-            push(topic::SLICES, encode(&msg));
+            push(Topic::Slices, encode(&msg));
             push(
-                topic::DIAGNOSTICS,
+                Topic::Diagnostics,
                 encode(&DiagnosticsMsg::from(&sim.diagnostics())),
             );
         }
         if self.checkpoint.fires(step) || force_checkpoint {
             push(
-                topic::CHECKPOINT,
+                Topic::Checkpoint,
                 encode(&CheckpointMsg::of(sim.state(), dt, &self.config_hash)),
             );
         }
         out
+    }
+
+    /// A checkpoint of the current step alone (a run whose last step is a
+    /// resume point written before, off the cadence).
+    pub fn checkpoint_message(&self, sim: &mut AnySim) -> Message {
+        crate::on_sim!(sim, s => self.checkpoint_message_d(s))
+    }
+
+    fn checkpoint_message_d<const D: usize>(&self, sim: &mut Simulation<D>) -> Message {
+        let step = sim.step_index();
+        let dt = sim.setup.dt;
+        Message {
+            topic: Topic::Checkpoint,
+            step,
+            log_time: log_time(step, dt),
+            data: encode(&CheckpointMsg::of(sim.state(), dt, &self.config_hash)),
+        }
+    }
+
+    /// The `/stop` message of a run stopped after the current step.
+    pub fn stop_message(&self, sim: &mut AnySim, reason: &str) -> Message {
+        crate::on_sim!(sim, s => self.stop_message_d(s, reason))
+    }
+
+    fn stop_message_d<const D: usize>(&self, sim: &mut Simulation<D>, reason: &str) -> Message {
+        let step = sim.step_index();
+        let dt = sim.setup.dt;
+        let msg = StopMsg {
+            step,
+            time: step as f64 * dt,
+            reason: reason.to_string(),
+            checkpoint: CheckpointMsg::of(sim.state(), dt, &self.config_hash),
+            window: self.window(),
+        };
+        Message {
+            topic: Topic::Stop,
+            step,
+            log_time: log_time(step, dt),
+            data: encode(&msg),
+        }
     }
 }

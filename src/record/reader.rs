@@ -96,6 +96,28 @@ impl ReadError {
     pub fn is_truncation(&self) -> bool {
         matches!(self, ReadError::Truncated { .. })
     }
+
+    /// The byte offset of the damage, where there is one.
+    pub fn offset(&self) -> Option<u64> {
+        match self {
+            ReadError::Truncated { offset, .. }
+            | ReadError::BadChunkCrc { offset, .. }
+            | ReadError::BadLength { offset, .. }
+            | ReadError::Corrupt { offset, .. } => Some(*offset),
+            _ => None,
+        }
+    }
+
+    /// What kind of failure it is: a file that is not a chanmix recording
+    /// (or is missing) is bad input; damage is a corrupt file.
+    pub fn kind(&self) -> crate::error::ErrorKind {
+        use crate::error::ErrorKind;
+        match self {
+            ReadError::NotMcap { .. } | ReadError::Foreign { .. } => ErrorKind::BadInput,
+            ReadError::Io { source, .. } => crate::error::io_kind(source),
+            _ => ErrorKind::Corrupt,
+        }
+    }
 }
 
 /// One event of the stream.
@@ -146,6 +168,8 @@ pub struct Reader {
     channels: HashMap<u16, String>,
     queue: VecDeque<Event>,
     done: bool,
+    /// Offset of the chunk whose messages are being handed out.
+    chunk_at: u64,
     /// Profile string from the header.
     pub profile: String,
     /// Library string from the header.
@@ -176,6 +200,7 @@ impl Reader {
             channels: HashMap::new(),
             queue: VecDeque::new(),
             done: false,
+            chunk_at: 0,
             profile: String::new(),
             library: String::new(),
         };
@@ -220,6 +245,47 @@ impl Reader {
         &self.path
     }
 
+    /// Offset of the chunk record whose messages `next_event` is handing
+    /// out (where a reader must seek to read them again).
+    pub fn chunk_offset(&self) -> u64 {
+        self.chunk_at
+    }
+
+    /// The channels seen so far (id to topic).
+    pub fn channels(&self) -> &HashMap<u16, String> {
+        &self.channels
+    }
+
+    /// Continues reading at the record at `offset` (a chunk offset from
+    /// [`Reader::chunk_offset`] of an earlier pass), knowing `channels`
+    /// (which were defined before it).
+    pub fn seek_to(
+        &mut self,
+        offset: u64,
+        channels: &HashMap<u16, String>,
+    ) -> Result<(), ReadError> {
+        use std::io::{Seek, SeekFrom};
+        if offset < 8 || offset > self.len {
+            return Err(ReadError::BadLength {
+                path: self.path.clone(),
+                offset,
+                claimed: offset,
+                limit: format!("the file has {} bytes", self.len),
+            });
+        }
+        self.file
+            .seek(SeekFrom::Start(offset))
+            .map_err(|source| ReadError::Io {
+                path: self.path.clone(),
+                source,
+            })?;
+        self.offset = offset;
+        self.queue.clear();
+        self.done = false;
+        self.channels.clone_from(channels);
+        Ok(())
+    }
+
     fn truncated(&self, at: u64) -> ReadError {
         ReadError::Truncated {
             path: self.path.clone(),
@@ -242,7 +308,7 @@ impl Reader {
         let op = head[0];
         let n = u64::from_le_bytes(head[1..9].try_into().expect("8 bytes"));
         let remaining = self.len - at - 9;
-        if op == 0x06 && n == u64::MAX {
+        if op == mcap::records::op::CHUNK && n == u64::MAX {
             // The placeholder header of a chunk the writer never finished
             // (it patches the length in when the chunk ends): the file was
             // cut while that chunk was being written.
@@ -388,7 +454,10 @@ impl Reader {
                 return Ok(None);
             };
             match rec {
-                Record::Chunk { header, data } => self.unpack_chunk(at, header, &data)?,
+                Record::Chunk { header, data } => {
+                    self.unpack_chunk(at, header, &data)?;
+                    self.chunk_at = at;
+                }
                 Record::Metadata(m) => {
                     return Ok(Some(Event::Metadata {
                         name: m.name,

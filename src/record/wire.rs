@@ -2,28 +2,109 @@
 //! structs: versioned, flat arrays (n x D row-major), MessagePack with named
 //! fields. Conversions from and to the state live here, at the boundary.
 
+use crate::config::RunConfig;
+use crate::error::MessageError;
 use crate::math::Vector;
 use crate::sim::turbulence::TracerPool;
-use crate::sim::{Counters, Diagnostics, Particles, State};
+use crate::sim::{AnySim, Counters, Diagnostics, Particles, Setup, Simulation, State};
 use serde::{Deserialize, Serialize};
 
 /// Version of the recording format (messages, metadata, channels).
 pub const FORMAT_VERSION: u32 = 1;
 
-/// Topic names.
-pub mod topic {
-    /// Particle frames.
-    pub const PARTICLES: &str = "/particles";
-    /// Tracer frames.
-    pub const TRACERS: &str = "/tracers";
-    /// Base-grid slice counts.
-    pub const SLICES: &str = "/slices";
-    /// Per-window diagnostics.
-    pub const DIAGNOSTICS: &str = "/diagnostics";
-    /// Full-state checkpoints.
-    pub const CHECKPOINT: &str = "/checkpoint";
-    /// All topics in the order they are written within one step.
-    pub const ALL: [&str; 5] = [PARTICLES, TRACERS, SLICES, DIAGNOSTICS, CHECKPOINT];
+/// The channels of a recording.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Topic {
+    /// `/particles`: particle frames.
+    Particles,
+    /// `/tracers`: tracer-pool frames.
+    Tracers,
+    /// `/slices`: base-grid slice counts.
+    Slices,
+    /// `/diagnostics`: per-window diagnostics.
+    Diagnostics,
+    /// `/checkpoint`: full-state checkpoints.
+    Checkpoint,
+    /// `/stop`: where a run stopped early on request, with what a resume
+    /// needs to continue there. Only in a stopped `.partial`: its channel
+    /// is added when the stop is written, and a resume drops it, so complete
+    /// recordings never hold it.
+    Stop,
+}
+
+impl Topic {
+    /// The channels every recording has, created with the file, in the
+    /// order they are written within one step.
+    pub const RECORDED: [Topic; 5] = [
+        Topic::Particles,
+        Topic::Tracers,
+        Topic::Slices,
+        Topic::Diagnostics,
+        Topic::Checkpoint,
+    ];
+
+    /// Every topic chanmix writes.
+    pub const ALL: [Topic; 6] = [
+        Topic::Particles,
+        Topic::Tracers,
+        Topic::Slices,
+        Topic::Diagnostics,
+        Topic::Checkpoint,
+        Topic::Stop,
+    ];
+
+    /// The topic name on disk.
+    pub fn name(self) -> &'static str {
+        match self {
+            Topic::Particles => "/particles",
+            Topic::Tracers => "/tracers",
+            Topic::Slices => "/slices",
+            Topic::Diagnostics => "/diagnostics",
+            Topic::Checkpoint => "/checkpoint",
+            Topic::Stop => "/stop",
+        }
+    }
+
+    /// The topic of a name, if chanmix writes it.
+    pub fn from_name(name: &str) -> Option<Topic> {
+        Topic::ALL.into_iter().find(|t| t.name() == name)
+    }
+
+    /// The JSON Schema of the channel (the files in `schemas/`).
+    pub fn schema(self) -> &'static str {
+        match self {
+            Topic::Particles => include_str!("../../schemas/particles.json"),
+            Topic::Tracers => include_str!("../../schemas/tracers.json"),
+            Topic::Slices => include_str!("../../schemas/slices.json"),
+            Topic::Diagnostics => include_str!("../../schemas/diagnostics.json"),
+            Topic::Checkpoint => include_str!("../../schemas/checkpoint.json"),
+            Topic::Stop => include_str!("../../schemas/stop.json"),
+        }
+    }
+
+    /// The schema's name.
+    pub fn schema_name(self) -> &'static str {
+        match self {
+            Topic::Particles => "chanmix.Particles",
+            Topic::Tracers => "chanmix.Tracers",
+            Topic::Slices => "chanmix.Slices",
+            Topic::Diagnostics => "chanmix.Diagnostics",
+            Topic::Checkpoint => "chanmix.Checkpoint",
+            Topic::Stop => "chanmix.Stop",
+        }
+    }
+
+    /// Whether a resume can start at a message of this topic (the writer
+    /// ends the chunk and fsyncs after each).
+    pub fn is_resume_point(self) -> bool {
+        matches!(self, Topic::Checkpoint | Topic::Stop)
+    }
+}
+
+impl std::fmt::Display for Topic {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 fn flatten<const D: usize>(v: &[Vector<D>]) -> Vec<f64> {
@@ -34,12 +115,16 @@ fn flatten<const D: usize>(v: &[Vector<D>]) -> Vec<f64> {
     out
 }
 
-fn unflatten<const D: usize>(v: &[f64], n: usize, field: &str) -> Result<Vec<Vector<D>>, String> {
+fn unflatten<const D: usize>(
+    v: &[f64],
+    n: usize,
+    field: &str,
+    step: u64,
+) -> Result<Vec<Vector<D>>, MessageError> {
     if v.len() != n * D {
-        return Err(format!(
-            "{field} has {} values, expected {} x {D}",
-            v.len(),
-            n
+        return Err(damaged(
+            step,
+            format!("{field} has {} values, expected {n} x {D}", v.len()),
         ));
     }
     Ok(v.chunks_exact(D)
@@ -297,38 +382,48 @@ impl CheckpointMsg {
     }
 
     /// Rebuilds the state, checking every length and the state hash.
-    pub fn to_state<const D: usize>(&self) -> Result<State<D>, String> {
+    pub fn to_state<const D: usize>(&self) -> Result<State<D>, MessageError> {
+        let step = self.step;
         if self.dim as usize != D {
-            return Err(format!("checkpoint is {}D, expected {D}D", self.dim));
+            return Err(damaged(
+                step,
+                format!("the checkpoint is {}D, the run {D}D", self.dim),
+            ));
         }
         let n = self.id.len();
         if self.species.len() != n || self.tracer.len() != n {
-            return Err(format!(
-                "checkpoint arrays disagree: {} ids, {} species, {} tracers",
-                n,
-                self.species.len(),
-                self.tracer.len()
+            return Err(damaged(
+                step,
+                format!(
+                    "arrays disagree: {} ids, {} species, {} tracers",
+                    n,
+                    self.species.len(),
+                    self.tracer.len()
+                ),
             ));
         }
         let nt = self.tracer_chi.len();
         if self.counters.overlap_sum_fixed.len() != 2 {
-            return Err("checkpoint counters.overlap_sum_fixed must have 2 words".into());
+            return Err(damaged(
+                step,
+                "counters.overlap_sum_fixed must have 2 words",
+            ));
         }
         let c = &self.counters;
         let st = State {
-            step: self.step,
+            step,
             particles: Particles {
                 id: self.id.clone(),
                 species: self.species.clone(),
                 tracer: self.tracer.clone(),
-                pos: unflatten::<D>(&self.pos, n, "pos")?,
-                vel: unflatten::<D>(&self.vel, n, "vel")?,
-                acc: unflatten::<D>(&self.acc, n, "acc")?,
+                pos: unflatten::<D>(&self.pos, n, "pos", step)?,
+                vel: unflatten::<D>(&self.vel, n, "vel", step)?,
+                acc: unflatten::<D>(&self.acc, n, "acc", step)?,
             },
             tracers: TracerPool {
                 chi: self.tracer_chi.clone(),
-                acc: unflatten::<D>(&self.tracer_acc, nt, "tracer_acc")?,
-                vel: unflatten::<D>(&self.tracer_vel, nt, "tracer_vel")?,
+                acc: unflatten::<D>(&self.tracer_acc, nt, "tracer_acc", step)?,
+                vel: unflatten::<D>(&self.tracer_vel, nt, "tracer_vel", step)?,
                 steps: self.tracer_steps,
             },
             inflow_debt: self.inflow_debt,
@@ -347,13 +442,92 @@ impl CheckpointMsg {
         };
         let h = st.hash_hex();
         if h != self.state_hash {
-            return Err(format!(
-                "checkpoint at step {} is damaged: its state hashes to {h}, recorded {}",
-                self.step, self.state_hash
+            return Err(damaged(
+                step,
+                format!(
+                    "the state is damaged: it hashes to {h}, recorded {}",
+                    self.state_hash
+                ),
             ));
         }
         Ok(st)
     }
+
+    /// The simulation this checkpoint continues: checkpoint -> state ->
+    /// simulation, with the run's constants compiled from `cfg`. Every
+    /// re-simulation (resume, replay, analysis) starts here.
+    pub fn to_sim(&self, cfg: &RunConfig) -> Result<AnySim, MessageError> {
+        crate::with_dim!(cfg.dim(), D => {
+            let state = self.to_state::<D>()?;
+            Ok(Simulation::from_state(Setup::<D>::new(cfg), state).into())
+        })
+    }
+}
+
+impl CheckpointMsg {
+    /// How this checkpoint differs from what `cfg` and this chanmix would
+    /// write (format and state versions, config hash); empty if it belongs.
+    pub fn problems(&self, cfg: &RunConfig) -> Vec<String> {
+        let mut problems = Vec::new();
+        if self.format_version != FORMAT_VERSION {
+            problems.push(format!(
+                "format_version: checkpoint {} vs this chanmix {FORMAT_VERSION}",
+                self.format_version
+            ));
+        }
+        let sv = crate::sim::state::STATE_FORMAT_VERSION;
+        if self.state_version != sv {
+            problems.push(format!(
+                "state_version: checkpoint {} vs this chanmix {sv}",
+                self.state_version
+            ));
+        }
+        let h = cfg.hash_hex();
+        if self.config_hash != h {
+            problems.push(format!(
+                "config_hash: checkpoint {} vs config {h}",
+                self.config_hash
+            ));
+        }
+        problems
+    }
+}
+
+fn damaged(step: u64, detail: impl std::fmt::Display) -> MessageError {
+    MessageError::new(Topic::Checkpoint.name(), Some(step), detail)
+}
+
+/// The half-filled `/slices` window of an observer: the base-grid counts
+/// summed since the last window closed. Part of a `/stop` message, so that
+/// a run stopped between windows continues with the same sums.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct WindowWire {
+    /// First sampled step of the open window (0 if none sampled yet).
+    pub first_step: u64,
+    /// Samples summed so far.
+    pub samples: u32,
+    /// Summed counts of species 1 per base-grid box.
+    pub counts1: Vec<u32>,
+    /// Summed counts of species 2 per base-grid box.
+    pub counts2: Vec<u32>,
+}
+
+/// `/stop`: a run stopped on request (signal, wall-time limit) at `step`,
+/// off the checkpoint cadence: the full state there and the observer's open
+/// window, so that a resume from it writes exactly what the uninterrupted
+/// run would have written. A resume drops this message.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct StopMsg {
+    /// Step at which the run stopped.
+    pub step: u64,
+    /// Simulated time [s].
+    pub time: f64,
+    /// Why it stopped, e.g. `SIGTERM` or `wall-time limit`.
+    pub reason: String,
+    /// The complete state at `step`.
+    pub checkpoint: CheckpointMsg,
+    /// The observer's open `/slices` window.
+    pub window: WindowWire,
 }
 
 /// Encodes a message as MessagePack with named fields.

@@ -5,7 +5,7 @@
 //! memory or to a device that fails.
 
 use super::observer::Message;
-use super::wire::{topic, FORMAT_VERSION};
+use super::wire::{Topic, FORMAT_VERSION};
 use std::collections::{BTreeMap, HashMap};
 use std::io::{Seek, Write};
 
@@ -37,28 +37,6 @@ impl Seek for SyncFile {
     }
 }
 
-/// The JSON Schema of a topic (the same files as in `schemas/`).
-pub fn schema_of(t: &str) -> &'static str {
-    match t {
-        topic::PARTICLES => include_str!("../../schemas/particles.json"),
-        topic::TRACERS => include_str!("../../schemas/tracers.json"),
-        topic::SLICES => include_str!("../../schemas/slices.json"),
-        topic::DIAGNOSTICS => include_str!("../../schemas/diagnostics.json"),
-        _ => include_str!("../../schemas/checkpoint.json"),
-    }
-}
-
-/// Schema names per topic.
-pub fn schema_name(t: &str) -> &'static str {
-    match t {
-        topic::PARTICLES => "chanmix.Particles",
-        topic::TRACERS => "chanmix.Tracers",
-        topic::SLICES => "chanmix.Slices",
-        topic::DIAGNOSTICS => "chanmix.Diagnostics",
-        _ => "chanmix.Checkpoint",
-    }
-}
-
 /// The identity of a recording, written first as metadata `chanmix.run`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunMeta {
@@ -70,7 +48,7 @@ pub struct RunMeta {
 /// Writes one recording.
 pub struct Recorder<W: Write + Seek> {
     mcap: mcap::Writer<W>,
-    channels: HashMap<&'static str, u16>,
+    channels: HashMap<Topic, u16>,
     failed: bool,
 }
 
@@ -112,17 +90,27 @@ impl<W: Write + Seek> Recorder<W> {
             media_type: "application/toml".into(),
             data: std::borrow::Cow::Borrowed(config_toml.as_bytes()),
         })?;
-        let mut channels = HashMap::new();
-        for t in topic::ALL {
-            let sid = mcap.add_schema(schema_name(t), "jsonschema", schema_of(t).as_bytes())?;
-            let cid = mcap.add_channel(sid, t, "msgpack", &BTreeMap::new())?;
-            channels.insert(t, cid);
-        }
-        Ok(Recorder {
+        let mut rec = Recorder {
             mcap,
-            channels,
+            channels: HashMap::new(),
             failed: false,
-        })
+        };
+        for t in Topic::RECORDED {
+            rec.add_channel(t)?;
+        }
+        Ok(rec)
+    }
+
+    /// Adds the schema and channel of `t` (in the current chunk).
+    fn add_channel(&mut self, t: Topic) -> Result<u16, RecordError> {
+        let sid = self
+            .mcap
+            .add_schema(t.schema_name(), "jsonschema", t.schema().as_bytes())?;
+        let cid = self
+            .mcap
+            .add_channel(sid, t.name(), "msgpack", &BTreeMap::new())?;
+        self.channels.insert(t, cid);
+        Ok(cid)
     }
 
     fn guard<T>(&mut self, r: Result<T, RecordError>) -> Result<T, RecordError> {
@@ -132,13 +120,22 @@ impl<W: Write + Seek> Recorder<W> {
         r
     }
 
-    /// Writes one message; after a checkpoint, flushes the chunk and syncs.
+    /// Writes one message; after a resume point (a checkpoint or a stop),
+    /// ends the chunk and syncs. A channel outside [`Topic::RECORDED`] (the
+    /// `/stop` of a stopped run) is added when its first message comes.
     pub fn write(&mut self, m: &Message) -> Result<(), RecordError> {
         if self.failed {
             return Err(RecordError::Poisoned);
         }
+        let channel_id = match self.channels.get(&m.topic) {
+            Some(&c) => c,
+            None => {
+                let r = self.add_channel(m.topic);
+                self.guard(r)?
+            }
+        };
         let header = mcap::records::MessageHeader {
-            channel_id: self.channels[m.topic],
+            channel_id,
             sequence: m.step as u32,
             log_time: m.log_time,
             publish_time: m.log_time,
@@ -148,7 +145,7 @@ impl<W: Write + Seek> Recorder<W> {
             .write_to_known_channel(&header, &m.data)
             .map_err(RecordError::from);
         self.guard(r)?;
-        if m.topic == topic::CHECKPOINT {
+        if m.topic.is_resume_point() {
             self.checkpoint_sync()?;
         }
         Ok(())
@@ -230,5 +227,15 @@ impl<W: Write + Seek + Send + 'static> Background<W> {
     /// Waits for every queued message, finishes the file and returns the sink.
     pub fn finish(mut self) -> Result<W, RecordError> {
         self.join()
+    }
+}
+
+impl<W: Write + Seek + Send + 'static> Drop for Background<W> {
+    /// A recorder dropped without `finish` (its run failed) still writes
+    /// what it was given and ends the file, before the process can exit.
+    fn drop(&mut self) {
+        if self.handle.is_some() {
+            let _ = self.join();
+        }
     }
 }

@@ -2,7 +2,7 @@
 //! failed verification names the particle and the field.
 
 use crate::record::wire::{
-    decode, topic, CheckpointMsg, DiagnosticsMsg, ParticlesMsg, SlicesMsg, TracersMsg,
+    decode, CheckpointMsg, DiagnosticsMsg, ParticlesMsg, SlicesMsg, StopMsg, Topic, TracersMsg,
 };
 
 fn first_diff_f64(
@@ -64,7 +64,7 @@ fn first_diff<T: PartialEq + std::fmt::Debug>(
 }
 
 /// Describes how two payloads of `topic` differ.
-pub fn describe(t: &str, recorded: &[u8], replayed: &[u8]) -> String {
+pub fn describe(t: Topic, recorded: &[u8], replayed: &[u8]) -> String {
     let fallback = || {
         format!(
             "payloads differ ({} vs {} bytes)",
@@ -73,7 +73,7 @@ pub fn describe(t: &str, recorded: &[u8], replayed: &[u8]) -> String {
         )
     };
     match t {
-        topic::PARTICLES => match (
+        Topic::Particles => match (
             decode::<ParticlesMsg>(recorded),
             decode::<ParticlesMsg>(replayed),
         ) {
@@ -88,7 +88,7 @@ pub fn describe(t: &str, recorded: &[u8], replayed: &[u8]) -> String {
             }
             _ => fallback(),
         },
-        topic::CHECKPOINT => match (
+        Topic::Checkpoint => match (
             decode::<CheckpointMsg>(recorded),
             decode::<CheckpointMsg>(replayed),
         ) {
@@ -123,7 +123,7 @@ pub fn describe(t: &str, recorded: &[u8], replayed: &[u8]) -> String {
             }
             _ => fallback(),
         },
-        topic::TRACERS => match (
+        Topic::Tracers => match (
             decode::<TracersMsg>(recorded),
             decode::<TracersMsg>(replayed),
         ) {
@@ -133,19 +133,25 @@ pub fn describe(t: &str, recorded: &[u8], replayed: &[u8]) -> String {
                 .unwrap_or_else(fallback),
             _ => fallback(),
         },
-        topic::SLICES => match (decode::<SlicesMsg>(recorded), decode::<SlicesMsg>(replayed)) {
+        Topic::Slices => match (decode::<SlicesMsg>(recorded), decode::<SlicesMsg>(replayed)) {
             (Ok(a), Ok(b)) => first_diff("counts1", &a.counts1, &b.counts1, None)
                 .or_else(|| first_diff("counts2", &a.counts2, &b.counts2, None))
                 .unwrap_or_else(fallback),
             _ => fallback(),
         },
-        topic::DIAGNOSTICS => match (
+        Topic::Diagnostics => match (
             decode::<DiagnosticsMsg>(recorded),
             decode::<DiagnosticsMsg>(replayed),
         ) {
             (Ok(a), Ok(b)) => format!("recorded {a:?}, replayed {b:?}"),
             _ => fallback(),
         },
-        _ => fallback(),
+        Topic::Stop => match (decode::<StopMsg>(recorded), decode::<StopMsg>(replayed)) {
+            (Ok(a), Ok(b)) if a.checkpoint.state_hash != b.checkpoint.state_hash => format!(
+                "state_hash: recorded {}, replayed {}",
+                a.checkpoint.state_hash, b.checkpoint.state_hash
+            ),
+            _ => fallback(),
+        },
     }
 }

@@ -1,43 +1,321 @@
-//! Resume and replay. Replay is resume plus comparison: each segment between
-//! consecutive checkpoints is re-simulated from its first checkpoint and
-//! every message it produces is compared byte for byte with the recording;
-//! segments are independent, so they run in parallel.
+//! Re-simulation from checkpoints. Replay is resume plus comparison.
+//!
+//! One pipeline serves every caller: [`Segments`] streams a recording as the
+//! segments between consecutive checkpoints (each with its starting
+//! checkpoint and, when asked, its recorded messages), and [`run_parallel`]
+//! re-simulates them on the rayon pool, each idle worker taking the next
+//! segment as it is read (so reading overlaps simulation, no batch waits for
+//! its slowest member, and about one segment per thread is in memory). Each
+//! segment starts with [`CheckpointMsg::to_sim`] and steps with
+//! [`AnySim::advance`]; what is checked along the way is the caller's:
+//! `replay --verify` compares every message ([`verify`]), `analyze
+//! --resimulate` samples each step and checks the end's state hash
+//! (`analysis::source`), and `resume` records (`record::Recording`).
 
 pub mod diff;
 
 use crate::config::RunConfig;
-use crate::record::observer::Message;
-use crate::record::reader::{Event, Reader};
-use crate::record::wire::{decode, topic, CheckpointMsg};
-use crate::record::{message_step, observer_for, open_recording};
-use crate::sim::{Setup, Simulation};
+use crate::error::{Error, MessageError, Result};
+use crate::record::observer::{Message, Observer};
+use crate::record::wire::{CheckpointMsg, StopMsg, Topic};
+use crate::record::{open_recording, recording_config, MessageStream, Recorded};
+use crate::sim::{AnySim, Flow};
 use rayon::prelude::*;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Mutex;
 
-/// A recorded message, as read.
+/// How a segment ends.
 #[derive(Clone, Debug)]
-pub struct Recorded {
-    /// Topic.
-    pub topic: String,
-    /// Step (from the payload).
-    pub step: u64,
-    /// log_time [ns].
-    pub log_time: u64,
-    /// Payload.
-    pub data: Vec<u8>,
+pub enum End {
+    /// At the next checkpoint.
+    Checkpoint {
+        /// Its step.
+        step: u64,
+        /// Its recorded state hash.
+        state_hash: String,
+    },
+    /// At a `/stop` resume point (a run stopped early).
+    Stop(Box<StopMsg>),
+    /// Nowhere: the recording ends after `last_step` without a closing
+    /// checkpoint (truncated and recovered, or still being written).
+    Open {
+        /// Step of the last recorded message.
+        last_step: u64,
+    },
 }
 
-/// One segment to verify: from the checkpoint at `start` to the one at `end`.
+/// The run between two resume points of a recording.
+#[derive(Clone, Debug)]
 pub struct Segment {
-    /// The starting checkpoint.
+    /// The checkpoint it starts from.
     pub start: CheckpointMsg,
-    /// Step of the closing checkpoint.
-    pub end: u64,
-    /// The recorded messages with start < step <= end, in order.
+    /// How it ends.
+    pub end: End,
+    /// The recorded messages with start < step <= end, in order (empty
+    /// unless [`SegmentOptions::messages`]).
     pub messages: Vec<Recorded>,
 }
 
-/// The result of verifying one segment.
+impl Segment {
+    /// The last step of the segment.
+    pub fn end_step(&self) -> u64 {
+        match &self.end {
+            End::Checkpoint { step, .. } => *step,
+            End::Stop(s) => s.step,
+            End::Open { last_step } => *last_step,
+        }
+    }
+}
+
+/// One piece of work of a re-simulation.
+#[derive(Clone, Debug)]
+pub enum Job {
+    /// The messages of step 0, to compare with a fresh start from the config.
+    Initial(Vec<Recorded>),
+    /// A segment.
+    Segment(Box<Segment>),
+}
+
+impl Job {
+    /// The step it ends at (its order in the recording).
+    pub fn end_step(&self) -> u64 {
+        match self {
+            Job::Initial(_) => 0,
+            Job::Segment(s) => s.end_step(),
+        }
+    }
+}
+
+/// Which segments a [`Segments`] stream yields.
+#[derive(Clone, Copy, Debug)]
+pub struct SegmentOptions {
+    /// Segments overlapping steps (from, until] only.
+    pub from: u64,
+    /// See `from`.
+    pub until: u64,
+    /// Keep each segment's recorded messages (to compare them).
+    pub messages: bool,
+    /// Also yield step 0's messages ([`Job::Initial`]).
+    pub initial: bool,
+    /// Also yield a last segment that ends at a stop point or nowhere.
+    pub tail: bool,
+}
+
+impl SegmentOptions {
+    /// Every job, with messages: what a full verification needs.
+    pub fn everything() -> Self {
+        SegmentOptions {
+            from: 0,
+            until: u64::MAX,
+            messages: true,
+            initial: true,
+            tail: true,
+        }
+    }
+}
+
+/// A recording streamed as re-simulation jobs (see the module doc).
+pub struct Segments {
+    stream: MessageStream,
+    path: PathBuf,
+    opt: SegmentOptions,
+    /// The checkpoint the open segment starts from, and its messages so far.
+    open: Option<(Recorded, Vec<Recorded>)>,
+    /// Messages before the first checkpoint.
+    initial: Vec<Recorded>,
+    seen_checkpoint: bool,
+    seen_message: bool,
+    done: bool,
+    /// Largest end step of the segments yielded.
+    reached: u64,
+}
+
+impl Segments {
+    /// Opens a recording for re-simulation.
+    pub fn open(path: &Path, opt: SegmentOptions) -> Result<Self> {
+        Ok(Segments {
+            stream: MessageStream::open(path)?,
+            path: path.to_path_buf(),
+            opt,
+            open: None,
+            initial: Vec::new(),
+            seen_checkpoint: false,
+            seen_message: false,
+            done: false,
+            reached: 0,
+        })
+    }
+
+    /// The last step covered by the segments yielded so far.
+    pub fn reached(&self) -> u64 {
+        self.reached
+    }
+
+    fn wanted(&self, start: u64, end: u64) -> bool {
+        start < self.opt.until && end > self.opt.from
+    }
+
+    fn segment(&mut self, start: Recorded, messages: Vec<Recorded>, end: End) -> Result<Job> {
+        let seg = Segment {
+            start: start.decode()?,
+            end,
+            messages,
+        };
+        self.reached = self.reached.max(seg.end_step());
+        Ok(Job::Segment(Box::new(seg)))
+    }
+
+    /// The next job, `None` at the end.
+    pub fn next_job(&mut self) -> Result<Option<Job>> {
+        while !self.done {
+            let Some(m) = self.stream.next_message()? else {
+                self.done = true;
+                return self.finish();
+            };
+            self.seen_message = true;
+            match m.topic {
+                Topic::Checkpoint => {
+                    if let Some(job) = self.checkpoint(m)? {
+                        return Ok(Some(job));
+                    }
+                }
+                Topic::Stop => {
+                    self.done = true;
+                    let Some((start, msgs)) = self.open.take() else {
+                        continue;
+                    };
+                    let stop: StopMsg = m.decode()?;
+                    if self.opt.tail && self.wanted(start.step, stop.step) {
+                        return self
+                            .segment(start, msgs, End::Stop(Box::new(stop)))
+                            .map(Some);
+                    }
+                }
+                _ if !self.seen_checkpoint => {
+                    if self.opt.initial {
+                        self.initial.push(m);
+                    }
+                }
+                _ => {
+                    if let Some((_, msgs)) = self.open.as_mut() {
+                        if self.opt.messages {
+                            msgs.push(m);
+                        }
+                    }
+                }
+            }
+        }
+        Ok(None)
+    }
+
+    fn checkpoint(&mut self, m: Recorded) -> Result<Option<Job>> {
+        let step = m.step;
+        let mut job = None;
+        if !self.seen_checkpoint {
+            self.seen_checkpoint = true;
+            if self.opt.initial && step == 0 {
+                let mut msgs = std::mem::take(&mut self.initial);
+                msgs.push(m.clone());
+                job = Some(Job::Initial(msgs));
+            }
+        } else if let Some((start, mut msgs)) = self.open.take() {
+            if self.wanted(start.step, step) {
+                #[derive(serde::Deserialize)]
+                struct Hash {
+                    state_hash: String,
+                }
+                let state_hash = m.decode::<Hash>()?.state_hash;
+                if self.opt.messages {
+                    msgs.push(m.clone());
+                }
+                job = Some(self.segment(start, msgs, End::Checkpoint { step, state_hash })?);
+            }
+        }
+        if step < self.opt.until {
+            self.open = Some((m, Vec::new()));
+        } else {
+            // No later segment can overlap the range.
+            self.done = true;
+        }
+        Ok(job)
+    }
+
+    fn finish(&mut self) -> Result<Option<Job>> {
+        if !self.seen_checkpoint {
+            let why = if self.seen_message {
+                "the recording holds no checkpoint, so nothing can be re-simulated"
+            } else {
+                "the recording holds no messages to re-simulate"
+            };
+            return Err(Error::NotResumable {
+                path: self.path.clone(),
+                why: why.into(),
+            });
+        }
+        match self.open.take() {
+            Some((start, msgs)) if self.opt.tail && !msgs.is_empty() => {
+                let last_step = msgs.last().map_or(start.step, |m| m.step);
+                self.segment(start, msgs, End::Open { last_step }).map(Some)
+            }
+            _ => Ok(None),
+        }
+    }
+}
+
+/// Runs `work` on every job of `jobs` in parallel on the current rayon pool
+/// (see the module doc) and returns the results in recording order. The
+/// first error, or a result for which `halt` is true, stops the reading:
+/// every job before it has run, so the earliest failure is reported.
+pub fn run_parallel<T: Send>(
+    mut jobs: Segments,
+    work: impl Fn(Job) -> Result<T> + Sync,
+    halt: impl Fn(&T) -> bool + Sync,
+) -> Result<(Vec<T>, Segments)> {
+    let stop = AtomicBool::new(false);
+    let read_error: Mutex<Option<Error>> = Mutex::new(None);
+    let feed = std::iter::from_fn(|| {
+        if stop.load(Ordering::Relaxed) {
+            return None;
+        }
+        match jobs.next_job() {
+            Ok(j) => j,
+            Err(e) => {
+                *read_error.lock().expect("error slot") = Some(e);
+                None
+            }
+        }
+    });
+    let mut results: Vec<(u64, Result<T>)> = feed
+        .par_bridge()
+        .map(|job| {
+            let key = job.end_step();
+            let r = work(job);
+            if r.as_ref().map_or(true, &halt) {
+                stop.store(true, Ordering::Relaxed);
+            }
+            (key, r)
+        })
+        .collect();
+    results.sort_by_key(|(k, _)| *k);
+    let mut out = Vec::with_capacity(results.len());
+    for (_, r) in results {
+        let halted = r.as_ref().map_or(true, &halt);
+        out.push(r?);
+        if halted {
+            break;
+        }
+    }
+    let halted = out.last().is_some_and(&halt);
+    if let Some(e) = read_error.into_inner().expect("error slot") {
+        if !halted {
+            return Err(e);
+        }
+    }
+    Ok((out, jobs))
+}
+
+/// The result of re-simulating one job and comparing its messages.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Verdict {
     /// Every message matched.
@@ -54,72 +332,147 @@ pub enum Verdict {
     },
 }
 
-/// The configuration of a recording (attachment), parsed and validated.
-pub fn recording_config(toml: &str) -> Result<RunConfig, String> {
-    let cfg = RunConfig::from_toml_with(toml, &[]).map_err(|e| e.to_string())?;
-    cfg.validate(true).map_err(|e| e.to_string())?;
-    Ok(cfg)
+/// Summary of a verification.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct VerifyReport {
+    /// Closed segments verified.
+    pub segments: usize,
+    /// Messages compared.
+    pub messages: usize,
+    /// First mismatch: (step, description).
+    pub mismatch: Option<(u64, String)>,
+    /// Messages after the last checkpoint (the recording ends without a
+    /// closing checkpoint), re-simulated from it and compared as far as
+    /// they go: (checkpoint step, last step, messages).
+    pub tail: Option<(u64, u64, usize)>,
+    /// The run was stopped early: (checkpoint step, stop step, messages),
+    /// the stop point's state and window verified too.
+    pub stopped: Option<(u64, u64, usize)>,
 }
 
-/// Re-simulates a segment and compares every message.
-pub fn verify_segment<const D: usize>(cfg: &RunConfig, seg: &Segment) -> Result<Verdict, String> {
-    verify_messages::<D>(cfg, seg, true)
-}
-
-/// Re-simulates the messages after the last checkpoint of a recording that
-/// ends without a closing checkpoint (e.g. one rewritten by `recover`):
-/// they are compared as far as they go, and the recording may end inside
-/// its last step.
-pub fn verify_tail<const D: usize>(cfg: &RunConfig, seg: &Segment) -> Result<Verdict, String> {
-    verify_messages::<D>(cfg, seg, false)
-}
-
-fn verify_messages<const D: usize>(
-    cfg: &RunConfig,
-    seg: &Segment,
-    closed: bool,
-) -> Result<Verdict, String> {
-    let state = seg.start.to_state::<D>()?;
-    let mut sim = Simulation::from_state(Setup::<D>::new(cfg), state);
-    let mut obs = observer_for(cfg);
-    let mut expected = seg.messages.iter().peekable();
-    let mut compared = 0usize;
-    let end = if closed {
-        seg.end
-    } else {
-        seg.messages.last().map_or(seg.start.step, |m| m.step)
+/// Verifies a whole recording: step 0 against a fresh start from the
+/// config, then every segment re-simulated from its checkpoint with every
+/// message compared byte for byte, a stopped run's stop point included.
+/// `progress` gets the end step of each verified segment.
+pub fn verify(path: &Path, progress: impl Fn(u64) + Sync) -> Result<VerifyReport> {
+    let (_, _, toml) = open_recording(path)?;
+    let cfg = recording_config(&toml).map_err(|e| MessageError::new("config.toml", None, e))?;
+    let jobs = Segments::open(path, SegmentOptions::everything())?;
+    let (verdicts, _) = run_parallel(
+        jobs,
+        |job| {
+            let v = verify_job(&cfg, &job)?;
+            progress(job.end_step());
+            Ok((job, v))
+        },
+        |(_, v)| matches!(v, Verdict::Mismatch { .. }),
+    )?;
+    let mut report = VerifyReport {
+        segments: 0,
+        messages: 0,
+        mismatch: None,
+        tail: None,
+        stopped: None,
     };
-    while sim.step_index() < end {
-        let step_before = sim.step_index();
-        if let Err(e) = sim.step() {
-            return Ok(Verdict::Mismatch {
-                step: step_before + 1,
-                what: format!("re-simulation failed: {e}"),
-            });
+    for (job, v) in verdicts {
+        let messages = match v {
+            Verdict::Mismatch { step, what } => {
+                report.mismatch = Some((step, what));
+                break;
+            }
+            Verdict::Match { messages } => messages,
+        };
+        let Job::Segment(seg) = job else {
+            continue; // step 0's messages are counted with its segment's
+        };
+        report.messages += messages;
+        let span = (seg.start.step, seg.end_step(), messages);
+        match seg.end {
+            End::Checkpoint { .. } => report.segments += 1,
+            End::Open { .. } => report.tail = Some(span),
+            End::Stop(_) => report.stopped = Some(span),
         }
+    }
+    Ok(report)
+}
+
+/// Verifies one job.
+fn verify_job(cfg: &RunConfig, job: &Job) -> Result<Verdict> {
+    match job {
+        Job::Initial(msgs) => verify_initial(cfg, msgs),
+        Job::Segment(seg) => verify_segment(cfg, seg),
+    }
+}
+
+/// Step 0 from the config against the recorded messages of step 0.
+fn verify_initial(cfg: &RunConfig, recorded: &[Recorded]) -> Result<Verdict> {
+    let mut sim = AnySim::new(cfg)?;
+    let mut obs = Observer::of(cfg)?;
+    for (k, m) in obs.observe(&mut sim, true, false).iter().enumerate() {
+        let Some(r) = recorded.get(k) else {
+            return Ok(Verdict::Mismatch {
+                step: 0,
+                what: format!("the recording lacks the initial {}", m.topic),
+            });
+        };
+        if let Some(what) = compare(m, r) {
+            return Ok(Verdict::Mismatch { step: 0, what });
+        }
+    }
+    Ok(Verdict::Match { messages: 0 })
+}
+
+/// Re-simulates a segment and compares every message it produces with the
+/// recorded ones. A segment closed by a checkpoint must match exactly; an
+/// open one as far as it goes (the recording may end inside its last step);
+/// one ending at a stop point must also reach the stop's state and window.
+pub fn verify_segment(cfg: &RunConfig, seg: &Segment) -> Result<Verdict> {
+    let mut sim = seg.start.to_sim(cfg)?;
+    let mut obs = Observer::of(cfg)?;
+    let end = seg.end_step();
+    let closed = matches!(seg.end, End::Checkpoint { .. });
+    let mut expected = seg.messages.iter();
+    let mut compared = 0usize;
+    let mut verdict = None;
+    let run = sim.advance(end, |sim| -> Result<Flow> {
         let step = sim.step_index();
-        let produced = obs.observe(&mut sim, false, closed && step == end);
-        for m in produced {
+        for m in obs.observe(sim, false, closed && step == end) {
             match expected.next() {
-                Some(r) => {
-                    if let Some(what) = compare(&m, r) {
-                        return Ok(Verdict::Mismatch { step, what });
+                Some(r) => match compare(&m, r) {
+                    Some(what) => {
+                        verdict = Some(Verdict::Mismatch { step, what });
+                        return Ok(Flow::Break);
                     }
-                    compared += 1;
-                }
+                    None => compared += 1,
+                },
                 // An open tail may end inside its last step.
-                None if !closed && step == end => return Ok(Verdict::Match { messages: compared }),
+                None if !closed && step == end => break,
                 None => {
-                    return Ok(Verdict::Mismatch {
+                    verdict = Some(Verdict::Mismatch {
                         step,
                         what: format!(
                             "replay produced {} at step {step}, the recording has nothing more",
                             m.topic
                         ),
-                    })
+                    });
+                    return Ok(Flow::Break);
                 }
             }
         }
+        Ok(Flow::Continue)
+    });
+    match run {
+        Err(Error::Sim(e)) => {
+            return Ok(Verdict::Mismatch {
+                step: sim.step_index() + 1,
+                what: format!("re-simulation failed: {e}"),
+            })
+        }
+        Err(e) => return Err(e),
+        Ok(_) => {}
+    }
+    if let Some(v) = verdict {
+        return Ok(v);
     }
     if let Some(r) = expected.next() {
         return Ok(Verdict::Mismatch {
@@ -129,6 +482,25 @@ fn verify_messages<const D: usize>(
                 r.topic, r.step
             ),
         });
+    }
+    if let End::Stop(stop) = &seg.end {
+        let h = sim.state_hash();
+        if h != stop.checkpoint.state_hash {
+            return Ok(Verdict::Mismatch {
+                step: end,
+                what: format!(
+                    "/stop: the state at the stop point hashes to {h}, recorded {}",
+                    stop.checkpoint.state_hash
+                ),
+            });
+        }
+        if obs.window() != stop.window {
+            return Ok(Verdict::Mismatch {
+                step: end,
+                what: "/stop: the open /slices window differs from the recorded one".into(),
+            });
+        }
+        compared += 1;
     }
     Ok(Verdict::Match { messages: compared })
 }
@@ -155,331 +527,4 @@ pub fn compare(m: &Message, r: &Recorded) -> Option<String> {
         m.topic,
         diff::describe(m.topic, &r.data, &m.data)
     ))
-}
-
-/// Summary of a verification.
-#[derive(Debug, Clone, serde::Serialize)]
-pub struct VerifyReport {
-    /// Segments verified.
-    pub segments: usize,
-    /// Messages compared.
-    pub messages: usize,
-    /// First mismatch: (step, description).
-    pub mismatch: Option<(u64, String)>,
-    /// Messages after the last checkpoint (the recording ends without a
-    /// closing checkpoint), re-simulated from it and compared as far as
-    /// they go: (checkpoint step, last step, messages).
-    pub tail: Option<(u64, u64, usize)>,
-}
-
-/// Reads a recording segment by segment: the messages up to the first
-/// checkpoint are checked against a fresh start from the config (when the
-/// run starts at step 0), then each closed segment is yielded; the open
-/// segment after the last checkpoint (if any) is left in `tail`.
-/// Work for one verifying worker.
-enum Job {
-    /// The messages of step 0, against a fresh start from the config.
-    Initial(Vec<Recorded>),
-    /// A closed segment.
-    Segment(Box<Segment>),
-}
-
-struct SegmentReader<'a> {
-    reader: Reader,
-    path: &'a Path,
-    current: Option<Segment>,
-    initial: Vec<Recorded>,
-    seen_first_checkpoint: bool,
-    done: bool,
-}
-
-impl SegmentReader<'_> {
-    fn next_job(&mut self) -> Result<Option<Job>, String> {
-        if self.done {
-            return Ok(None);
-        }
-        loop {
-            let ev = self.reader.next_event().map_err(|e| e.to_string())?;
-            let Some(ev) = ev else { break };
-            let Event::Message {
-                topic: t,
-                log_time,
-                data,
-                ..
-            } = ev
-            else {
-                if matches!(ev, Event::DataEnd) {
-                    break;
-                }
-                continue;
-            };
-            let step = message_step(&data).ok_or_else(|| format!("{t} message without a step"))?;
-            let rec = Recorded {
-                topic: t.clone(),
-                step,
-                log_time,
-                data,
-            };
-            let is_ck = t == topic::CHECKPOINT;
-            if !self.seen_first_checkpoint {
-                self.initial.push(rec.clone());
-                if is_ck {
-                    self.seen_first_checkpoint = true;
-                    let ck: CheckpointMsg =
-                        decode(&rec.data).map_err(|e| format!("checkpoint at step {step}: {e}"))?;
-                    self.current = Some(Segment {
-                        start: ck,
-                        end: 0,
-                        messages: Vec::new(),
-                    });
-                    if step == 0 {
-                        // Checked by a worker like any segment.
-                        return Ok(Some(Job::Initial(std::mem::take(&mut self.initial))));
-                    }
-                }
-                continue;
-            }
-            let seg = self
-                .current
-                .as_mut()
-                .expect("a segment is open after the first checkpoint");
-            let data_for_next = if is_ck { Some(rec.data.clone()) } else { None };
-            seg.messages.push(rec);
-            if let Some(d) = data_for_next {
-                seg.end = step;
-                let ck: CheckpointMsg =
-                    decode(&d).map_err(|e| format!("checkpoint at step {step}: {e}"))?;
-                let done = self.current.replace(Segment {
-                    start: ck,
-                    end: 0,
-                    messages: Vec::new(),
-                });
-                return Ok(done.map(|s| Job::Segment(Box::new(s))));
-            }
-        }
-        self.done = true;
-        if !self.seen_first_checkpoint {
-            return Err(if self.initial.is_empty() {
-                format!(
-                    "{}: the recording holds no messages to verify",
-                    self.path.display()
-                )
-            } else {
-                format!(
-                    "{}: the recording holds no checkpoint, so nothing can be verified",
-                    self.path.display()
-                )
-            });
-        }
-        Ok(None)
-    }
-}
-
-/// Verifies a whole recording. Segments are re-simulated in parallel as
-/// they stream in: each worker that falls idle reads the next segment
-/// (so reading overlaps simulation and no batch waits for its slowest
-/// member), and at most about one segment per thread is in memory. The
-/// first mismatch stops the reading; every segment before it has been
-/// verified, so the reported mismatch is the earliest one.
-/// `progress` gets the closing step of each verified segment.
-pub fn verify(path: &Path, progress: impl FnMut(u64) + Send) -> Result<VerifyReport, String> {
-    use std::sync::atomic::{AtomicBool, Ordering};
-    use std::sync::Mutex;
-    let (reader, _meta, toml) = open_recording(path).map_err(|e| e.to_string())?;
-    let cfg = recording_config(&toml)?;
-    let mut report = VerifyReport {
-        segments: 0,
-        messages: 0,
-        mismatch: None,
-        tail: None,
-    };
-    let segments = Mutex::new(SegmentReader {
-        reader,
-        path,
-        current: None,
-        initial: Vec::new(),
-        seen_first_checkpoint: false,
-        done: false,
-    });
-    let stop = AtomicBool::new(false);
-    let read_error: Mutex<Option<String>> = Mutex::new(None);
-    let progress = Mutex::new(progress);
-    let feed = std::iter::from_fn(|| {
-        if stop.load(Ordering::Relaxed) {
-            return None;
-        }
-        let next = segments.lock().expect("segment reader").next_job();
-        match next {
-            Ok(s) => s,
-            Err(e) => {
-                *read_error.lock().expect("error slot") = Some(e);
-                None
-            }
-        }
-    });
-    let verdicts: Vec<(u64, Result<Verdict, String>)> = feed
-        .par_bridge()
-        .map(|job| {
-            let (end, v) = match job {
-                Job::Initial(msgs) => (
-                    0,
-                    match cfg.dim {
-                        2 => verify_initial::<2>(&cfg, &msgs),
-                        _ => verify_initial::<3>(&cfg, &msgs),
-                    }
-                    .map(|v| match v {
-                        // Its messages are counted with the segments'.
-                        Verdict::Match { .. } => Verdict::Match { messages: 0 },
-                        m => m,
-                    }),
-                ),
-                Job::Segment(s) => (
-                    s.end,
-                    match cfg.dim {
-                        2 => verify_segment::<2>(&cfg, &s),
-                        _ => verify_segment::<3>(&cfg, &s),
-                    },
-                ),
-            };
-            if !matches!(v, Ok(Verdict::Match { .. })) {
-                stop.store(true, Ordering::Relaxed);
-            }
-            (progress.lock().expect("progress"))(end);
-            (end, v)
-        })
-        .collect();
-    let mut verdicts = verdicts;
-    verdicts.sort_by_key(|(end, _)| *end);
-    for (end, v) in verdicts {
-        match v? {
-            Verdict::Match { messages } => {
-                if end > 0 {
-                    report.segments += 1;
-                }
-                report.messages += messages;
-            }
-            Verdict::Mismatch { step, what } => {
-                if report.mismatch.as_ref().is_none_or(|(s0, _)| step < *s0) {
-                    report.mismatch = Some((step, what));
-                }
-            }
-        }
-    }
-    if let Some(e) = read_error.into_inner().expect("error slot") {
-        return Err(e);
-    }
-    let segments = segments.into_inner().expect("segment reader");
-    if report.mismatch.is_some() {
-        return Ok(report);
-    }
-    if let Some(seg) = segments.current {
-        if !seg.messages.is_empty() {
-            let from = seg.start.step;
-            let last = seg.messages.last().map_or(from, |m| m.step);
-            let v = match cfg.dim {
-                2 => verify_tail::<2>(&cfg, &seg)?,
-                _ => verify_tail::<3>(&cfg, &seg)?,
-            };
-            match v {
-                Verdict::Match { messages } => {
-                    report.messages += messages;
-                    report.tail = Some((from, last, messages));
-                }
-                Verdict::Mismatch { step, what } => report.mismatch = Some((step, what)),
-            }
-        }
-    }
-    Ok(report)
-}
-
-fn verify_initial<const D: usize>(
-    cfg: &RunConfig,
-    recorded: &[Recorded],
-) -> Result<Verdict, String> {
-    let mut sim = Simulation::<D>::new(cfg).map_err(|e| e.to_string())?;
-    let mut obs = observer_for(cfg);
-    let produced = obs.observe(&mut sim, true, false);
-    for (k, m) in produced.iter().enumerate() {
-        let Some(r) = recorded.get(k) else {
-            return Ok(Verdict::Mismatch {
-                step: 0,
-                what: format!("the recording lacks the initial {}", m.topic),
-            });
-        };
-        if let Some(what) = compare(m, r) {
-            return Ok(Verdict::Mismatch { step: 0, what });
-        }
-    }
-    Ok(Verdict::Match {
-        messages: produced.len(),
-    })
-}
-
-/// Reads the recording's config and checks a checkpoint against it.
-pub fn check_checkpoint(ck: &CheckpointMsg, cfg: &RunConfig) -> Vec<String> {
-    let mut problems = Vec::new();
-    if ck.format_version != crate::record::wire::FORMAT_VERSION {
-        problems.push(format!(
-            "format_version: checkpoint {} vs this chanmix {}",
-            ck.format_version,
-            crate::record::wire::FORMAT_VERSION
-        ));
-    }
-    if ck.state_version != crate::sim::state::STATE_FORMAT_VERSION {
-        problems.push(format!(
-            "state_version: checkpoint {} vs this chanmix {}",
-            ck.state_version,
-            crate::sim::state::STATE_FORMAT_VERSION
-        ));
-    }
-    if ck.config_hash != cfg.hash_hex() {
-        problems.push(format!(
-            "config_hash: checkpoint {} vs config {}",
-            ck.config_hash,
-            cfg.hash_hex()
-        ));
-    }
-    problems
-}
-
-/// Reader for the messages of a recording up to and including step `until`
-/// (used by resume to copy the part it keeps).
-pub fn copy_until(
-    path: &Path,
-    until: u64,
-    mut f: impl FnMut(Recorded) -> Result<(), String>,
-) -> Result<(), String> {
-    let (mut reader, _, _): (Reader, _, _) = open_recording(path).map_err(|e| e.to_string())?;
-    loop {
-        match reader.next_event() {
-            Ok(Some(Event::Message {
-                topic: t,
-                log_time,
-                data,
-                ..
-            })) => {
-                let step =
-                    message_step(&data).ok_or_else(|| format!("{t} message without a step"))?;
-                if step > until {
-                    return Ok(());
-                }
-                // The checkpoint is the last message of its step: stop
-                // there, before reading (possibly damaged) later chunks.
-                let last = step == until && t == topic::CHECKPOINT;
-                f(Recorded {
-                    topic: t,
-                    step,
-                    log_time,
-                    data,
-                })?;
-                if last {
-                    return Ok(());
-                }
-            }
-            Ok(Some(Event::DataEnd)) | Ok(None) => return Ok(()),
-            Ok(Some(_)) => {}
-            // Damage after the resume point does not matter.
-            Err(e) => return Err(e.to_string()),
-        }
-    }
 }

@@ -112,6 +112,11 @@ pub fn inflow<const D: usize>(sim: &mut Simulation<D>) {
     }
 }
 
+/// Random positions tried per particle of the initial fill before it gives
+/// up ([`SimError::FillFailed`]): random sequential placement jams near the
+/// insertion limit, and this many misses in a row mean the box is full.
+pub const FILL_TRIES: usize = 20_000;
+
 /// Fills the empty box with `n` non-overlapping particles at random
 /// (random sequential placement, streams `(seed, Fill, k, 0)`).
 pub fn fill<const D: usize>(
@@ -143,11 +148,10 @@ pub fn fill<const D: usize>(
         k
     };
     let mut pos: Vec<Vector<D>> = Vec::with_capacity(n);
-    let tries = 20_000;
     for k in 0..n {
         let mut rs = Stream::new(setup.seed, Purpose::Fill, k as u64, 0);
         let mut ok = None;
-        'attempt: for _ in 0..tries {
+        'attempt: for _ in 0..FILL_TRIES {
             let mut x = Vector::<D>::zeros();
             for d in 0..D {
                 x[d] = rs.range(r, setup.lengths[d] - r);

@@ -5,27 +5,47 @@
 
 use crate::config::DragLaw;
 use crate::math::Vector;
+use crate::params::Material;
 
-/// The drag law with its constants.
-#[derive(Clone, Copy, Debug)]
-pub struct Drag {
-    /// Which law.
-    pub law: DragLaw,
-    /// beta in 1/tau = beta |w| (quadratic) [1/m].
-    pub beta: f64,
-    /// 1/tau_i (Stokes) [1/s].
-    pub inv_tau_stokes: f64,
+/// The drag law with the constants of that law only.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Drag {
+    /// The paper's quadratic drag: 1/tau = beta |u_s - v|.
+    Quadratic {
+        /// beta = (3/8) rho_f C_D / (rho_i r) [1/m].
+        beta: f64,
+    },
+    /// Linear Stokes drag (a control): 1/tau = 1/tau_i.
+    Stokes {
+        /// 1/tau_i [1/s].
+        inv_tau: f64,
+    },
+    /// No drag (a control).
+    None,
 }
 
 impl Drag {
+    /// The law `law` with the constants of `m`.
+    pub fn new(law: DragLaw, m: &Material) -> Self {
+        match law {
+            DragLaw::Quadratic => Drag::Quadratic {
+                beta: m.quadratic_drag_beta(),
+            },
+            DragLaw::Stokes => Drag::Stokes {
+                inv_tau: 1.0 / m.stokes_time(),
+            },
+            DragLaw::None => Drag::None,
+        }
+    }
+
     /// Acceleration of a particle with velocity `v` in fluid velocity `u`.
     #[inline]
     pub fn accel<const D: usize>(&self, u: &Vector<D>, v: &Vector<D>) -> Vector<D> {
         let w = u - v;
-        match self.law {
-            DragLaw::Quadratic => w * (self.beta * w.dot(&w).sqrt()),
-            DragLaw::Stokes => w * self.inv_tau_stokes,
-            DragLaw::None => Vector::<D>::zeros(),
+        match *self {
+            Drag::Quadratic { beta } => w * (beta * w.dot(&w).sqrt()),
+            Drag::Stokes { inv_tau } => w * inv_tau,
+            Drag::None => Vector::<D>::zeros(),
         }
     }
 }

@@ -1,7 +1,7 @@
 //! The simulation core: state, forces, updaters and the step loop. No I/O.
 //!
 //! The order of one step, fixed here and nowhere else:
-//! 1. tracers: every `tracer_every` steps the pool advances by h (updater);
+//! 1. tracers: every `sde_every` steps the pool advances by h (updater);
 //! 2. integrator, first half: v += a dt/2, x += v dt (velocity Verlet);
 //! 3. boundaries: reflect at the side walls (new tracer), remove past the
 //!    outlet (updater);
@@ -11,6 +11,7 @@
 //!    assigned tracer, both at the half-step velocity;
 //! 7. integrator, second half: v += a dt/2; step += 1.
 
+pub mod any;
 pub mod boundary;
 pub mod contact;
 pub mod drag;
@@ -21,6 +22,7 @@ pub mod turbulence;
 
 use crate::config::{Initial, RunConfig};
 use crate::math::Vector;
+pub use any::{AnySim, Flow};
 use contact::{FixedForce, OVERLAP_SCALE};
 use neighbor::{CellGrid, VerletList};
 use rayon::prelude::*;
@@ -184,6 +186,12 @@ pub struct Simulation<const D: usize> {
 
 /// Particles per rayon task.
 const CHUNK: usize = 2048;
+
+/// Particles inserted since the last neighbour-list rebuild beyond which the
+/// list is rebuilt: each insertion is added to the list by a brute-force
+/// scan over the later insertions, which grows with their number. (Derived
+/// data only: the choice changes speed, never a result.)
+const MAX_INSERTED_SINCE_REBUILD: usize = 512;
 
 impl<const D: usize> Simulation<D> {
     /// A new run from a validated configuration: tracer pool from the
@@ -363,7 +371,7 @@ impl<const D: usize> Simulation<D> {
         let step = self.state.step;
         // 1. tracers
         if let Some(p) = &self.setup.turbulence {
-            if step.is_multiple_of(self.setup.tracer_every) {
+            if step.is_multiple_of(self.setup.sde_every) {
                 self.state
                     .tracers
                     .step(p, self.setup.seed, self.setup.tracer_h());
@@ -381,7 +389,10 @@ impl<const D: usize> Simulation<D> {
         if self.setup.contact.is_some() {
             let half_skin = 0.5 * self.setup.skin;
             let new = self.state.particles.len() - self.work.n_grid.min(self.state.particles.len());
-            if !self.work.valid || self.work.max_disp2 > half_skin * half_skin || new > 512 {
+            if !self.work.valid
+                || self.work.max_disp2 > half_skin * half_skin
+                || new > MAX_INSERTED_SINCE_REBUILD
+            {
                 self.rebuild();
             }
         }

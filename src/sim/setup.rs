@@ -3,7 +3,7 @@
 use super::contact::ContactLaw;
 use super::drag::Drag;
 use super::turbulence::TurbulenceParams;
-use crate::config::{DragLaw, RunConfig};
+use crate::config::RunConfig;
 use crate::math::particle_measure;
 use crate::params::Derived;
 
@@ -28,8 +28,9 @@ pub struct Setup<const D: usize> {
     pub mean_velocity: f64,
     /// Tracer SDE constants, or `None` when the stochastic velocity is off.
     pub turbulence: Option<TurbulenceParams>,
-    /// Tracer cadence in DEM steps.
-    pub tracer_every: u64,
+    /// The tracer SDE's cadence in DEM steps (the pool advances by
+    /// h = sde_every dt every `sde_every` steps).
+    pub sde_every: u64,
     /// Tracer pool size.
     pub pool_size: usize,
     /// Tracer burn-in steps before the run.
@@ -45,22 +46,16 @@ pub struct Setup<const D: usize> {
 impl<const D: usize> Setup<D> {
     /// Compiles a configuration (already validated, with `dim == D`).
     pub fn new(cfg: &RunConfig) -> Self {
-        assert_eq!(cfg.dim, D, "config dimension does not match");
         let m = &cfg.material;
         let derived = cfg.derived();
-        let mut lengths = [0.0; D];
-        lengths[0] = cfg.domain.lx;
-        lengths[1] = cfg.domain.ly;
-        if D == 3 {
-            lengths[2] = cfg.domain.lz.expect("validated: lz in 3D");
-        }
+        let lengths = cfg.domain.lengths_of::<D>();
         let dt = cfg.numerics.dt;
-        let tracer_every = cfg.tracer_every();
+        let sde_every = cfg.sde_every();
         let turbulence = cfg
             .turbulence
             .enabled
             .then(|| TurbulenceParams::new(&derived, m, !cfg.turbulence.dissipation_fluctuations));
-        let h = tracer_every as f64 * dt;
+        let h = sde_every as f64 * dt;
         let burn_in_steps = match &turbulence {
             Some(t) => (cfg.turbulence.burn_in * t.t_chi / h).ceil() as u64,
             None => 0,
@@ -76,18 +71,10 @@ impl<const D: usize> Setup<D> {
                 gamma: m.damping,
                 sigma: 2.0 * m.radius,
             }),
-            drag: Drag {
-                law: cfg.physics.drag,
-                beta: m.quadratic_drag_beta(),
-                inv_tau_stokes: if cfg.physics.drag == DragLaw::Stokes {
-                    1.0 / m.stokes_time()
-                } else {
-                    0.0
-                },
-            },
+            drag: Drag::new(cfg.physics.drag, m),
             mean_velocity: derived.mean_velocity,
             turbulence,
-            tracer_every,
+            sde_every,
             pool_size: cfg.pool_size(),
             burn_in_steps,
             inflow_per_step: if !cfg.physics.inflow {
@@ -101,8 +88,8 @@ impl<const D: usize> Setup<D> {
         }
     }
 
-    /// Tracer step length h = tracer_every * dt [s].
+    /// Tracer step length h = sde_every * dt [s].
     pub fn tracer_h(&self) -> f64 {
-        self.tracer_every as f64 * self.dt
+        self.sde_every as f64 * self.dt
     }
 }

@@ -53,26 +53,9 @@ pub fn hand_sim<const D: usize>(cfg: &RunConfig, st: State<D>) -> Simulation<D> 
     sim
 }
 
-/// splitmix64: a small deterministic generator for test inputs.
-pub struct Rng(pub u64);
-
-impl Rng {
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [0, 1).
-    pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    /// Uniform in [a, b).
-    pub fn range(&mut self, a: f64, b: f64) -> f64 {
-        a + (b - a) * self.uniform()
-    }
-}
+/// The deterministic generator of test inputs (splitmix64).
+#[allow(unused_imports)]
+pub use chanmix::rng::SplitMix64 as Rng;
 
 /// Neumaier-compensated sum: error <= 2u|S| + O(n u^2) sum|x|, i.e.
 /// negligible next to the bounds the tests check.

@@ -7,7 +7,7 @@
 
 use chanmix::record::observer::Message;
 use chanmix::record::reader::{Event, Reader};
-use chanmix::record::wire::topic;
+use chanmix::record::wire::Topic;
 use chanmix::record::writer::{Recorder, RunMeta};
 use std::collections::BTreeMap;
 use std::ffi::OsStr;
@@ -84,10 +84,10 @@ impl Run {
         assert_eq!(self.code, Some(0), "chanmix failed: {self:#?}");
         self
     }
-    /// Asserts a clean failure (exit code 1) whose stderr contains every
-    /// one of `needles`.
-    pub fn fails_with(self, needles: &[&str]) -> Self {
-        assert_eq!(self.code, Some(1), "expected a clean failure: {self:#?}");
+    /// Asserts a clean failure with exit code `code` (see the README's
+    /// table) whose stderr contains every one of `needles`.
+    pub fn fails(self, code: i32, needles: &[&str]) -> Self {
+        assert_eq!(self.code, Some(code), "expected a clean failure: {self:#?}");
         for n in needles {
             assert!(
                 self.stderr.contains(n),
@@ -264,12 +264,9 @@ pub fn identity(p: &Path) -> (BTreeMap<String, String>, String) {
     (meta, toml)
 }
 
-/// The static topic name of a topic string.
-pub fn static_topic(t: &str) -> &'static str {
-    topic::ALL
-        .into_iter()
-        .find(|x| *x == t)
-        .expect("a chanmix topic")
+/// The topic of a topic name.
+pub fn topic_of(t: &str) -> Topic {
+    Topic::from_name(t).expect("a chanmix topic")
 }
 
 /// Rewrites `src` into `dst` through a `Recorder`, passing every message
@@ -295,7 +292,7 @@ pub fn rewrite(
             continue;
         }
         rec.write(&Message {
-            topic: static_topic(&m.topic),
+            topic: topic_of(&m.topic),
             step,
             log_time: m.log_time,
             data: m.data.clone(),
@@ -361,27 +358,9 @@ pub fn chunk_data(bytes: &[u8], r: &Rec) -> (usize, usize) {
     (p + 8, dlen)
 }
 
-/// A small seeded generator (splitmix64).
-pub struct Rng(pub u64);
-
-impl Rng {
-    /// Next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [0, n).
-    pub fn below(&mut self, n: u64) -> u64 {
-        self.next_u64() % n
-    }
-    /// Uniform in [a, b).
-    pub fn uniform(&mut self, a: f64, b: f64) -> f64 {
-        a + (b - a) * (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+/// The deterministic generator of test inputs (splitmix64).
+#[allow(unused_imports)]
+pub use chanmix::rng::SplitMix64 as Rng;
 
 /// A reference recording of `steps` quick-2d steps, made once per test
 /// process and shared by its tests.

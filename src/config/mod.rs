@@ -1,0 +1,695 @@
+//! Run configuration: TOML (serde) with presets, `--set key=value`
+//! overrides, and validation whose errors name the field, the value and the
+//! limit.
+//!
+//! The dimension of a run is carried by its [`Domain`] (two lengths or
+//! three), so a 3D run without L_z, or a 2D one with it, cannot be built:
+//! the TOML's `dim` key and `[domain]` table are checked against each other
+//! once, when the text is read ([`RunConfig::from_toml_with`]).
+
+mod cadence;
+mod validate;
+
+pub use cadence::{Cadence, Cadences, TimeUnit, CADENCE_FORMS};
+
+use crate::error::OutOfRange;
+use crate::math::particle_measure;
+use crate::params::{Derived, Material};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// The built-in presets: (name, TOML text).
+pub const PRESETS: [(&str, &str); 3] = [
+    ("quick-2d", include_str!("../../presets/quick-2d.toml")),
+    ("paper-2d", include_str!("../../presets/paper-2d.toml")),
+    ("paper-3d", include_str!("../../presets/paper-3d.toml")),
+];
+
+/// A configuration problem, always naming the field, the value and the limit.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum ConfigError {
+    /// A value outside its allowed range.
+    #[error(transparent)]
+    OutOfRange(#[from] OutOfRange),
+    /// Text that is not valid TOML or does not match the schema (unknown key, wrong type).
+    #[error("invalid configuration: {0}")]
+    Parse(String),
+    /// An unknown preset name.
+    #[error("unknown preset '{0}' (known: quick-2d, paper-2d, paper-3d)")]
+    UnknownPreset(String),
+    /// A malformed `--set` override.
+    #[error("bad override '{0}': expected key=value, e.g. turbulence.reynolds=300")]
+    BadOverride(String),
+}
+
+fn range_err(field: &str, value: impl std::fmt::Display, limit: impl Into<String>) -> ConfigError {
+    ConfigError::OutOfRange(OutOfRange::new(field, value, limit))
+}
+
+/// The dimension of a run. Generic code is written once over `const D:
+/// usize` and instantiated for 2 and 3 by [`with_dim!`](crate::with_dim), the
+/// one place where the dimension is turned into a type.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Dim {
+    /// A monolayer in x-y.
+    Two,
+    /// A 3D box.
+    Three,
+}
+
+impl Dim {
+    /// 2 or 3.
+    pub fn n(self) -> usize {
+        match self {
+            Dim::Two => 2,
+            Dim::Three => 3,
+        }
+    }
+
+    /// The dimension with `n` axes, if there is one.
+    pub fn from_n(n: usize) -> Option<Dim> {
+        match n {
+            2 => Some(Dim::Two),
+            3 => Some(Dim::Three),
+            _ => None,
+        }
+    }
+}
+
+impl std::fmt::Display for Dim {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.n())
+    }
+}
+
+/// Evaluates `body` with `D` bound to the dimension as a const generic:
+/// `with_dim!(cfg.dim(), D => Simulation::<D>::new(&cfg))`. The one
+/// dimension dispatch of the crate; the match is exhaustive, so there is no
+/// fallback arm that could silently run a 3D code on something else.
+#[macro_export]
+macro_rules! with_dim {
+    ($dim:expr, $D:ident => $body:expr) => {
+        match $dim {
+            $crate::config::Dim::Two => {
+                const $D: usize = 2;
+                $body
+            }
+            $crate::config::Dim::Three => {
+                const $D: usize = 3;
+                $body
+            }
+        }
+    };
+}
+
+/// How the channel starts.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum Initial {
+    /// Empty channel, filled by the inflow (the paper's set-up).
+    Empty,
+    /// Pre-filled random non-overlapping state at rho_v, to reach steady state sooner.
+    Filled,
+}
+
+/// Drag law between particle and fluid.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum DragLaw {
+    /// The paper's quadratic drag, 1/tau = (3/8) rho_f C_D |u_s - v| / (rho_i r).
+    Quadratic,
+    /// Linear Stokes drag with tau = tau_i (a control).
+    Stokes,
+    /// No drag at all (a control; particles fly ballistically).
+    None,
+}
+
+/// The simulated box [m]: L_x along the flow, L_y across it, and the depth
+/// L_z in 3D. Its dimension is the number of its lengths.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Domain {
+    /// Channel length along the flow, L_x.
+    pub lx: f64,
+    /// Lateral width, L_y (species 1 enters in y < L_y/2).
+    pub ly: f64,
+    /// Depth L_z, 3D only (private: it decides the dimension).
+    lz: Option<f64>,
+}
+
+impl Domain {
+    /// A 2D box L_x x L_y.
+    pub fn two(lx: f64, ly: f64) -> Self {
+        Domain { lx, ly, lz: None }
+    }
+
+    /// A 3D box L_x x L_y x L_z.
+    pub fn three(lx: f64, ly: f64, lz: f64) -> Self {
+        Domain {
+            lx,
+            ly,
+            lz: Some(lz),
+        }
+    }
+
+    /// The dimension.
+    pub fn dim(&self) -> Dim {
+        if self.lz.is_some() {
+            Dim::Three
+        } else {
+            Dim::Two
+        }
+    }
+
+    /// L_z in 3D.
+    pub fn lz(&self) -> Option<f64> {
+        self.lz
+    }
+
+    /// L_x, L_y[, L_z].
+    pub fn lengths(&self) -> Vec<f64> {
+        let mut v = vec![self.lx, self.ly];
+        v.extend(self.lz);
+        v
+    }
+
+    /// The lengths as an array of the run's dimension (`D` must be it).
+    pub fn lengths_of<const D: usize>(&self) -> [f64; D] {
+        assert_eq!(D, self.dim().n(), "a {D}D view of a {}D box", self.dim());
+        let l = self.lengths();
+        std::array::from_fn(|d| l[d])
+    }
+
+    /// Inflow cross-section: L_y in 2D, L_y L_z in 3D.
+    pub fn cross_section(&self) -> f64 {
+        self.ly * self.lz.unwrap_or(1.0)
+    }
+
+    /// Box volume (2D: area) L_x L_y [L_z].
+    pub fn measure(&self) -> f64 {
+        self.lx * self.cross_section()
+    }
+}
+
+/// Turbulence-model settings.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TurbulenceConfig {
+    /// Taylor-scale Reynolds number R_lambda.
+    pub reynolds: f64,
+    /// Whether the stochastic fluid velocity is on (off: u_s = <u_s>).
+    #[serde(default = "yes")]
+    pub enabled: bool,
+    /// Whether eps fluctuates (false sets sigma_chi = 0: Sawford's model).
+    #[serde(default = "yes")]
+    pub dissipation_fluctuations: bool,
+    /// Tracers in the pool; at least 2N (N the steady-state particle count).
+    /// Default: 2N.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pool_size: Option<usize>,
+    /// The tracer SDE's step h as a multiple of the DEM step (config key
+    /// `turbulence.tracer_every`; not the `/tracers` frame cadence); default:
+    /// the largest multiple not above 0.1 t_eta(<eps>).
+    #[serde(
+        rename = "tracer_every",
+        default,
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub sde_every: Option<u64>,
+    /// Burn-in of the tracer pool before the first step, in units of T_chi (>= 3).
+    #[serde(default = "three")]
+    pub burn_in: f64,
+}
+
+/// Particle settings.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ParticlesConfig {
+    /// Target volume (2D: area) fraction rho_v.
+    pub volume_fraction: f64,
+    /// Empty channel or pre-filled.
+    #[serde(default = "empty")]
+    pub initial: Initial,
+}
+
+/// Switches for control runs.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PhysicsConfig {
+    /// Particle-particle contacts on or off.
+    #[serde(default = "yes")]
+    pub contacts: bool,
+    /// The drag law.
+    #[serde(default = "quadratic")]
+    pub drag: DragLaw,
+    /// Inflow at x = 0 on or off (off: a closed population, for controls and tests).
+    #[serde(default = "yes")]
+    pub inflow: bool,
+}
+
+impl Default for PhysicsConfig {
+    fn default() -> Self {
+        PhysicsConfig {
+            contacts: true,
+            drag: DragLaw::Quadratic,
+            inflow: true,
+        }
+    }
+}
+
+/// Numerical settings.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct NumericsConfig {
+    /// DEM time step [s]; at most t_c/10 unless forced.
+    pub dt: f64,
+    /// Verlet-list skin in particle radii. It changes speed only, never results.
+    #[serde(default = "skin")]
+    pub skin: f64,
+}
+
+fn yes() -> bool {
+    true
+}
+fn three() -> f64 {
+    3.0
+}
+fn empty() -> Initial {
+    Initial::Empty
+}
+fn quadratic() -> DragLaw {
+    DragLaw::Quadratic
+}
+fn skin() -> f64 {
+    0.4
+}
+
+/// What a recording contains and how often: each cadence in DEM steps, in
+/// simulated time (`"2 ms"`) or in transits (`"0.05 transit"`), resolved to
+/// steps by [`RecordConfig::resolve`].
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RecordConfig {
+    /// `/particles` frames.
+    #[serde(default = "d_frame")]
+    pub frame_every: Cadence,
+    /// `/tracers` frames (config key `record.tracer_every`; not the SDE step).
+    #[serde(rename = "tracer_every", default = "d_frame")]
+    pub tracer_frame_every: Cadence,
+    /// `/slices` and `/diagnostics` once per window.
+    #[serde(default = "d_window")]
+    pub slice_window: Cadence,
+    /// Base-grid counts sampled this often. The default, 50 steps (5 us at
+    /// dt = 1e-7 s: a particle moves 0.2 r at <u_s>), keeps samples close
+    /// against any box width while the sampling pass, which visits every
+    /// particle, stays a small part of a recorded run.
+    #[serde(default = "d_sample")]
+    pub sample_every: Cadence,
+    /// `/checkpoint` this often (a multiple of `slice_window`, so that no
+    /// accumulator is ever half full at a checkpoint).
+    #[serde(default = "d_frame")]
+    pub checkpoint_every: Cadence,
+    /// Base grid of the slice counts: boxes along x, y (and z in 3D).
+    #[serde(default = "d_grid")]
+    pub grid: Vec<u32>,
+}
+
+fn d_frame() -> Cadence {
+    Cadence::Steps(10_000)
+}
+fn d_window() -> Cadence {
+    Cadence::Steps(1_000)
+}
+fn d_sample() -> Cadence {
+    Cadence::Steps(50)
+}
+fn d_grid() -> Vec<u32> {
+    vec![50, 20, 4]
+}
+
+impl Default for RecordConfig {
+    fn default() -> Self {
+        RecordConfig {
+            frame_every: d_frame(),
+            tracer_frame_every: d_frame(),
+            slice_window: d_window(),
+            sample_every: d_sample(),
+            checkpoint_every: d_frame(),
+            grid: d_grid(),
+        }
+    }
+}
+
+impl RecordConfig {
+    /// Whether every cadence is given in steps (then the metadata needs no
+    /// record of the derived step counts).
+    pub fn all_in_steps(&self) -> bool {
+        [
+            self.frame_every,
+            self.tracer_frame_every,
+            self.slice_window,
+            self.sample_every,
+            self.checkpoint_every,
+        ]
+        .iter()
+        .all(Cadence::is_steps)
+    }
+
+    /// The cadences in steps for DEM step `dt` and transit time `transit`
+    /// [s]. Cadences in steps must nest exactly (sample | window |
+    /// checkpoint); one given in time or transits is rounded to the nearest
+    /// multiple (at least one) of the cadence it must nest in.
+    pub fn resolve(&self, dt: f64, transit: f64) -> Result<Cadences, ConfigError> {
+        let raw = |field: &str, c: &Cadence| c.raw_steps(field, dt, transit);
+        let sample_every = raw("record.sample_every", &self.sample_every)?;
+        let nest = |field: &str, c: &Cadence, of: u64, of_name: &str| {
+            let n = raw(field, c)?;
+            if c.is_steps() {
+                if !n.is_multiple_of(of) {
+                    return Err(range_err(
+                        field,
+                        n,
+                        format!("must be a multiple of {of_name} = {of}"),
+                    ));
+                }
+                Ok(n)
+            } else {
+                Ok(((n as f64 / of as f64).round() as u64).max(1) * of)
+            }
+        };
+        let slice_window = nest(
+            "record.slice_window",
+            &self.slice_window,
+            sample_every,
+            "record.sample_every",
+        )?;
+        let checkpoint_every = nest(
+            "record.checkpoint_every",
+            &self.checkpoint_every,
+            slice_window,
+            "record.slice_window",
+        )?;
+        Ok(Cadences {
+            frame_every: raw("record.frame_every", &self.frame_every)?,
+            tracer_frame_every: raw("record.tracer_every", &self.tracer_frame_every)?,
+            slice_window,
+            sample_every,
+            checkpoint_every,
+        })
+    }
+}
+
+/// A complete run configuration.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+#[serde(into = "RawConfig")]
+pub struct RunConfig {
+    /// Master seed of every random stream.
+    pub seed: u64,
+    /// The box; it decides the dimension.
+    pub domain: Domain,
+    /// Material constants (default: the paper's).
+    pub material: Material,
+    /// Turbulence model.
+    pub turbulence: TurbulenceConfig,
+    /// Particles.
+    pub particles: ParticlesConfig,
+    /// Control switches.
+    pub physics: PhysicsConfig,
+    /// Numerics.
+    pub numerics: NumericsConfig,
+    /// Recording cadences (used by `record`, ignored by `run`).
+    pub record: RecordConfig,
+}
+
+/// The TOML shape of a configuration (`dim` beside a `[domain]` with an
+/// optional `lz`), read and written by serde; checked into a [`RunConfig`]
+/// by [`RunConfig::from_raw`]. Field order and attributes are the file
+/// format: they fix the canonical TOML and so every config hash.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawConfig {
+    dim: usize,
+    seed: u64,
+    domain: RawDomain,
+    #[serde(default)]
+    material: Material,
+    turbulence: TurbulenceConfig,
+    particles: ParticlesConfig,
+    #[serde(default)]
+    physics: PhysicsConfig,
+    numerics: NumericsConfig,
+    #[serde(default)]
+    record: RecordConfig,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawDomain {
+    lx: f64,
+    ly: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    lz: Option<f64>,
+}
+
+impl From<RunConfig> for RawConfig {
+    fn from(c: RunConfig) -> Self {
+        RawConfig {
+            dim: c.domain.dim().n(),
+            seed: c.seed,
+            domain: RawDomain {
+                lx: c.domain.lx,
+                ly: c.domain.ly,
+                lz: c.domain.lz,
+            },
+            material: c.material,
+            turbulence: c.turbulence,
+            particles: c.particles,
+            physics: c.physics,
+            numerics: c.numerics,
+            record: c.record,
+        }
+    }
+}
+
+/// Parses a `--set` value: a TOML literal if it is one (number, bool,
+/// quoted string, array), otherwise a bare string.
+fn parse_value(text: &str) -> toml::Value {
+    let wrapped = format!("v = {text}");
+    match wrapped.parse::<toml::Table>() {
+        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(text.into())),
+        Err(_) => toml::Value::String(text.to_string()),
+    }
+}
+
+/// Applies `key.path=value` to a TOML table, creating tables on the way.
+fn apply_override(table: &mut toml::Table, item: &str) -> Result<(), ConfigError> {
+    let (key, value) = item
+        .split_once('=')
+        .ok_or_else(|| ConfigError::BadOverride(item.to_string()))?;
+    let parts: Vec<&str> = key.trim().split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(ConfigError::BadOverride(item.to_string()));
+    }
+    let mut t = table;
+    for p in &parts[..parts.len() - 1] {
+        let entry = t
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        t = match entry {
+            toml::Value::Table(tt) => tt,
+            _ => {
+                return Err(ConfigError::BadOverride(format!(
+                    "{item} ({p} is not a table)"
+                )))
+            }
+        };
+    }
+    t.insert(
+        parts[parts.len() - 1].to_string(),
+        parse_value(value.trim()),
+    );
+    Ok(())
+}
+
+impl RunConfig {
+    /// The TOML of a named preset.
+    pub fn preset_text(name: &str) -> Result<&'static str, ConfigError> {
+        PRESETS
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, t)| *t)
+            .ok_or_else(|| ConfigError::UnknownPreset(name.to_string()))
+    }
+
+    /// Parses TOML text, applies overrides, and deserialises strictly
+    /// (unknown keys are an error); checks `dim` against the box.
+    pub fn from_toml_with(text: &str, overrides: &[String]) -> Result<Self, ConfigError> {
+        let mut table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| ConfigError::Parse(e.to_string()))?;
+        for o in overrides {
+            apply_override(&mut table, o)?;
+        }
+        // A partial [material] table (e.g. `--set material.radius=...` on a
+        // preset that has none) takes the paper's values for the keys it
+        // omits; `Material` itself has no per-field defaults.
+        if let Some(toml::Value::Table(mt)) = table.get_mut("material") {
+            if let Ok(toml::Value::Table(def)) = toml::Value::try_from(Material::default()) {
+                for (k, v) in def {
+                    mt.entry(k).or_insert(v);
+                }
+            }
+        }
+        let raw: RawConfig = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Parse(e.to_string()))?;
+        Self::from_raw(raw)
+    }
+
+    fn from_raw(r: RawConfig) -> Result<Self, ConfigError> {
+        let dim = Dim::from_n(r.dim).ok_or_else(|| range_err("dim", r.dim, "must be 2 or 3"))?;
+        let domain = match (dim, r.domain.lz) {
+            (Dim::Two, None) => Domain::two(r.domain.lx, r.domain.ly),
+            (Dim::Three, Some(lz)) => Domain::three(r.domain.lx, r.domain.ly, lz),
+            (Dim::Three, None) => return Err(range_err("domain.lz", "missing", "required in 3D")),
+            (Dim::Two, Some(lz)) => {
+                return Err(range_err("domain.lz", lz, "only allowed in 3D (dim = 3)"))
+            }
+        };
+        Ok(RunConfig {
+            seed: r.seed,
+            domain,
+            material: r.material,
+            turbulence: r.turbulence,
+            particles: r.particles,
+            physics: r.physics,
+            numerics: r.numerics,
+            record: r.record,
+        })
+    }
+
+    /// A preset with overrides.
+    pub fn preset(name: &str, overrides: &[String]) -> Result<Self, ConfigError> {
+        Self::from_toml_with(Self::preset_text(name)?, overrides)
+    }
+
+    /// The configuration as TOML (round-trips through `from_toml_with`).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("config serialises")
+    }
+
+    /// Field-by-field differences from `other` (dotted keys), e.g.
+    /// `turbulence.reynolds: recorded 300.0, now 500.0`: what a resume with
+    /// changed settings would change.
+    pub fn diff(&self, other: &RunConfig) -> Vec<String> {
+        fn walk(prefix: &str, a: &toml::Value, b: &toml::Value, out: &mut Vec<String>) {
+            match (a, b) {
+                (toml::Value::Table(ta), toml::Value::Table(tb)) => {
+                    let mut keys: Vec<&String> = ta.keys().chain(tb.keys()).collect();
+                    keys.sort();
+                    keys.dedup();
+                    for k in keys {
+                        let p = if prefix.is_empty() {
+                            k.clone()
+                        } else {
+                            format!("{prefix}.{k}")
+                        };
+                        match (ta.get(k), tb.get(k)) {
+                            (Some(x), Some(y)) => walk(&p, x, y, out),
+                            (Some(x), None) => out.push(format!("{p}: recorded {x}, now absent")),
+                            (None, Some(y)) => {
+                                out.push(format!("{p}: absent in the recording, now {y}"))
+                            }
+                            (None, None) => {}
+                        }
+                    }
+                }
+                (x, y) if x != y => out.push(format!("{prefix}: recorded {x}, now {y}")),
+                _ => {}
+            }
+        }
+        let va = toml::Value::try_from(self).expect("config to toml");
+        let vb = toml::Value::try_from(other).expect("config to toml");
+        let mut out = Vec::new();
+        walk("", &va, &vb, &mut out);
+        out
+    }
+
+    /// The dimension (that of the box).
+    pub fn dim(&self) -> Dim {
+        self.domain.dim()
+    }
+
+    /// Parameters derived from R_lambda.
+    pub fn derived(&self) -> Derived {
+        Derived::new(self.turbulence.reynolds, &self.material)
+    }
+
+    /// BLAKE3 of the canonical TOML of the configuration (hex, 16 bytes):
+    /// recordings carry it, and resume compares it.
+    pub fn hash_hex(&self) -> String {
+        let h = blake3::hash(self.to_toml().as_bytes());
+        h.as_bytes()[..16]
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
+    }
+
+    /// Box volume (2D: area) Lx Ly [Lz].
+    pub fn box_measure(&self) -> f64 {
+        self.domain.measure()
+    }
+
+    /// Inflow cross-section: Ly in 2D, Ly Lz in 3D.
+    pub fn cross_section(&self) -> f64 {
+        self.domain.cross_section()
+    }
+
+    /// One transit L_x/<u_s> [s]: the time a particle carried by the mean
+    /// flow takes from inlet to outlet.
+    pub fn transit_time(&self) -> f64 {
+        self.domain.lx / self.derived().mean_velocity
+    }
+
+    /// One transit in DEM steps, rounded up: the default run length and the
+    /// time the channel needs to fill before its statistics are steady.
+    pub fn transit_steps(&self) -> u64 {
+        (self.transit_time() / self.numerics.dt).ceil() as u64
+    }
+
+    /// The recording cadences in steps (see [`RecordConfig::resolve`]).
+    pub fn cadences(&self) -> Result<Cadences, ConfigError> {
+        self.record.resolve(self.numerics.dt, self.transit_time())
+    }
+
+    /// Expected steady-state particle count N = rho_v V / v_p.
+    pub fn expected_particles(&self) -> f64 {
+        self.particles.volume_fraction * self.box_measure()
+            / particle_measure(self.dim().n(), self.material.radius)
+    }
+
+    /// Tracer pool size in use: the configured one or 2N.
+    pub fn pool_size(&self) -> usize {
+        self.turbulence
+            .pool_size
+            .unwrap_or_else(|| (2.0 * self.expected_particles()).ceil() as usize)
+            .max(1)
+    }
+
+    /// The tracer SDE's cadence in DEM steps: configured, or the largest k
+    /// with k dt <= 0.1 t_eta(<eps>).
+    pub fn sde_every(&self) -> u64 {
+        self.turbulence.sde_every.unwrap_or_else(|| {
+            let te = self.derived().t_eta;
+            ((0.1 * te / self.numerics.dt).floor() as u64).max(1)
+        })
+    }
+
+    /// Insertion density limit of random non-overlapping insertion
+    /// (physics-notes §4): 0.55 in 2D, 0.38 in 3D.
+    pub fn insertion_limit(&self) -> f64 {
+        match self.dim() {
+            Dim::Two => 0.55,
+            Dim::Three => 0.38,
+        }
+    }
+}

@@ -1,0 +1,242 @@
+//! Typed errors of the library, and the kinds a caller (or the CLI's exit
+//! code) branches on.
+//!
+//! Every library function returns [`Result`], whose [`Error`] keeps what a
+//! caller needs to act on a failure: the byte offset of damage and whether it
+//! is a truncation (a [`ReadError`]), the field, value and limit of a bad
+//! input (an [`OutOfRange`]), the step and particle of a mismatch. Strings
+//! appear only inside variants, as the human part of the message. The CLI
+//! adds context with `anyhow` and maps [`Error::kind`] to its documented exit
+//! codes ([`ErrorKind::exit_code`]).
+
+use crate::analysis::AnalysisError;
+use crate::config::ConfigError;
+use crate::record::output::OutputError;
+use crate::record::reader::ReadError;
+use crate::record::writer::RecordError;
+use crate::sim::SimError;
+use std::fmt;
+use std::path::PathBuf;
+
+/// A value outside its allowed range: names the field (a config key such as
+/// `material.radius` or an option such as `--ny`), the value and the limit.
+/// One type for configuration and analysis options, so that every such
+/// message reads the same and a caller can match on the field.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{field} = {value} is out of range: {limit}")]
+pub struct OutOfRange {
+    /// Dotted key or option name.
+    pub field: String,
+    /// The offending value as text.
+    pub value: String,
+    /// The limit it violates, in words.
+    pub limit: String,
+}
+
+impl OutOfRange {
+    /// Builds the error from anything printable.
+    pub fn new(field: &str, value: impl fmt::Display, limit: impl Into<String>) -> Self {
+        OutOfRange {
+            field: field.to_string(),
+            value: value.to_string(),
+            limit: limit.into(),
+        }
+    }
+}
+
+/// A message whose payload cannot be right although its chunk's CRC was:
+/// undecodable, arrays of the wrong length, a checkpoint whose state does not
+/// hash to its recorded hash. Names the topic and, where known, the step.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{topic}{} {detail}", step.map(|s| format!(" at step {s}:")).unwrap_or_else(|| ":".into()))]
+pub struct MessageError {
+    /// Topic name, e.g. `/checkpoint`.
+    pub topic: String,
+    /// Step of the message, when it could be read.
+    pub step: Option<u64>,
+    /// What is wrong.
+    pub detail: String,
+}
+
+impl MessageError {
+    /// Builds the error.
+    pub fn new(topic: impl Into<String>, step: Option<u64>, detail: impl fmt::Display) -> Self {
+        MessageError {
+            topic: topic.into(),
+            step,
+            detail: detail.to_string(),
+        }
+    }
+}
+
+/// What kind of failure an [`Error`] is; the CLI's exit code follows from it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ErrorKind {
+    /// The run or the command failed (simulation blew up, disk full, I/O).
+    Failed,
+    /// Bad input: a configuration or option out of range, a file that is not
+    /// a chanmix recording, an existing output without `--overwrite`, a
+    /// changed configuration on resume without `--force`.
+    BadInput,
+    /// A recording that is corrupt or truncated (damage named with its offset).
+    Corrupt,
+    /// Re-simulation does not reproduce the recording.
+    Mismatch,
+    /// Another process holds the output's lock (it is being written).
+    Busy,
+    /// Stopped early on request (a signal or a wall-time limit), resumable.
+    Stopped,
+}
+
+impl ErrorKind {
+    /// The process exit code of this kind (documented in the README).
+    pub fn exit_code(self) -> i32 {
+        match self {
+            ErrorKind::Failed => 1,
+            ErrorKind::BadInput => 2,
+            ErrorKind::Corrupt => 3,
+            ErrorKind::Mismatch => 4,
+            ErrorKind::Busy => 5,
+            ErrorKind::Stopped => EXIT_STOPPED,
+        }
+    }
+}
+
+/// Exit code of a run stopped early and resumable (EX_TEMPFAIL of sysexits.h:
+/// "try again later", which schedulers and workflow tools understand).
+pub const EXIT_STOPPED: i32 = 75;
+
+/// Exit code of an immediate abort by a second SIGINT (128 + SIGINT).
+pub const EXIT_ABORTED: i32 = 130;
+
+/// Every error of the library.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A configuration that cannot be parsed or is out of range.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// An option out of range.
+    #[error(transparent)]
+    OutOfRange(#[from] OutOfRange),
+    /// A recording that cannot be read (keeps the offset, and whether it is a truncation).
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    /// A readable message whose content is wrong.
+    #[error(transparent)]
+    Message(#[from] MessageError),
+    /// Writing a recording failed.
+    #[error(transparent)]
+    Write(#[from] RecordError),
+    /// The simulation cannot go on.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// The output cannot be opened, locked or committed.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    /// An analysis that cannot be done on this recording with these options.
+    #[error(transparent)]
+    Analysis(#[from] AnalysisError),
+    /// A figure that cannot be drawn or written.
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
+    /// Nothing in the recording to resume from.
+    #[error("{path}: {why}")]
+    NotResumable {
+        /// The recording.
+        path: PathBuf,
+        /// Why.
+        why: String,
+    },
+    /// The checkpoint does not belong to this configuration or format.
+    #[error("the checkpoint at step {step} does not match this run:\n{}\n(pass --force to continue anyway; the result will not be bit-identical to the original run)", problems.iter().map(|p| format!("  {p}")).collect::<Vec<_>>().join("\n"))]
+    ConfigMismatch {
+        /// Step of the checkpoint.
+        step: u64,
+        /// One line per difference.
+        problems: Vec<String>,
+    },
+    /// Re-simulation does not reproduce the recording.
+    #[error("MISMATCH at step {step}: {what}")]
+    Mismatch {
+        /// Step of the first difference.
+        step: u64,
+        /// What differs (topic, particle, field).
+        what: String,
+    },
+    /// A call that breaks the API's contract (e.g. `finish` before the target).
+    #[error("{0}")]
+    Usage(String),
+    /// Plain I/O on a named file.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+}
+
+/// The library's result type.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl Error {
+    /// An I/O error on `path`.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.into(),
+            source,
+        }
+    }
+
+    /// What kind of failure this is.
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            Error::Config(_) | Error::OutOfRange(_) | Error::Analysis(_) => ErrorKind::BadInput,
+            Error::ConfigMismatch { .. } | Error::Usage(_) => ErrorKind::BadInput,
+            Error::Read(e) => e.kind(),
+            Error::Message(_) | Error::NotResumable { .. } => ErrorKind::Corrupt,
+            Error::Write(_) | Error::Sim(_) | Error::Plot(_) => ErrorKind::Failed,
+            Error::Output(e) => e.kind(),
+            Error::Mismatch { .. } => ErrorKind::Mismatch,
+            Error::Io { source, .. } => io_kind(source),
+        }
+    }
+
+    /// Whether this is a truncated recording (which `recover` can rewrite).
+    pub fn is_truncation(&self) -> bool {
+        matches!(self, Error::Read(e) if e.is_truncation())
+    }
+}
+
+/// A missing file is bad input; any other I/O failure is a failure.
+pub(crate) fn io_kind(e: &std::io::Error) -> ErrorKind {
+    match e.kind() {
+        std::io::ErrorKind::NotFound => ErrorKind::BadInput,
+        _ => ErrorKind::Failed,
+    }
+}
+
+/// The kind of the first chanmix error in an `anyhow` chain (the CLI's
+/// errors carry context around a library error); `Failed` if there is none.
+pub fn kind_of(e: &anyhow::Error) -> ErrorKind {
+    for cause in e.chain() {
+        if let Some(x) = cause.downcast_ref::<Error>() {
+            return x.kind();
+        }
+        if let Some(x) = cause.downcast_ref::<ReadError>() {
+            return x.kind();
+        }
+        if cause.downcast_ref::<ConfigError>().is_some()
+            || cause.downcast_ref::<OutOfRange>().is_some()
+        {
+            return ErrorKind::BadInput;
+        }
+        if let Some(x) = cause.downcast_ref::<OutputError>() {
+            return x.kind();
+        }
+        if cause.downcast_ref::<crate::record::Stopped>().is_some() {
+            return ErrorKind::Stopped;
+        }
+    }
+    ErrorKind::Failed
+}

@@ -1,0 +1,563 @@
+//! A recorded run as a library object: what `chanmix record` and `chanmix
+//! resume` are, for a study runner or a test to drive without the CLI.
+//!
+//! ```no_run
+//! use chanmix::config::RunConfig;
+//! use chanmix::record::{RecordOptions, Recording, ResumeOptions, RunOutcome, StopFlag};
+//! # fn main() -> chanmix::Result<()> {
+//! let cfg = RunConfig::preset("quick-2d", &[])?;
+//! cfg.validate(false)?;
+//! let stop = StopFlag::new(); // or StopFlag::on_signals()?
+//! let opts = RecordOptions { stop: Some(stop.clone()), ..Default::default() };
+//! let mut rec = Recording::create("run.mcap".as_ref(), &cfg, 100_000, opts)?;
+//! match rec.run(&mut |step| eprintln!("step {step}"))? {
+//!     RunOutcome::Reached => println!("{:?}", rec.finish()?),
+//!     RunOutcome::StopRequested(why) => {
+//!         let stopped = rec.suspend(why)?; // run.mcap.partial, resumable
+//!         let mut again = Recording::resume(&stopped.partial, ResumeOptions::default())?;
+//!         again.run(&mut |_| {})?;
+//!         again.finish()?; // run.mcap, byte-identical to an uninterrupted run
+//!     }
+//! }
+//! # Ok(()) }
+//! ```
+//!
+//! The file is written as `out.partial` under a lock ([`super::output`]) and
+//! renamed by [`Recording::finish`]. The simulation runs on the caller's
+//! rayon pool (`pool.install(|| ...)`); results do not depend on its size.
+
+use super::observer::{Message, Observer};
+use super::output::{partial_path, Claim, Output};
+use super::scan::{scan, Scan};
+use super::stop::{Deadline, StopFlag, StopReason};
+use super::wire::{CheckpointMsg, Topic, WindowWire};
+use super::writer::{Background, Recorder, SyncFile};
+use super::{recording_config, run_meta, MessageStream};
+use crate::config::RunConfig;
+use crate::error::{Error, MessageError, OutOfRange, Result};
+use crate::sim::{AnySim, Diagnostics, Flow};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// How often (in steps) the wall-time deadline is looked at.
+const DEADLINE_POLL_STEPS: u32 = 64;
+/// How often (in steps) the progress callback is called.
+const PROGRESS_STEPS: u64 = 1000;
+
+/// Options of a new or resumed recording.
+#[derive(Clone, Debug, Default)]
+pub struct RecordOptions {
+    /// Replace an existing output (and partial).
+    pub overwrite: bool,
+    /// Stop gracefully when this flag is set.
+    pub stop: Option<StopFlag>,
+    /// Stop gracefully when this deadline passes.
+    pub deadline: Option<Deadline>,
+}
+
+/// Where a resumed run ends.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum Until {
+    /// The recording's target (`target_steps` in its metadata).
+    #[default]
+    Target,
+    /// This step.
+    Step(u64),
+    /// This many simulated seconds beyond the recording's target.
+    Extend(f64),
+}
+
+/// Options of a resume.
+#[derive(Clone, Debug, Default)]
+pub struct ResumeOptions {
+    /// Continue from this checkpoint (or stop) step; default the last one.
+    pub from_step: Option<u64>,
+    /// Where to end.
+    pub until: Until,
+    /// Output; default the input without `.partial` (or the input itself).
+    pub output: Option<PathBuf>,
+    /// `key=value` configuration overrides (a changed config is refused unless `force`).
+    pub overrides: Vec<String>,
+    /// Continue although the checkpoint's format or config differs.
+    pub force: bool,
+    /// Output and stop options.
+    pub record: RecordOptions,
+}
+
+/// What [`Recording::run_until`] ended with.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RunOutcome {
+    /// The requested step was reached.
+    Reached,
+    /// A stop was requested; call [`Recording::suspend`] to keep the run resumable.
+    StopRequested(StopReason),
+}
+
+/// A finished recording.
+#[derive(Clone, Debug)]
+pub struct Summary {
+    /// The recording.
+    pub path: PathBuf,
+    /// The step it was created or resumed at.
+    pub from_step: u64,
+    /// Its last step.
+    pub steps: u64,
+    /// Its size [bytes].
+    pub bytes: u64,
+    /// Wall time since it was created or resumed [s].
+    pub seconds: f64,
+    /// Diagnostics of the last step.
+    pub diagnostics: Diagnostics,
+}
+
+/// A recording stopped early, resumable.
+#[derive(Clone, Debug)]
+pub struct Stopped {
+    /// The step it stopped at (a `/stop` resume point there).
+    pub step: u64,
+    /// Why.
+    pub reason: StopReason,
+    /// The `.partial` to resume.
+    pub partial: PathBuf,
+}
+
+impl Stopped {
+    /// The command that continues it.
+    pub fn resume_command(&self) -> String {
+        format!("chanmix resume {}", self.partial.display())
+    }
+}
+
+impl std::error::Error for Stopped {}
+
+impl std::fmt::Display for Stopped {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "stopped at step {} ({}); {} is resumable: {}",
+            self.step,
+            self.reason,
+            self.partial.display(),
+            self.resume_command()
+        )
+    }
+}
+
+/// A run being recorded.
+pub struct Recording {
+    cfg: RunConfig,
+    sim: AnySim,
+    obs: Observer,
+    writer: Background<SyncFile>,
+    output: Output,
+    target: u64,
+    from: u64,
+    opts: RecordOptions,
+    /// A `.partial` input that the finished output supersedes.
+    consumed_input: Option<PathBuf>,
+    warnings: Vec<String>,
+    started: Instant,
+}
+
+/// Where a resume starts: a checkpoint, or a stop point with its open window.
+enum ResumePoint {
+    Checkpoint(CheckpointMsg),
+    Stop(CheckpointMsg, WindowWire),
+}
+
+impl ResumePoint {
+    fn checkpoint(&self) -> &CheckpointMsg {
+        match self {
+            ResumePoint::Checkpoint(c) | ResumePoint::Stop(c, _) => c,
+        }
+    }
+}
+
+impl Recording {
+    /// Starts recording `cfg` (validated by the caller, who decides about
+    /// `--force`) into `out` for `target` steps: claims `out.partial`,
+    /// writes the identity records and the messages of step 0.
+    pub fn create(out: &Path, cfg: &RunConfig, target: u64, opts: RecordOptions) -> Result<Self> {
+        let warnings = cfg.validate(true)?;
+        let meta = run_meta(cfg, target)?;
+        let mut obs = Observer::of(cfg)?;
+        let claim = Claim {
+            overwrite: opts.overwrite,
+            reuse_partial: false,
+        };
+        let output = Output::claim(out, &partial_path(out), claim)?;
+        let rec = Recorder::create(SyncFile::new(output.file()?), &meta, &cfg.to_toml())?;
+        let mut writer = Background::spawn(rec);
+        let mut sim = AnySim::new(cfg)?;
+        for m in obs.observe(&mut sim, true, target == 0) {
+            writer.write(m)?;
+        }
+        Ok(Recording {
+            cfg: cfg.clone(),
+            sim,
+            obs,
+            writer,
+            output,
+            target,
+            from: 0,
+            opts,
+            consumed_input: None,
+            warnings,
+            started: Instant::now(),
+        })
+    }
+
+    /// Continues a recording (complete, `.partial`, truncated or stopped)
+    /// from its last resume point or `opts.from_step`: reads its index once,
+    /// checks the checkpoint against the configuration, copies every message
+    /// up to it into the new output and continues the run there. The result
+    /// is byte-identical to the uninterrupted run.
+    pub fn resume(input: &Path, opts: ResumeOptions) -> Result<Self> {
+        let s = scan(input)?;
+        let recorded = recording_config(&s.config_toml)
+            .map_err(|e| MessageError::new("config.toml", None, e))?;
+        let mut warnings = Vec::new();
+        let cfg = if opts.overrides.is_empty() {
+            recorded.clone()
+        } else {
+            let c = RunConfig::from_toml_with(&s.config_toml, &opts.overrides)?;
+            warnings.extend(c.validate(opts.force)?);
+            c
+        };
+        let from = resume_step(&s, opts.from_step, &cfg)?;
+        let point = match &s.stopped {
+            Some(sp) if sp.step == from && !s.checkpoints.contains(&from) => {
+                let stop = s.read_stop()?.ok_or_else(|| Error::NotResumable {
+                    path: input.to_path_buf(),
+                    why: format!("the stop point at step {from} cannot be read"),
+                })?;
+                ResumePoint::Stop(stop.checkpoint, stop.window)
+            }
+            _ => ResumePoint::Checkpoint(s.read_checkpoint(from)?),
+        };
+        // A damaged checkpoint is refused before the output is opened.
+        let mut sim = point.checkpoint().to_sim(&cfg)?;
+        let mut problems = point.checkpoint().problems(&cfg);
+        problems.extend(recorded.diff(&cfg));
+        if !problems.is_empty() {
+            if !opts.force {
+                return Err(Error::ConfigMismatch {
+                    step: from,
+                    problems,
+                });
+            }
+            warnings.push(format!(
+                "warning: continuing despite differences; the result is NOT bit-identical to the original run:\n{}",
+                problems.iter().map(|p| format!("  {p}")).collect::<Vec<_>>().join("\n")
+            ));
+        }
+        let until = resume_until(&s, opts.until, from, &cfg)?;
+        let (out, partial, same_as_input) = resume_output(input, opts.output.as_deref())?;
+        let claim = Claim {
+            overwrite: opts.record.overwrite || same_as_input,
+            reuse_partial: true,
+        };
+        let output = Output::claim(&out, &partial, claim)?;
+        let mut rec = Recorder::create(
+            SyncFile::new(output.file()?),
+            &run_meta(&cfg, until)?,
+            &cfg.to_toml(),
+        )?;
+        copy_until(
+            input,
+            from,
+            matches!(point, ResumePoint::Stop(..)),
+            &mut rec,
+        )?;
+        let mut writer = Background::spawn(rec);
+        let mut obs = Observer::of(&cfg)?;
+        if let ResumePoint::Stop(_, w) = &point {
+            obs.restore_window(w, from)?;
+            if until == from {
+                // The run ends where it stopped: its last step needs the
+                // checkpoint that the cadence did not write there.
+                writer.write(obs.checkpoint_message(&mut sim))?;
+            }
+        }
+        let superseded = input.to_string_lossy().ends_with(".partial") && input != out;
+        Ok(Recording {
+            cfg,
+            sim,
+            obs,
+            writer,
+            output,
+            target: until,
+            from,
+            opts: opts.record,
+            consumed_input: superseded.then(|| input.to_path_buf()),
+            warnings,
+            started: Instant::now(),
+        })
+    }
+
+    /// Steps the run to `step` (at most the target), writing every observed
+    /// message; `progress` gets the step every 1000 steps. Returns early,
+    /// after finishing the current step, when a stop is requested.
+    pub fn run_until(&mut self, step: u64, progress: &mut dyn FnMut(u64)) -> Result<RunOutcome> {
+        let target = self.target;
+        let (obs, writer) = (&mut self.obs, &mut self.writer);
+        let (stop, deadline) = (&self.opts.stop, &self.opts.deadline);
+        let mut reason = None;
+        let mut polls = 0u32;
+        self.sim.advance(step.min(target), |sim| -> Result<Flow> {
+            let s = sim.step_index();
+            for m in obs.observe(sim, false, s == target) {
+                writer.write(m)?;
+            }
+            if s.is_multiple_of(PROGRESS_STEPS) {
+                progress(s);
+            }
+            if s == target {
+                return Ok(Flow::Continue);
+            }
+            reason = stop.as_ref().and_then(StopFlag::requested);
+            polls += 1;
+            if reason.is_none() && polls.is_multiple_of(DEADLINE_POLL_STEPS) {
+                reason = deadline
+                    .as_ref()
+                    .filter(|d| d.passed())
+                    .map(|d| StopReason::WallTime(d.source.clone()));
+            }
+            Ok(if reason.is_some() {
+                Flow::Break
+            } else {
+                Flow::Continue
+            })
+        })?;
+        Ok(match reason {
+            Some(r) => RunOutcome::StopRequested(r),
+            None => RunOutcome::Reached,
+        })
+    }
+
+    /// Steps the run to its target (see [`Recording::run_until`]).
+    pub fn run(&mut self, progress: &mut dyn FnMut(u64)) -> Result<RunOutcome> {
+        self.run_until(self.target, progress)
+    }
+
+    /// Finishes the file at the target (summary, index, footer, fsync),
+    /// renames it to its final name and removes a `.partial` input that it
+    /// supersedes.
+    pub fn finish(self) -> Result<Summary> {
+        let step = self.sim.step_index();
+        if step != self.target {
+            return Err(Error::Usage(format!(
+                "finish() at step {step}, before the target step {}: call run() first",
+                self.target
+            )));
+        }
+        let Recording {
+            mut sim,
+            writer,
+            output,
+            from,
+            consumed_input,
+            started,
+            ..
+        } = self;
+        let diagnostics = sim.diagnostics();
+        drop(writer.finish()?);
+        let path = output.commit()?;
+        if let Some(input) = consumed_input {
+            if input.exists() {
+                std::fs::remove_file(&input).map_err(|e| Error::io(&input, e))?;
+            }
+        }
+        let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+        Ok(Summary {
+            path,
+            from_step: from,
+            steps: step,
+            bytes,
+            seconds: started.elapsed().as_secs_f64(),
+            diagnostics,
+        })
+    }
+
+    /// Stops here, resumably: writes a `/stop` resume point at the current
+    /// step (the full state and the open `/slices` window), ends and syncs
+    /// the file, and leaves it as `.partial` for [`Recording::resume`].
+    pub fn suspend(self, reason: StopReason) -> Result<Stopped> {
+        let Recording {
+            mut sim,
+            obs,
+            mut writer,
+            output,
+            ..
+        } = self;
+        writer.write(obs.stop_message(&mut sim, &reason.to_string()))?;
+        drop(writer.finish()?);
+        Ok(Stopped {
+            step: sim.step_index(),
+            reason,
+            partial: output.partial().to_path_buf(),
+        })
+    }
+
+    /// The current step.
+    pub fn step(&self) -> u64 {
+        self.sim.step_index()
+    }
+
+    /// The step the run ends at.
+    pub fn target(&self) -> u64 {
+        self.target
+    }
+
+    /// The step it was created (0) or resumed at.
+    pub fn from_step(&self) -> u64 {
+        self.from
+    }
+
+    /// The final path.
+    pub fn path(&self) -> &Path {
+        self.output.path()
+    }
+
+    /// The partial being written.
+    pub fn partial(&self) -> &Path {
+        self.output.partial()
+    }
+
+    /// The configuration being run.
+    pub fn config(&self) -> &RunConfig {
+        &self.cfg
+    }
+
+    /// Warnings for what `force` allowed (print them).
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+}
+
+/// The resume step: `asked`, which must be a resume point, or the last one.
+fn resume_step(s: &Scan, asked: Option<u64>, cfg: &RunConfig) -> Result<u64> {
+    let last = s.last_resume_point().ok_or_else(|| Error::NotResumable {
+        path: s.path().to_path_buf(),
+        why: "holds no readable checkpoint to resume from".into(),
+    })?;
+    let Some(f) = asked else {
+        return Ok(last);
+    };
+    let is_stop = s.stopped.as_ref().is_some_and(|sp| sp.step == f);
+    if s.checkpoints.contains(&f) || is_stop {
+        return Ok(f);
+    }
+    let every = cfg
+        .cadences()
+        .map(|c| c.checkpoint_every.to_string())
+        .unwrap_or_else(|_| "?".into());
+    let (first, last_ck) = (
+        s.checkpoints.first().copied().unwrap_or(0),
+        s.checkpoints.last().copied().unwrap_or(0),
+    );
+    Err(OutOfRange::new(
+        "--from-step",
+        f,
+        format!(
+            "no checkpoint at that step (checkpoints: {first} .. {last_ck}, every {every} steps{})",
+            s.stopped
+                .as_ref()
+                .map(|sp| format!("; stopped at {}", sp.step))
+                .unwrap_or_default()
+        ),
+    )
+    .into())
+}
+
+/// The step a resume runs to.
+fn resume_until(s: &Scan, until: Until, from: u64, cfg: &RunConfig) -> Result<u64> {
+    let target = s.target_steps().unwrap_or(from);
+    let u = match until {
+        Until::Target => target,
+        Until::Step(u) => u,
+        Until::Extend(t) => {
+            if !(t.is_finite() && t >= 0.0) {
+                return Err(OutOfRange::new("--extend", t, "must be a finite time >= 0 s").into());
+            }
+            target.max(s.last_step.unwrap_or(0)) + (t / cfg.numerics.dt).round() as u64
+        }
+    };
+    if u < from {
+        return Err(OutOfRange::new(
+            "--until-step",
+            u,
+            format!("must not be before the resume point at step {from}"),
+        )
+        .into());
+    }
+    Ok(u)
+}
+
+/// The output of a resume and the partial it is written as; whether the
+/// output is the input itself.
+fn resume_output(input: &Path, output: Option<&Path>) -> Result<(PathBuf, PathBuf, bool)> {
+    let out = output
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| strip_partial(input));
+    let same_as_input = out == input
+        || (out.exists()
+            && input.exists()
+            && std::fs::canonicalize(&out).map_err(|e| Error::io(&out, e))?
+                == std::fs::canonicalize(input).map_err(|e| Error::io(input, e))?);
+    let mut partial = partial_path(&out);
+    if partial == input {
+        let mut p = out.as_os_str().to_owned();
+        p.push(".resume.partial");
+        partial = PathBuf::from(p);
+    }
+    Ok((out, partial, same_as_input))
+}
+
+/// The final name of a partial: `x.mcap.partial` and `x.mcap.resume.partial`
+/// (what an interrupted resume of `x.mcap.partial` leaves) both continue `x.mcap`.
+fn strip_partial(p: &Path) -> PathBuf {
+    let s = p.to_string_lossy();
+    match s
+        .strip_suffix(".resume.partial")
+        .or_else(|| s.strip_suffix(".partial"))
+    {
+        Some(t) => PathBuf::from(t),
+        None => p.to_path_buf(),
+    }
+}
+
+/// Copies the messages of `input` up to its resume point at step `from`
+/// (the checkpoint there, or the messages of the step before a `/stop`,
+/// which is not copied), stopping before any later, possibly damaged, chunk.
+fn copy_until(
+    input: &Path,
+    from: u64,
+    from_stop: bool,
+    rec: &mut Recorder<SyncFile>,
+) -> Result<()> {
+    let mut s = MessageStream::open(input)?;
+    while let Some(m) = s.next_message()? {
+        let step = m.step;
+        if m.topic == Topic::Stop {
+            if from_stop && step == from {
+                break;
+            }
+            continue;
+        }
+        if step > from {
+            break;
+        }
+        let last = !from_stop && step == from && m.topic == Topic::Checkpoint;
+        rec.write(&Message {
+            topic: m.topic,
+            step,
+            log_time: m.log_time,
+            data: m.data,
+        })?;
+        if last {
+            break;
+        }
+    }
+    Ok(())
+}
