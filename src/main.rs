@@ -4,6 +4,13 @@
 use clap::Parser;
 
 fn main() {
+    // Die quietly on a closed pipe (`chanmix info run.mcap | head`), as
+    // command-line tools do, instead of panicking in `println!`.
+    // SAFETY: setting a signal's disposition to its default before any
+    // thread is started has no preconditions.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = chanmix::cli::Cli::parse();
     std::process::exit(chanmix::cli::main(cli));
 }

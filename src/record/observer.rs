@@ -206,7 +206,10 @@ impl Observer {
                 counts1: std::mem::replace(&mut self.counts[0], vec![0; boxes]),
                 counts2: std::mem::replace(&mut self.counts[1], vec![0; boxes]),
             };
+            // An empty window has no first step (what a fresh observer
+            // holds, so a stop right after a window matches a resume's).
             self.samples = 0;
+            self.first_step = 0;
             push(Topic::Slices, encode(&msg));
             push(
                 Topic::Diagnostics,

@@ -9,9 +9,9 @@
 //! Schedulers ask with SIGTERM (Slurm at the time limit or on preemption,
 //! then SIGKILL after its grace time), people with Ctrl-C (SIGINT); SIGUSR1
 //! is what `sbatch --signal=USR1@120` sends ahead of the limit.
-//! [`StopFlag::on_signals`] turns all three into a stop request; a second
-//! SIGINT aborts at once (exit code 130), leaving the file as a crash would:
-//! resumable from its last durable checkpoint.
+//! [`StopFlag::on_signals`] turns all three into a stop request; a SIGINT
+//! after any of them aborts at once (exit code 130), leaving the file as a
+//! crash would: resumable from its last durable checkpoint.
 //!
 //! A wall-time limit stops the same way, a safety margin before the limit:
 //! `--max-wall`, the `ACTION_WALLTIME_IN_MINUTES` that the workflow tool row
@@ -77,20 +77,18 @@ impl StopFlag {
     }
 
     /// A flag set by SIGTERM, SIGINT and SIGUSR1 (the handlers stay
-    /// installed for the life of the process); a second SIGINT exits the
-    /// process at once with code 130.
+    /// installed for the life of the process). Once one of them has come, a
+    /// SIGINT exits the process at once with code 130: the impatient second
+    /// Ctrl-C, for a stop that takes too long.
     pub fn on_signals() -> std::io::Result<StopFlag> {
         use signal_hook::consts::{SIGINT, SIGTERM, SIGUSR1};
         let flag = StopFlag::new();
-        let interrupted = Arc::new(AtomicBool::new(false));
-        // Order matters: the abort is armed by the first SIGINT's flag.
-        signal_hook::flag::register_conditional_shutdown(
-            SIGINT,
-            EXIT_ABORTED,
-            Arc::clone(&interrupted),
-        )?;
-        signal_hook::flag::register(SIGINT, Arc::clone(&interrupted))?;
+        let armed = Arc::new(AtomicBool::new(false));
+        // Order matters: SIGINT's abort looks at the flag before SIGINT's
+        // own handler below arms it, so only a later SIGINT aborts.
+        signal_hook::flag::register_conditional_shutdown(SIGINT, EXIT_ABORTED, Arc::clone(&armed))?;
         for sig in [SIGTERM, SIGINT, SIGUSR1] {
+            signal_hook::flag::register(sig, Arc::clone(&armed))?;
             signal_hook::flag::register_usize(sig, Arc::clone(&flag.state), sig as usize)?;
         }
         Ok(flag)

@@ -379,3 +379,8 @@ pub fn reference(steps: u64) -> PathBuf {
     g.insert(steps, p.clone());
     p
 }
+
+/// The `.partial` a recording of `out` is written as.
+pub fn partial_of(out: &Path) -> PathBuf {
+    PathBuf::from(format!("{}.partial", out.display()))
+}

@@ -1,0 +1,124 @@
+//! Every documented exit code of the binary, each from a real failure of
+//! its kind (README "Exit codes"): 0 success, 1 run failed, 2 bad input,
+//! 3 corrupt or truncated recording, 4 verification mismatch, 5 output
+//! locked by another process, 75 stopped early and resumable (130, the
+//! abort by a SIGINT after a stop signal, is in tests/stop.rs).
+
+#[path = "common/rec.rs"]
+mod rec;
+
+use chanmix::record::wire::{decode, encode, DiagnosticsMsg};
+use rec::*;
+use std::ffi::OsStr;
+
+fn os(s: &str) -> &OsStr {
+    OsStr::new(s)
+}
+
+#[test]
+fn each_exit_code_from_a_real_failure() {
+    let dir = TmpDir::new("exit-codes");
+    let r = reference(20_000);
+
+    // 0: success.
+    chanmix(["params", "--reynolds", "300"]).ok();
+
+    // 1: the run failed (a blow-up: dt far above t_c/10, forced).
+    chanmix([
+        "run",
+        "--preset",
+        "quick-2d",
+        "--force",
+        "--quiet",
+        "--steps",
+        "100",
+        "--set",
+        "numerics.dt=1e-4",
+    ])
+    .fails(1, &["simulation blew up at step", "left the domain"]);
+
+    // 2: bad input: a config value, an option, a usage error (clap's own
+    // code is 2 as well), a file that is not a recording.
+    chanmix(["run", "--preset", "quick-2d", "--set", "material.radius=0"])
+        .fails(2, &["material.radius = 0 is out of range", "> 0"]);
+    chanmix(["run", "--threads", "0", "--steps", "1"]).fails(2, &["--threads = 0"]);
+    chanmix([os("analyze"), r.as_os_str(), os("--ny"), os("1")]).fails(2, &["--ny = 1"]);
+    chanmix([
+        os("record"),
+        os("--max-wall"),
+        os("soon"),
+        os("-o"),
+        dir.join("x.mcap").as_os_str(),
+    ])
+    .fails(2, &["not a duration"]);
+    let text = dir.join("notes.mcap");
+    std::fs::write(&text, "not a recording").unwrap();
+    chanmix([os("info"), text.as_os_str()]).fails(2, &["not an MCAP file"]);
+
+    // 3: corrupt or truncated.
+    let bytes = std::fs::read(&r).unwrap();
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let o =
+        chanmix([os("replay"), cut.as_os_str(), os("--verify")]).fails(3, &["truncated at byte"]);
+    assert!(o.stderr.contains("chanmix recover"), "{}", o.stderr);
+
+    // 4: verification mismatch (a recorded diagnostics message altered, its
+    // chunk's CRC recomputed, so only re-simulation can tell).
+    let bad = dir.join("tampered.mcap");
+    rewrite(
+        &r,
+        &bad,
+        |m| {
+            if m.topic == "/diagnostics" && step_of(m) == 5_000 {
+                let mut d: DiagnosticsMsg = decode(&m.data).unwrap();
+                d.wall_hits += 1;
+                m.data = encode(&d);
+            }
+            true
+        },
+        |m| m.topic == "/checkpoint",
+    );
+    chanmix([os("replay"), bad.as_os_str(), os("--verify")])
+        .fails(4, &["MISMATCH at step 5000", "/diagnostics"]);
+
+    // 5: another process holds the output's lock.
+    let out = dir.join("busy.mcap");
+    let held = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(partial_of(&out))
+        .unwrap();
+    held.try_lock().unwrap();
+    chanmix([
+        os("record"),
+        os("--steps"),
+        os("10"),
+        os("--quiet"),
+        os("-o"),
+        out.as_os_str(),
+    ])
+    .fails(5, &["another process is writing", "busy.mcap.partial"]);
+    drop(held);
+
+    // 75: stopped early, resumable (a wall-time limit already reached).
+    let out = dir.join("short.mcap");
+    let o = chanmix([
+        os("record"),
+        os("--steps"),
+        os("20000"),
+        os("--quiet"),
+        os("--max-wall"),
+        os("0"),
+        os("-o"),
+        out.as_os_str(),
+    ]);
+    let o = o.fails(
+        75,
+        &["stopped at step 64", "wall-time limit", "chanmix resume"],
+    );
+    assert!(!o.stderr.contains("Error"), "{}", o.stderr);
+    chanmix([os("resume"), partial_of(&out).as_os_str(), os("--quiet")]).ok();
+    assert_same_messages(&r, &out);
+}
