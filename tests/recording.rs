@@ -424,3 +424,102 @@ fn verify_names_step_particle_and_field_of_a_tampered_frame() {
         ],
     );
 }
+
+#[test]
+fn cadences_in_time_and_transits_resolve_to_steps_and_are_recorded() {
+    use chanmix::config::{Cadence, ConfigError, RunConfig};
+    use chanmix::record::{RecordOptions, Recording};
+    let set = |extra: &[&str]| -> Result<RunConfig, ConfigError> {
+        let o: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
+        RunConfig::preset("quick-2d", &o)
+    };
+    let c = set(&[
+        "record.sample_every=\"5 us\"",
+        "record.slice_window=\"0.1 ms\"",
+        "record.frame_every=\"0.5 ms\"",
+        "record.tracer_every=\"1 transit\"",
+        "record.checkpoint_every=\"0.2 transit\"",
+    ])
+    .unwrap();
+    c.validate(false).unwrap();
+    assert_eq!(
+        c.record.checkpoint_every,
+        Cadence::Transits(0.2),
+        "{:?}",
+        c.record
+    );
+    let k = c.cadences().unwrap();
+    let transit = c.transit_time() / c.numerics.dt;
+    assert_eq!(
+        (k.sample_every, k.slice_window, k.frame_every),
+        (50, 1000, 5000)
+    );
+    assert_eq!(k.tracer_frame_every, transit.round() as u64);
+    // Rounded to the nearest whole number of windows.
+    assert_eq!(
+        k.checkpoint_every,
+        (0.2 * transit / 1000.0).round() as u64 * 1000
+    );
+    // The text round-trips (and so does the config hash).
+    let back = RunConfig::from_toml_with(&c.to_toml(), &[]).unwrap();
+    assert_eq!(back, c);
+    assert!(c.to_toml().contains("checkpoint_every = \"0.2 transit\""));
+    // Step counts stay exact and must nest; bad values name the field.
+    let e = set(&["record.slice_window=999"])
+        .unwrap()
+        .validate(false)
+        .unwrap_err();
+    assert!(
+        e.to_string().contains("record.slice_window = 999") && e.to_string().contains("multiple"),
+        "{e}"
+    );
+    let e = set(&["record.frame_every=\"0 ms\""])
+        .unwrap()
+        .validate(false)
+        .unwrap_err();
+    assert!(e.to_string().contains("record.frame_every = 0 ms"), "{e}");
+    let e = set(&["record.frame_every=\"-1 transit\""])
+        .unwrap()
+        .validate(false)
+        .unwrap_err();
+    assert!(e.to_string().contains("record.frame_every"), "{e}");
+    let e = set(&["record.frame_every=\"2 parsecs\""]).unwrap_err();
+    assert!(
+        e.to_string().contains("2 parsecs") && e.to_string().contains("transit"),
+        "{e}"
+    );
+
+    // A recording at such cadences records the step counts in its metadata
+    // and replays bit for bit.
+    let dir = TmpDir::new("cadences");
+    let out = dir.join("c.mcap");
+    let n = 2 * k.checkpoint_every + 3000;
+    let mut rec = Recording::create(&out, &c, n, RecordOptions::default()).unwrap();
+    rec.run(&mut |_| {}).unwrap();
+    rec.finish().unwrap();
+    let (meta, _) = identity(&out);
+    let got: serde_json::Value = serde_json::from_str(&meta["cadence_steps"]).unwrap();
+    assert_eq!(got["checkpoint_every"], k.checkpoint_every);
+    assert_eq!(got["tracer_every"], k.tracer_frame_every);
+    let s = chanmix::record::scan(&out).unwrap();
+    assert_eq!(
+        s.checkpoints,
+        vec![0, k.checkpoint_every, 2 * k.checkpoint_every, n]
+    );
+    let v = chanmix([
+        std::ffi::OsStr::new("replay"),
+        out.as_os_str(),
+        "--verify".as_ref(),
+    ])
+    .ok();
+    assert!(v.stdout.contains("match bit for bit"), "{v:?}");
+    let i = chanmix([std::ffi::OsStr::new("info"), out.as_os_str()]).ok();
+    assert!(
+        i.stdout.contains("as configured: frames 0.5 ms"),
+        "{}",
+        i.stdout
+    );
+    // A recording in steps has no such key (and is unchanged by the feature).
+    let (meta, _) = identity(&reference(12_000));
+    assert!(!meta.contains_key("cadence_steps"));
+}

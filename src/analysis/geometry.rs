@@ -119,7 +119,6 @@ fn finite_positive(option: &str, v: f64, limit_hi: Option<(f64, &str)>) -> Resul
 /// Resolves a spec against the recording's base grid (its defaults: one
 /// slice per base column, the base grid's intervals across y and z).
 pub fn resolve(spec: &GeometrySpec, base: &BaseGrid) -> Result<Geometry, OutOfRange> {
-    let dim = base.dim();
     let lx = base.lengths[0];
     if spec.slices_at.is_some() && spec.slice_spacing.is_some() {
         return Err(OutOfRange::new(
@@ -136,78 +135,11 @@ pub fn resolve(spec: &GeometrySpec, base: &BaseGrid) -> Result<Geometry, OutOfRa
         (None, Some(dx)) => dx.min(lx),
         (None, None) => base.cell(0),
     };
-    let tol = ALIGN_TOL * base.cell(0);
-    let mut slices = Vec::new();
-    if let Some(xs) = &spec.slices_at {
-        if xs.is_empty() {
-            return Err(OutOfRange::new(
-                "--slices-at",
-                "(empty)",
-                "needs at least one x",
-            ));
-        }
-        for &x in xs {
-            if !x.is_finite() {
-                return Err(OutOfRange::new(
-                    "--slices-at",
-                    x,
-                    "must be a finite position [m]",
-                ));
-            }
-            let (lo, hi) = (x - 0.5 * width, x + 0.5 * width);
-            if lo < -tol || hi > lx + tol {
-                return Err(OutOfRange::new(
-                    "--slices-at",
-                    x,
-                    format!(
-                        "the slice [{}, {}] m (width {} m) must lie inside the box [0, L_x = {lx}] m",
-                        m(lo),
-                        m(hi),
-                        m(width)
-                    ),
-                ));
-            }
-            slices.push(Slice {
-                x_lo: lo.max(0.0),
-                x_hi: hi.min(lx),
-            });
-        }
-        slices.sort_by(|a, b| a.x_lo.total_cmp(&b.x_lo));
-        slices.dedup();
-    } else if let Some(dx) = spec.slice_spacing {
-        finite_positive("--slice-spacing", dx, Some((lx, "L_x")))?;
-        let mut k = 0u64;
-        loop {
-            let lo = k as f64 * dx;
-            let hi = lo + width;
-            if hi > lx + tol {
-                break;
-            }
-            slices.push(Slice {
-                x_lo: lo,
-                x_hi: hi.min(lx),
-            });
-            k += 1;
-            if k > 1_000_000 {
-                return Err(OutOfRange::new(
-                    "--slice-spacing",
-                    dx,
-                    "gives more than 1e6 slices",
-                ));
-            }
-        }
-    } else {
-        let nx = base.n[0];
-        for i in 0..nx {
-            let lo = i as f64 * base.cell(0);
-            let hi = if i + 1 == nx {
-                lx
-            } else {
-                (i + 1) as f64 * base.cell(0)
-            };
-            slices.push(Slice { x_lo: lo, x_hi: hi });
-        }
-    }
+    let slices = match (&spec.slices_at, spec.slice_spacing) {
+        (Some(xs), _) => slices_at(xs, width, base)?,
+        (None, Some(dx)) => slices_every(dx, width, base)?,
+        (None, None) => base_columns(base),
+    };
     if slices.is_empty() {
         return Err(OutOfRange::new(
             "--slice-width",
@@ -215,33 +147,7 @@ pub fn resolve(spec: &GeometrySpec, base: &BaseGrid) -> Result<Geometry, OutOfRa
             format!("no slice of this width fits in L_x = {lx} m"),
         ));
     }
-    let ny = spec.ny.unwrap_or(base.n[1]);
-    if ny < 2 {
-        return Err(OutOfRange::new(
-            "--ny",
-            ny,
-            "n_s must be >= 2 (mu_i compares intervals across the channel)",
-        ));
-    }
-    if ny > 100_000 {
-        return Err(OutOfRange::new("--ny", ny, "must be <= 100000"));
-    }
-    let nz = if dim == 3 {
-        let nz = spec.nz.unwrap_or(base.n[2]);
-        if nz == 0 || nz > 100_000 {
-            return Err(OutOfRange::new("--nz", nz, "must be in [1, 100000]"));
-        }
-        nz
-    } else {
-        if let Some(nz) = spec.nz {
-            return Err(OutOfRange::new(
-                "--nz",
-                nz,
-                "a 3D option, but this recording is 2D (no z axis)",
-            ));
-        }
-        1
-    };
+    let (ny, nz) = intervals(spec, base)?;
     let boxes = slices.len() as u64 * ny as u64 * nz as u64;
     if boxes > 50_000_000 {
         return Err(OutOfRange::new(
@@ -254,13 +160,129 @@ pub fn resolve(spec: &GeometrySpec, base: &BaseGrid) -> Result<Geometry, OutOfRa
         ));
     }
     Ok(Geometry {
-        dim,
+        dim: base.dim(),
         lengths: base.lengths.clone(),
         width,
         slices,
         ny,
         nz,
     })
+}
+
+/// Slices of `width` centred at `xs` (sorted, duplicates dropped); each
+/// must lie inside the box.
+fn slices_at(xs: &[f64], width: f64, base: &BaseGrid) -> Result<Vec<Slice>, OutOfRange> {
+    let lx = base.lengths[0];
+    let tol = ALIGN_TOL * base.cell(0);
+    if xs.is_empty() {
+        return Err(OutOfRange::new(
+            "--slices-at",
+            "(empty)",
+            "needs at least one x",
+        ));
+    }
+    let mut slices = Vec::with_capacity(xs.len());
+    for &x in xs {
+        if !x.is_finite() {
+            return Err(OutOfRange::new(
+                "--slices-at",
+                x,
+                "must be a finite position [m]",
+            ));
+        }
+        let (lo, hi) = (x - 0.5 * width, x + 0.5 * width);
+        if lo < -tol || hi > lx + tol {
+            return Err(OutOfRange::new(
+                "--slices-at",
+                x,
+                format!(
+                    "the slice [{}, {}] m (width {} m) must lie inside the box [0, L_x = {lx}] m",
+                    m(lo),
+                    m(hi),
+                    m(width)
+                ),
+            ));
+        }
+        slices.push(Slice {
+            x_lo: lo.max(0.0),
+            x_hi: hi.min(lx),
+        });
+    }
+    slices.sort_by(|a, b| a.x_lo.total_cmp(&b.x_lo));
+    slices.dedup();
+    Ok(slices)
+}
+
+/// Slices of `width` starting every `dx` from x = 0, as long as they fit.
+fn slices_every(dx: f64, width: f64, base: &BaseGrid) -> Result<Vec<Slice>, OutOfRange> {
+    let lx = base.lengths[0];
+    let tol = ALIGN_TOL * base.cell(0);
+    finite_positive("--slice-spacing", dx, Some((lx, "L_x")))?;
+    let mut slices = Vec::new();
+    for k in 0u64.. {
+        let lo = k as f64 * dx;
+        let hi = lo + width;
+        if hi > lx + tol {
+            break;
+        }
+        if k >= 1_000_000 {
+            return Err(OutOfRange::new(
+                "--slice-spacing",
+                dx,
+                "gives more than 1e6 slices",
+            ));
+        }
+        slices.push(Slice {
+            x_lo: lo,
+            x_hi: hi.min(lx),
+        });
+    }
+    Ok(slices)
+}
+
+/// One slice per base-grid column (the last one ends exactly at L_x).
+fn base_columns(base: &BaseGrid) -> Vec<Slice> {
+    let nx = base.n[0];
+    (0..nx)
+        .map(|i| Slice {
+            x_lo: i as f64 * base.cell(0),
+            x_hi: if i + 1 == nx {
+                base.lengths[0]
+            } else {
+                (i + 1) as f64 * base.cell(0)
+            },
+        })
+        .collect()
+}
+
+/// The intervals across y (n_s) and z (1 in 2D), defaulting to the base grid's.
+fn intervals(spec: &GeometrySpec, base: &BaseGrid) -> Result<(usize, usize), OutOfRange> {
+    let ny = spec.ny.unwrap_or(base.n[1]);
+    if ny < 2 {
+        return Err(OutOfRange::new(
+            "--ny",
+            ny,
+            "n_s must be >= 2 (mu_i compares intervals across the channel)",
+        ));
+    }
+    if ny > 100_000 {
+        return Err(OutOfRange::new("--ny", ny, "must be <= 100000"));
+    }
+    if base.dim() != 3 {
+        return match spec.nz {
+            Some(nz) => Err(OutOfRange::new(
+                "--nz",
+                nz,
+                "a 3D option, but this recording is 2D (no z axis)",
+            )),
+            None => Ok((ny, 1)),
+        };
+    }
+    let nz = spec.nz.unwrap_or(base.n[2]);
+    if nz == 0 || nz > 100_000 {
+        return Err(OutOfRange::new("--nz", nz, "must be in [1, 100000]"));
+    }
+    Ok((ny, nz))
 }
 
 /// How a geometry maps onto the base grid: per slice the base columns
@@ -328,32 +350,29 @@ pub fn base_map(g: &Geometry, base: &BaseGrid) -> Result<BaseMap, OffGrid> {
         }
         columns.push((ia as usize, (ib as usize).min(base.n[0])));
     }
-    let nyb = base.n[1];
-    if !nyb.is_multiple_of(g.ny) {
-        return Err(OffGrid::Intervals {
-            option: "--ny",
-            n: g.ny,
-            base: nyb,
-            axis: "y",
-        });
-    }
-    let per_z = if g.dim == 3 {
-        let nzb = base.n[2];
-        if !nzb.is_multiple_of(g.nz) {
-            return Err(OffGrid::Intervals {
-                option: "--nz",
-                n: g.nz,
-                base: nzb,
-                axis: "z",
-            });
+    // Base boxes per interval along axis `d`, if the intervals group whole boxes.
+    let per = |option: &'static str, axis: &'static str, d: usize, n: usize| {
+        let nb = base.n[d];
+        if nb.is_multiple_of(n) {
+            Ok(nb / n)
+        } else {
+            Err(OffGrid::Intervals {
+                option,
+                n,
+                base: nb,
+                axis,
+            })
         }
-        nzb / g.nz
+    };
+    let per_y = per("--ny", "y", 1, g.ny)?;
+    let per_z = if g.dim == 3 {
+        per("--nz", "z", 2, g.nz)?
     } else {
         1
     };
     Ok(BaseMap {
         columns,
-        per_y: nyb / g.ny,
+        per_y,
         per_z,
     })
 }

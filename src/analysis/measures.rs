@@ -147,6 +147,144 @@ pub fn pooled_index(c: &Counts, ks: impl Iterator<Item = usize>) -> (Option<f64>
     (if ms > 0.0 { finite(vs / ms) } else { None }, nb)
 }
 
+/// The erfinv profile of one slice: points (y, erfinv(1 - 2 rho_1)) and the
+/// intervals where one species is absent (no point).
+#[derive(Default)]
+struct Profile {
+    ys: Vec<f64>,
+    zs: Vec<f64>,
+    saturated: usize,
+}
+
+/// The intervals of slice `s` and its Lambda row; its erfinv profile.
+fn slice_rows(
+    g: &Geometry,
+    c: &Counts,
+    clust: Option<&Counts>,
+    s: usize,
+    intervals: &mut Vec<IntervalRow>,
+) -> (LambdaRow, Profile) {
+    let (ny, nz) = (g.ny, g.nz);
+    let norm = (c.samples.max(1) * nz as u64) as f64;
+    let sl = &g.slices[s];
+    let x = sl.center();
+    let (mut lam, mut empty, mut particles) = (0.0, 0usize, 0.0);
+    let mut prof = Profile::default();
+    for iy in 0..ny {
+        let (mut a, mut b) = (0u64, 0u64);
+        for iz in 0..nz {
+            let k = g.index(s, iy, iz);
+            a += c.n1[k];
+            b += c.n2[k];
+        }
+        let y = g.y_from_center(iy);
+        let (n1, n2) = (a as f64 / norm, b as f64 / norm);
+        particles += (n1 + n2) * nz as f64;
+        let (rho1, rho2, mu, ei) = if a + b == 0 {
+            empty += 1;
+            (None, None, None, None)
+        } else {
+            let r1 = a as f64 / (a + b) as f64;
+            let r2 = b as f64 / (a + b) as f64;
+            let mu = 1.0 - (r1 - r2).abs();
+            lam += mu;
+            let ei = if a == 0 || b == 0 {
+                prof.saturated += 1;
+                None
+            } else {
+                erfinv(1.0 - 2.0 * r1).and_then(finite)
+            };
+            if let Some(e) = ei {
+                prof.ys.push(y);
+                prof.zs.push(e);
+            }
+            (Some(r1), Some(r2), Some(mu), ei)
+        };
+        let di = clust.and_then(|cc| pooled_index(cc, (0..nz).map(|iz| g.index(s, iy, iz))).0);
+        intervals.push(IntervalRow {
+            slice: s,
+            x,
+            interval: iy,
+            y,
+            n1,
+            n2,
+            rho1,
+            rho2,
+            mu,
+            erfinv: ei,
+            dispersion_index: di,
+        });
+    }
+    let di = clust.and_then(|cc| pooled_index(cc, (0..ny * nz).map(|l| s * ny * nz + l)).0);
+    let row = LambdaRow {
+        slice: s,
+        x,
+        x_lo: sl.x_lo,
+        x_hi: sl.x_hi,
+        lambda: lam,
+        lambda_per_ns: lam / ny as f64,
+        empty,
+        particles,
+        in_fit: empty == 0 && c.samples > 0,
+        dispersion_index: di,
+    };
+    (row, prof)
+}
+
+/// D at slice `s` (centre `x`) from its erfinv profile:
+/// erfinv(1 - 2 rho_1) = y / (2 sqrt(D x / <u_s>)), so the slope through the
+/// origin is b = 1/(2 sqrt(D x/u)), D = u / (4 x b^2), se(D) = 2 D se(b) / b.
+fn dispersion_row(s: usize, x: f64, prof: &Profile, mean_velocity: f64) -> DispersionRow {
+    let fit = fit_origin(&prof.ys, &prof.zs);
+    let (slope, d, d_se) = match &fit {
+        Some(f) if f.slope > 0.0 && x > 0.0 => {
+            let d = mean_velocity / (4.0 * x * f.slope * f.slope);
+            let se = f.slope_se.map(|e| 2.0 * d * e / f.slope);
+            (finite(f.slope), finite(d), se.and_then(finite))
+        }
+        Some(f) => (finite(f.slope), None, None),
+        None => (None, None, None),
+    };
+    DispersionRow {
+        slice: s,
+        x,
+        slope,
+        d,
+        d_se,
+        points: prof.ys.len(),
+        saturated: prof.saturated,
+        d_over_ref: None,
+        d_over_ref_se: None,
+    }
+}
+
+/// Divides D(x) by D at the slice with a D nearest `x_ref` (errors combined
+/// in quadrature; zero at the reference itself). Returns (x_ref, D(x_ref)).
+fn normalise_to_reference(dispersion: &mut [DispersionRow], x_ref: f64) -> Option<(f64, f64)> {
+    let (rs, rx, dref, dref_se) = dispersion
+        .iter()
+        .filter(|r| r.d.is_some())
+        .min_by(|a, b| (a.x - x_ref).abs().total_cmp(&(b.x - x_ref).abs()))
+        .map(|r| (r.slice, r.x, r.d.unwrap_or(0.0), r.d_se))?;
+    for r in dispersion.iter_mut() {
+        if let Some(d) = r.d {
+            let ratio = d / dref;
+            r.d_over_ref = finite(ratio);
+            r.d_over_ref_se = if r.slice == rs {
+                Some(0.0)
+            } else {
+                match (r.d_se, dref_se) {
+                    (Some(e), Some(er)) => {
+                        finite(ratio * libm::sqrt((e / d).powi(2) + (er / dref).powi(2)))
+                    }
+                    _ => None,
+                }
+            };
+        }
+    }
+    Some((rx, dref))
+}
+
 /// Computes every table. `clust` holds per-sample squares (may be the
 /// same counts); `x_ref` picks the reference slice (nearest with a D).
 pub fn measure(
@@ -156,96 +294,13 @@ pub fn measure(
     mean_velocity: f64,
     x_ref: f64,
 ) -> Measures {
-    let (ny, nz) = (g.ny, g.nz);
-    let norm = (c.samples.max(1) * nz as u64) as f64;
     let mut intervals = Vec::new();
     let mut lambda = Vec::new();
     let mut dispersion = Vec::new();
-    for (s, sl) in g.slices.iter().enumerate() {
-        let x = sl.center();
-        let (mut lam, mut empty, mut particles) = (0.0, 0usize, 0.0);
-        let (mut ys, mut zs, mut saturated) = (Vec::new(), Vec::new(), 0usize);
-        for iy in 0..ny {
-            let (mut a, mut b) = (0u64, 0u64);
-            for iz in 0..nz {
-                let k = g.index(s, iy, iz);
-                a += c.n1[k];
-                b += c.n2[k];
-            }
-            let y = g.y_from_center(iy);
-            let (n1, n2) = (a as f64 / norm, b as f64 / norm);
-            particles += (n1 + n2) * nz as f64;
-            let (rho1, rho2, mu, ei) = if a + b == 0 {
-                empty += 1;
-                (None, None, None, None)
-            } else {
-                let r1 = a as f64 / (a + b) as f64;
-                let r2 = b as f64 / (a + b) as f64;
-                let mu = 1.0 - (r1 - r2).abs();
-                lam += mu;
-                let ei = if a == 0 || b == 0 {
-                    saturated += 1;
-                    None
-                } else {
-                    erfinv(1.0 - 2.0 * r1).and_then(finite)
-                };
-                if let Some(e) = ei {
-                    ys.push(y);
-                    zs.push(e);
-                }
-                (Some(r1), Some(r2), Some(mu), ei)
-            };
-            let di = clust.and_then(|cc| pooled_index(cc, (0..nz).map(|iz| g.index(s, iy, iz))).0);
-            intervals.push(IntervalRow {
-                slice: s,
-                x,
-                interval: iy,
-                y,
-                n1,
-                n2,
-                rho1,
-                rho2,
-                mu,
-                erfinv: ei,
-                dispersion_index: di,
-            });
-        }
-        let di = clust.and_then(|cc| pooled_index(cc, (0..ny * nz).map(|l| s * ny * nz + l)).0);
-        lambda.push(LambdaRow {
-            slice: s,
-            x,
-            x_lo: sl.x_lo,
-            x_hi: sl.x_hi,
-            lambda: lam,
-            lambda_per_ns: lam / ny as f64,
-            empty,
-            particles,
-            in_fit: empty == 0 && c.samples > 0,
-            dispersion_index: di,
-        });
-        // erfinv(1 - 2 rho_1) = y / (2 sqrt(D x / <u_s>)): slope b = 1/(2 sqrt(D x/u)),
-        // D = u / (4 x b^2), se(D) = 2 D se(b) / b.
-        let fit = fit_origin(&ys, &zs);
-        let (slope, d, d_se) = match &fit {
-            Some(f) if f.slope > 0.0 && x > 0.0 => {
-                let d = mean_velocity / (4.0 * x * f.slope * f.slope);
-                let se = f.slope_se.map(|e| 2.0 * d * e / f.slope);
-                (finite(f.slope), finite(d), se.and_then(finite))
-            }
-            Some(f) => (finite(f.slope), None, None),
-            None => (None, None, None),
-        };
-        dispersion.push(DispersionRow {
-            slice: s,
-            x,
-            slope,
-            d,
-            d_se,
-            points: ys.len(),
-            saturated,
-            d_over_ref: None,
-            d_over_ref_se: None,
-        });
+    for s in 0..g.slices.len() {
+        let (row, prof) = slice_rows(g, c, clust, s, &mut intervals);
+        dispersion.push(dispersion_row(s, row.x, &prof, mean_velocity));
+        lambda.push(row);
     }
     let (fx, fy): (Vec<f64>, Vec<f64>) = lambda
         .iter()
@@ -253,45 +308,14 @@ pub fn measure(
         .map(|r| (r.x, r.lambda))
         .unzip();
     let lambda_fit = fit_line(&fx, &fy);
-    let reference = dispersion
-        .iter()
-        .filter(|r| r.d.is_some())
-        .min_by(|a, b| (a.x - x_ref).abs().total_cmp(&(b.x - x_ref).abs()))
-        .map(|r| (r.slice, r.x, r.d.unwrap_or(0.0), r.d_se));
-    if let Some((rs, rx, dref, dref_se)) = reference {
-        for r in dispersion.iter_mut() {
-            if let Some(d) = r.d {
-                let ratio = d / dref;
-                r.d_over_ref = finite(ratio);
-                r.d_over_ref_se = if r.slice == rs {
-                    Some(0.0)
-                } else {
-                    match (r.d_se, dref_se) {
-                        (Some(e), Some(er)) => {
-                            finite(ratio * libm::sqrt((e / d).powi(2) + (er / dref).powi(2)))
-                        }
-                        _ => None,
-                    }
-                };
-            }
-        }
-        Measures {
-            intervals,
-            lambda,
-            lambda_fit,
-            dispersion,
-            x_ref: Some(rx),
-            d_ref: finite(dref),
-        }
-    } else {
-        Measures {
-            intervals,
-            lambda,
-            lambda_fit,
-            dispersion,
-            x_ref: None,
-            d_ref: None,
-        }
+    let reference = normalise_to_reference(&mut dispersion, x_ref);
+    Measures {
+        intervals,
+        lambda,
+        lambda_fit,
+        dispersion,
+        x_ref: reference.map(|r| r.0),
+        d_ref: reference.and_then(|r| finite(r.1)),
     }
 }
 

@@ -1,10 +1,10 @@
 //! `chanmix info`: what a recording holds.
 
 use crate::record::wire::Topic;
-use crate::record::{recording_config, scan};
+use crate::record::{recording_config, scan, Scan};
 use anyhow::Result;
 use clap::Args;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Options of `chanmix info`.
 #[derive(Args, Debug)]
@@ -25,16 +25,29 @@ pub fn run(a: InfoArgs) -> Result<()> {
         .and_then(|d| d.parse().ok())
         .unwrap_or(f64::NAN);
     if a.format == "json" {
-        let mut v = serde_json::to_value(&s)?;
-        v["dt"] = serde_json::json!(dt);
-        if let Some(l) = s.last_step {
-            v["time_covered"] =
-                serde_json::json!([s.first_step.unwrap_or(0) as f64 * dt, l as f64 * dt]);
-        }
-        println!("{}", serde_json::to_string_pretty(&v)?);
-        return Ok(());
+        return print_json(&s, dt);
     }
-    println!("file            {}", a.file.display());
+    print_identity(&a.file, &s);
+    print_config(&s);
+    print_contents(&s, dt);
+    Ok(())
+}
+
+/// The scan as JSON, with dt and the time covered.
+fn print_json(s: &Scan, dt: f64) -> Result<()> {
+    let mut v = serde_json::to_value(s)?;
+    v["dt"] = serde_json::json!(dt);
+    if let Some(l) = s.last_step {
+        v["time_covered"] =
+            serde_json::json!([s.first_step.unwrap_or(0) as f64 * dt, l as f64 * dt]);
+    }
+    println!("{}", serde_json::to_string_pretty(&v)?);
+    Ok(())
+}
+
+/// File, completeness, damage, stop point and metadata.
+fn print_identity(file: &Path, s: &Scan) {
+    println!("file            {}", file.display());
     println!("size            {} bytes", s.len);
     println!(
         "complete        {}",
@@ -52,7 +65,7 @@ pub fn run(a: InfoArgs) -> Result<()> {
             "stopped         at step {} ({}); continue it with `chanmix resume {}`",
             sp.step,
             sp.reason,
-            a.file.display()
+            file.display()
         );
     }
     for k in [
@@ -69,6 +82,10 @@ pub fn run(a: InfoArgs) -> Result<()> {
             println!("{:<16}{}", k, v);
         }
     }
+}
+
+/// The configuration and the cadences in steps.
+fn print_config(s: &Scan) {
     if let Ok(cfg) = recording_config(&s.config_toml) {
         let d = cfg.derived();
         let lz = cfg
@@ -105,6 +122,10 @@ pub fn run(a: InfoArgs) -> Result<()> {
             }
         }
     }
+}
+
+/// Steps, channels and checkpoints.
+fn print_contents(s: &Scan, dt: f64) {
     if let (Some(f), Some(l)) = (s.first_step, s.last_step) {
         println!(
             "steps           {} .. {} ({:.6e} s .. {:.6e} s)",
@@ -134,5 +155,4 @@ pub fn run(a: InfoArgs) -> Result<()> {
         format!("[{}, {}, ..., {}]", ck[0], ck[1], ck[ck.len() - 1])
     };
     println!("checkpoints     {} at steps {}", ck.len(), list);
-    Ok(())
 }

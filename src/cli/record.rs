@@ -1,7 +1,7 @@
 //! `chanmix record`: a run written as an MCAP recording with checkpoints.
 
-use super::run::{progress, steps_for};
-use super::{conclude, thread_pool, ConfigArgs, StopArgs};
+use super::run::{progress, steps_for, RunSpec};
+use super::{conclude, thread_pool, StopArgs};
 use crate::record::{RecordOptions, Recording, StopFlag};
 use anyhow::{Context, Result};
 use clap::Args;
@@ -10,27 +10,15 @@ use std::path::PathBuf;
 /// Options of `chanmix record`.
 #[derive(Args, Debug, Clone)]
 pub struct RecordArgs {
-    /// Configuration source and overrides.
+    /// Configuration, length, threads.
     #[command(flatten)]
-    pub config: ConfigArgs,
-    /// Number of DEM steps.
-    #[arg(long, conflicts_with = "until")]
-    pub steps: Option<u64>,
-    /// Simulated time to reach [s] (default: one transit).
-    #[arg(long)]
-    pub until: Option<f64>,
-    /// Worker threads (results do not depend on it).
-    #[arg(long)]
-    pub threads: Option<usize>,
+    pub run: RunSpec,
     /// Output recording.
     #[arg(short, long)]
     pub output: PathBuf,
     /// Replace an existing output file.
     #[arg(long)]
     pub overwrite: bool,
-    /// No progress bar.
-    #[arg(long)]
-    pub quiet: bool,
     /// Graceful stop on a wall-time limit (SIGTERM, SIGINT and SIGUSR1
     /// always stop gracefully).
     #[command(flatten)]
@@ -41,15 +29,15 @@ pub struct RecordArgs {
 pub fn run(a: RecordArgs) -> Result<()> {
     // First, so that a signal from now on stops gracefully.
     let stop = StopFlag::on_signals()?;
-    let cfg = a.config.load()?;
-    let n = steps_for(&cfg, a.steps, a.until)?;
+    let cfg = a.run.config.load()?;
+    let n = steps_for(&cfg, a.run.steps, a.run.until)?;
     let opts = RecordOptions {
         overwrite: a.overwrite,
         stop: Some(stop),
         deadline: a.stop.deadline()?,
     };
-    let pool = thread_pool(a.threads)?;
-    let pb = progress(n, a.quiet, "record");
+    let pool = thread_pool(a.run.threads)?;
+    let pb = progress(n, a.run.quiet, "record");
     let summary = pool.install(|| -> Result<_> {
         let mut rec = Recording::create(&a.output, &cfg, n, opts)?;
         let outcome = rec.run(&mut |s| pb.set_position(s)).with_context(|| {

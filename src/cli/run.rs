@@ -10,9 +10,9 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::time::Instant;
 
-/// Options of `chanmix run`.
+/// What to run: the configuration, for how long, on how many threads.
 #[derive(Args, Debug, Clone, Default)]
-pub struct RunArgs {
+pub struct RunSpec {
     /// Configuration source and overrides.
     #[command(flatten)]
     pub config: ConfigArgs,
@@ -25,12 +25,20 @@ pub struct RunArgs {
     /// Worker threads (default: all cores). Results do not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Output format of the final diagnostics.
-    #[arg(long, default_value = "text", value_parser = ["text", "json"])]
-    pub format: String,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// Options of `chanmix run`.
+#[derive(Args, Debug, Clone, Default)]
+pub struct RunArgs {
+    /// Configuration, length, threads.
+    #[command(flatten)]
+    pub run: RunSpec,
+    /// Output format of the final diagnostics.
+    #[arg(long, default_value = "text", value_parser = ["text", "json"])]
+    pub format: String,
 }
 
 /// Number of steps requested by --steps / --until (default one transit).
@@ -126,10 +134,10 @@ pub fn print_diagnostics(d: &Diagnostics, radius: f64) {
 
 /// Runs `chanmix run`.
 pub fn run(a: RunArgs) -> Result<()> {
-    let cfg = a.config.load()?;
-    let n = steps_for(&cfg, a.steps, a.until)?;
-    let pool = thread_pool(a.threads)?;
-    let pb = progress(n, a.quiet, "run");
+    let cfg = a.run.config.load()?;
+    let n = steps_for(&cfg, a.run.steps, a.run.until)?;
+    let pool = thread_pool(a.run.threads)?;
+    let pb = progress(n, a.run.quiet, "run");
     let out = pool.install(|| simulate(&cfg, n, &pb))?;
     if a.format == "json" {
         println!("{}", serde_json::to_string_pretty(&out.diagnostics)?);

@@ -8,6 +8,8 @@
 
 use crate::analysis::output::sig;
 use crate::analysis::Report;
+use plotters::chart::MeshStyle;
+use plotters::coord::ranged1d::ValueFormatter;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -52,6 +54,79 @@ const GREY: RGBColor = RGBColor(120, 120, 120);
 
 fn font(size: u32) -> TextStyle<'static> {
     (FAMILY, size).into_font().color(&BLACK)
+}
+
+/// A chart frame: the caption, the margin and the label areas that every
+/// figure shares.
+fn frame<'a, 'b, DB: DrawingBackend, S: AsRef<str>>(
+    root: &'a DrawingArea<DB, Shift>,
+    caption: S,
+    y_area: u32,
+) -> ChartBuilder<'a, 'b, DB> {
+    let mut b = ChartBuilder::on(root);
+    b.caption(caption, font(22))
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(y_area);
+    b
+}
+
+/// Draws the axes with their descriptions in the figures' style.
+fn axes<X, Y, XT, YT, DB>(mesh: &mut MeshStyle<'_, '_, X, Y, DB>, x: &str, y: &str) -> Res
+where
+    X: Ranged<ValueType = XT> + ValueFormatter<XT>,
+    Y: Ranged<ValueType = YT> + ValueFormatter<YT>,
+    DB: DrawingBackend,
+{
+    mesh.x_desc(x)
+        .y_desc(y)
+        .label_style(font(15))
+        .axis_desc_style(font(17))
+        .light_line_style(WHITE.mix(0.0))
+        .draw()
+        .map_err(e)
+}
+
+/// Draws the series labels in a framed, nearly opaque box at `pos`.
+fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    pos: SeriesLabelPosition,
+    size: u32,
+) -> Res {
+    chart
+        .configure_series_labels()
+        .position(pos)
+        .label_font(font(size))
+        .background_style(WHITE.mix(0.9))
+        .border_style(GREY)
+        .draw()
+        .map_err(e)
+}
+
+/// " \u{b1} se" with two significant digits, or nothing.
+fn plus_minus(se: Option<f64>) -> String {
+    se.map(|s| format!(" \u{b1} {}", sig(s, 2)))
+        .unwrap_or_default()
+}
+
+/// Draws a labelled line through `pts` (a fit).
+fn draw_line<'a, DB: DrawingBackend + 'a, CT: CoordTranslate<From = (f64, f64)>>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    pts: Vec<(f64, f64)>,
+    style: ShapeStyle,
+    label: String,
+) -> Res {
+    chart
+        .draw_series(LineSeries::new(pts, style))
+        .map_err(e)?
+        .label(label)
+        .legend(line_mark(style));
+    Ok(())
+}
+
+/// A line's legend mark: a short segment of the same style.
+fn line_mark(style: ShapeStyle) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(a, b)| PathElement::new(vec![(a, b), (a + 20, b)], style)
 }
 
 /// Renders `$f(&area, $r)` to `$dir/$name.svg` and `.png`.
@@ -278,22 +353,10 @@ fn fig_mu<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res 
     }
     // Left: mu_i across the slices.
     {
-        let mut chart = ChartBuilder::on(&left)
-            .caption("\u{3bc}\u{1d62} across two slices", font(22))
-            .margin(15)
-            .x_label_area_size(50)
-            .y_label_area_size(60)
+        let mut chart = frame(&left, "\u{3bc}\u{1d62} across two slices", 60)
             .build_cartesian_2d(-half..half, 0.0..1.35)
             .map_err(e)?;
-        chart
-            .configure_mesh()
-            .x_desc("y \u{2212} Ly/2 [mm]")
-            .y_desc("\u{3bc}\u{1d62} = 1 \u{2212} |\u{3c1}\u{1d62},\u{2081} \u{2212} \u{3c1}\u{1d62},\u{2082}|")
-            .label_style(font(15))
-            .axis_desc_style(font(17))
-            .light_line_style(WHITE.mix(0.0))
-            .draw()
-            .map_err(e)?;
+        axes(&mut chart.configure_mesh(), "y \u{2212} Ly/2 [mm]", "\u{3bc}\u{1d62} = 1 \u{2212} |\u{3c1}\u{1d62},\u{2081} \u{2212} \u{3c1}\u{1d62},\u{2082}|")?;
         for (k, &s) in picks.iter().enumerate() {
             let col = if k == 0 { C3 } else { C4 };
             let pts: Vec<(f64, f64)> = rows(s)
@@ -308,34 +371,18 @@ fn fig_mu<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res 
                 format!("\u{3bc}\u{1d62} at x\u{209b} = {} mm", sig(x, 3))
             );
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font(font(15))
-            .background_style(WHITE.mix(0.9))
-            .border_style(GREY)
-            .draw()
-            .map_err(e)?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight, 15)?;
     }
     // Right: the relative densities.
     {
-        let mut chart = ChartBuilder::on(&right)
-            .caption("relative densities \u{3c1}\u{1d62},\u{2096}", font(22))
-            .margin(15)
-            .x_label_area_size(50)
-            .y_label_area_size(60)
+        let mut chart = frame(&right, "relative densities \u{3c1}\u{1d62},\u{2096}", 60)
             .build_cartesian_2d(-half..half, 0.0..1.5)
             .map_err(e)?;
-        chart
-            .configure_mesh()
-            .x_desc("y \u{2212} Ly/2 [mm]")
-            .y_desc("\u{3c1}\u{1d62},\u{2096} = N\u{1d62},\u{2096} / (N\u{1d62},\u{2081} + N\u{1d62},\u{2082})")
-            .y_labels(8)
-            .label_style(font(15))
-            .axis_desc_style(font(17))
-            .light_line_style(WHITE.mix(0.0))
-            .draw()
-            .map_err(e)?;
+        axes(
+            chart.configure_mesh().y_labels(8),
+            "y \u{2212} Ly/2 [mm]",
+            "\u{3c1}\u{1d62},\u{2096} = N\u{1d62},\u{2096} / (N\u{1d62},\u{2081} + N\u{1d62},\u{2082})",
+        )?;
         for (k, &s) in picks.iter().enumerate() {
             let x = r.geometry.slices[s].center() * 1e3;
             for (sp, col) in [(1usize, C1), (2usize, C2)] {
@@ -351,14 +398,7 @@ fn fig_mu<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res 
                 );
             }
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperMiddle)
-            .label_font(font(14))
-            .background_style(WHITE.mix(0.9))
-            .border_style(GREY)
-            .draw()
-            .map_err(e)?;
+        legend(&mut chart, SeriesLabelPosition::UpperMiddle, 14)?;
     }
     Ok(())
 }
@@ -374,28 +414,21 @@ fn fig_lambda<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> 
     let pts: Vec<(f64, f64)> = m.lambda.iter().map(|l| (l.x * 1e3, l.lambda)).collect();
     let ymax = pts.iter().map(|p| p.1).fold(0.0f64, f64::max).max(1e-3);
     let lx = r.lengths[0] * 1e3;
-    let mut chart = ChartBuilder::on(root)
-        .caption(
-            format!(
-                "Size of the mixing zone \u{39b}(x), n\u{209b} = {}",
-                r.geometry.ny
-            ),
-            font(22),
-        )
-        .margin(15)
-        .x_label_area_size(50)
-        .y_label_area_size(65)
-        .build_cartesian_2d(0.0..lx, 0.0..ymax * 1.3)
-        .map_err(e)?;
-    chart
-        .configure_mesh()
-        .x_desc("slice position x\u{209b} [mm]")
-        .y_desc("\u{39b} = \u{3a3}\u{1d62} \u{3bc}\u{1d62}")
-        .label_style(font(15))
-        .axis_desc_style(font(17))
-        .light_line_style(WHITE.mix(0.0))
-        .draw()
-        .map_err(e)?;
+    let mut chart = frame(
+        root,
+        format!(
+            "Size of the mixing zone \u{39b}(x), n\u{209b} = {}",
+            r.geometry.ny
+        ),
+        65,
+    )
+    .build_cartesian_2d(0.0..lx, 0.0..ymax * 1.3)
+    .map_err(e)?;
+    axes(
+        &mut chart.configure_mesh(),
+        "slice position x\u{209b} [mm]",
+        "\u{39b} = \u{3a3}\u{1d62} \u{3bc}\u{1d62}",
+    )?;
     let (inf, outf): (Vec<_>, Vec<_>) = m.lambda.iter().partition(|l| l.in_fit);
     chart
         .draw_series(
@@ -432,30 +465,17 @@ fn fig_lambda<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> 
             (x0 * 1e3, f.intercept + f.slope * x0),
             (x1 * 1e3, f.intercept + f.slope * x1),
         ];
-        let se = f
-            .slope_se
-            .map(|s| format!(" \u{b1} {}", sig(s, 2)))
-            .unwrap_or_default();
+        let se = plus_minus(f.slope_se);
         let r2 =
             f.r2.map(|v| format!(", R\u{b2} = {}", sig(v, 3)))
                 .unwrap_or_default();
-        chart
-            .draw_series(LineSeries::new(line, C2.stroke_width(2)))
-            .map_err(e)?
-            .label(format!(
-                "fit: d\u{39b}/dx = {}{se} m\u{207b}\u{b9}{r2}",
-                sig(f.slope, 4)
-            ))
-            .legend(|(a, b)| PathElement::new(vec![(a, b), (a + 20, b)], C2.stroke_width(2)));
+        let label = format!(
+            "fit: d\u{39b}/dx = {}{se} m\u{207b}\u{b9}{r2}",
+            sig(f.slope, 4)
+        );
+        draw_line(&mut chart, line, C2.stroke_width(2), label)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .label_font(font(15))
-        .background_style(WHITE.mix(0.9))
-        .border_style(GREY)
-        .draw()
-        .map_err(e)?;
+    legend(&mut chart, SeriesLabelPosition::UpperLeft, 15)?;
     Ok(())
 }
 
@@ -478,28 +498,21 @@ fn fig_dispersion<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report)
     let (lo, hi) = padded(lo.min(0.0), hi.max(1.0));
     let hi = hi + 0.25 * (hi - lo); // room for the legend
     let xr = m.x_ref.unwrap_or(0.0);
-    let mut chart = ChartBuilder::on(root)
-        .caption(
-            format!(
-                "Lateral dispersion D(x)/D(x_ref), x_ref = {} mm",
-                sig(xr * 1e3, 3)
-            ),
-            font(22),
-        )
-        .margin(15)
-        .x_label_area_size(50)
-        .y_label_area_size(65)
-        .build_cartesian_2d(0.0..lx, lo..hi)
-        .map_err(e)?;
-    chart
-        .configure_mesh()
-        .x_desc("slice position x\u{209b} [mm]")
-        .y_desc("D(x) / D(x_ref)")
-        .label_style(font(15))
-        .axis_desc_style(font(17))
-        .light_line_style(WHITE.mix(0.0))
-        .draw()
-        .map_err(e)?;
+    let mut chart = frame(
+        root,
+        format!(
+            "Lateral dispersion D(x)/D(x_ref), x_ref = {} mm",
+            sig(xr * 1e3, 3)
+        ),
+        65,
+    )
+    .build_cartesian_2d(0.0..lx, lo..hi)
+    .map_err(e)?;
+    axes(
+        &mut chart.configure_mesh(),
+        "slice position x\u{209b} [mm]",
+        "D(x) / D(x_ref)",
+    )?;
     chart
         .draw_series(std::iter::once(PathElement::new(
             vec![(0.0, 1.0), (lx, 1.0)],
@@ -544,23 +557,16 @@ fn fig_dispersion<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report)
                 )))
                 .map_err(e)?
                 .label(lab)
-                .legend(|(a, b)| PathElement::new(vec![(a, b), (a + 20, b)], C2.stroke_width(2)));
+                .legend(line_mark(C2.stroke_width(2)));
         } else {
             chart
                 .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
                 .map_err(e)?
                 .label(lab)
-                .legend(|(a, b)| PathElement::new(vec![(a, b), (a + 20, b)], C2.stroke_width(2)));
+                .legend(line_mark(C2.stroke_width(2)));
         }
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .label_font(font(15))
-        .background_style(WHITE.mix(0.9))
-        .border_style(GREY)
-        .draw()
-        .map_err(e)?;
+    legend(&mut chart, SeriesLabelPosition::UpperLeft, 15)?;
     Ok(())
 }
 
@@ -581,27 +587,21 @@ fn fig_msd<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res
     });
     let m1 = m1.max(ms.saturation) * 4.0;
     let m0 = m0 / 3.0;
-    let mut chart = ChartBuilder::on(root)
-        .caption(
-            "Lateral mean-squared displacement of single particles",
-            font(22),
-        )
-        .margin(15)
-        .x_label_area_size(50)
-        .y_label_area_size(80)
-        .build_cartesian_2d((t0 / 1.5..t1 * 1.5).log_scale(), (m0..m1).log_scale())
-        .map_err(e)?;
-    chart
-        .configure_mesh()
-        .x_desc("time since first appearance t [ms]")
-        .y_desc("\u{27e8}(y(t) \u{2212} y(0))\u{b2}\u{27e9} [m\u{b2}]")
-        .label_style(font(15))
-        .axis_desc_style(font(17))
-        .x_label_formatter(&|v| sig(*v, 2))
-        .y_label_formatter(&|v| sig(*v, 2))
-        .light_line_style(WHITE.mix(0.0))
-        .draw()
-        .map_err(e)?;
+    let mut chart = frame(
+        root,
+        "Lateral mean-squared displacement of single particles",
+        80,
+    )
+    .build_cartesian_2d((t0 / 1.5..t1 * 1.5).log_scale(), (m0..m1).log_scale())
+    .map_err(e)?;
+    axes(
+        chart
+            .configure_mesh()
+            .x_label_formatter(&|v| sig(*v, 2))
+            .y_label_formatter(&|v| sig(*v, 2)),
+        "time since first appearance t [ms]",
+        "\u{27e8}(y(t) \u{2212} y(0))\u{b2}\u{27e9} [m\u{b2}]",
+    )?;
     chart
         .draw_series(pts.iter().map(|&p| Circle::new(p, 4, C1.filled())))
         .map_err(e)?
@@ -617,32 +617,19 @@ fn fig_msd<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res
             "wall saturation Ly\u{b2}/6 = {} m\u{b2}",
             sig(ms.saturation, 3)
         ))
-        .legend(|(a, b)| PathElement::new(vec![(a, b), (a + 20, b)], GREY.stroke_width(1)));
+        .legend(line_mark(GREY.stroke_width(1)));
     if let (Some(f), Some((a, b))) = (&ms.fit, ms.fit_range) {
         let line: Vec<(f64, f64)> = [a, b]
             .iter()
             .map(|&t| (t * 1e3, libm::exp(f.intercept + f.slope * libm::log(t))))
             .collect();
-        let se = f
-            .slope_se
-            .map(|s| format!(" \u{b1} {}", sig(s, 2)))
-            .unwrap_or_default();
-        chart
-            .draw_series(LineSeries::new(line, C2.stroke_width(3)))
-            .map_err(e)?
-            .label(format!(
-                "fit: MSD \u{221d} t^\u{3b1}, \u{3b1} = {}{se} (2 ballistic, 1 diffusive)",
-                sig(f.slope, 3)
-            ))
-            .legend(|(a, b)| PathElement::new(vec![(a, b), (a + 20, b)], C2.stroke_width(3)));
+        let se = plus_minus(f.slope_se);
+        let label = format!(
+            "fit: MSD \u{221d} t^\u{3b1}, \u{3b1} = {}{se} (2 ballistic, 1 diffusive)",
+            sig(f.slope, 3)
+        );
+        draw_line(&mut chart, line, C2.stroke_width(3), label)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .label_font(font(15))
-        .background_style(WHITE.mix(0.9))
-        .border_style(GREY)
-        .draw()
-        .map_err(e)?;
+    legend(&mut chart, SeriesLabelPosition::LowerRight, 15)?;
     Ok(())
 }

@@ -5,10 +5,43 @@ use crate::record::wire::{
     decode, CheckpointMsg, DiagnosticsMsg, ParticlesMsg, SlicesMsg, StopMsg, Topic, TracersMsg,
 };
 
-fn first_diff_f64(
+/// A value whose recorded and replayed versions are compared exactly.
+trait Exact {
+    /// Bitwise equality (for floats: the same bits, so -0 and NaN payloads count).
+    fn same(&self, other: &Self) -> bool;
+    /// The value for a message.
+    fn show(&self) -> String;
+}
+
+impl Exact for f64 {
+    fn same(&self, other: &Self) -> bool {
+        self.to_bits() == other.to_bits()
+    }
+    fn show(&self) -> String {
+        format!("{self:e}")
+    }
+}
+
+macro_rules! exact_by_eq {
+    ($($t:ty),*) => {$(
+        impl Exact for $t {
+            fn same(&self, other: &Self) -> bool {
+                self == other
+            }
+            fn show(&self) -> String {
+                format!("{self:?}")
+            }
+        }
+    )*};
+}
+exact_by_eq!(u8, u32, u64);
+
+/// The first entry where `a` and `b` differ, named by the particle id of
+/// its row when `ids` are known; `per` entries form one row (a vector).
+fn first_diff_rows<T: Exact>(
     name: &str,
-    a: &[f64],
-    b: &[f64],
+    a: &[T],
+    b: &[T],
     per: usize,
     ids: Option<&[u64]>,
 ) -> Option<String> {
@@ -19,48 +52,36 @@ fn first_diff_f64(
             b.len()
         ));
     }
-    for k in 0..a.len() {
-        if a[k].to_bits() != b[k].to_bits() {
-            let i = k / per.max(1);
-            let who = ids
-                .and_then(|ids| ids.get(i))
-                .map_or(format!("index {i}"), |id| format!("particle {id}"));
-            return Some(format!(
-                "{who}, field {name}[{}]: recorded {:e}, replayed {:e}",
-                k % per.max(1),
-                a[k],
-                b[k]
-            ));
-        }
-    }
-    None
+    let per = per.max(1);
+    let k = (0..a.len()).find(|&k| !a[k].same(&b[k]))?;
+    let i = k / per;
+    let who = ids
+        .and_then(|ids| ids.get(i))
+        .map_or(format!("index {i}"), |id| format!("particle {id}"));
+    let field = if per > 1 {
+        format!("{name}[{}]", k % per)
+    } else {
+        name.to_string()
+    };
+    Some(format!(
+        "{who}, field {field}: recorded {}, replayed {}",
+        a[k].show(),
+        b[k].show()
+    ))
 }
 
-fn first_diff<T: PartialEq + std::fmt::Debug>(
+fn first_diff_f64(
     name: &str,
-    a: &[T],
-    b: &[T],
+    a: &[f64],
+    b: &[f64],
+    per: usize,
     ids: Option<&[u64]>,
 ) -> Option<String> {
-    if a.len() != b.len() {
-        return Some(format!(
-            "{name} has {} entries recorded, {} replayed",
-            a.len(),
-            b.len()
-        ));
-    }
-    for k in 0..a.len() {
-        if a[k] != b[k] {
-            let who = ids
-                .and_then(|ids| ids.get(k))
-                .map_or(format!("index {k}"), |id| format!("particle {id}"));
-            return Some(format!(
-                "{who}, field {name}: recorded {:?}, replayed {:?}",
-                a[k], b[k]
-            ));
-        }
-    }
-    None
+    first_diff_rows(name, a, b, per, ids)
+}
+
+fn first_diff<T: Exact>(name: &str, a: &[T], b: &[T], ids: Option<&[u64]>) -> Option<String> {
+    first_diff_rows(name, a, b, 1, ids)
 }
 
 /// Describes how two payloads of `topic` differ.

@@ -117,6 +117,84 @@ pub fn inflow<const D: usize>(sim: &mut Simulation<D>) {
 /// insertion limit, and this many misses in a row mean the box is full.
 pub const FILL_TRIES: usize = 20_000;
 
+/// The cells of the initial fill: cells of one diameter, each listing the
+/// particles placed in it, so that an overlap test looks at 3^D cells.
+struct FillGrid<const D: usize> {
+    cells: [usize; D],
+    lengths: [f64; D],
+    grid: Vec<Vec<u32>>,
+}
+
+impl<const D: usize> FillGrid<D> {
+    fn new(lengths: [f64; D], side: f64) -> Self {
+        let mut cells = [1usize; D];
+        for d in 0..D {
+            cells[d] = ((lengths[d] / side).floor() as usize).max(1);
+        }
+        let total: usize = cells.iter().product();
+        FillGrid {
+            cells,
+            lengths,
+            grid: vec![Vec::new(); total],
+        }
+    }
+
+    fn cell_of(&self, x: &Vector<D>) -> [usize; D] {
+        let mut c = [0usize; D];
+        for d in 0..D {
+            c[d] = ((x[d] / self.lengths[d] * self.cells[d] as f64)
+                .floor()
+                .max(0.0) as usize)
+                .min(self.cells[d] - 1);
+        }
+        c
+    }
+
+    fn lin(&self, c: &[usize; D]) -> usize {
+        let mut k = 0;
+        for d in (0..D).rev() {
+            k = k * self.cells[d] + c[d];
+        }
+        k
+    }
+
+    /// Whether `x` keeps a distance of at least `side` from every placed
+    /// particle (`pos`) in its own and the neighbouring cells.
+    fn fits(&self, x: &Vector<D>, pos: &[Vector<D>], side: f64) -> bool {
+        let c = self.cell_of(x);
+        let mut lo = [0usize; D];
+        let mut hi = [0usize; D];
+        for d in 0..D {
+            lo[d] = c[d].saturating_sub(1);
+            hi[d] = (c[d] + 1).min(self.cells[d] - 1);
+        }
+        let mut cur = lo;
+        loop {
+            for &j in &self.grid[self.lin(&cur)] {
+                let dx = x - pos[j as usize];
+                if dx.dot(&dx) < side * side {
+                    return false;
+                }
+            }
+            // The next cell of the block lo..=hi (odometer order).
+            let mut d = 0;
+            while d < D && cur[d] == hi[d] {
+                cur[d] = lo[d];
+                d += 1;
+            }
+            if d == D {
+                return true;
+            }
+            cur[d] += 1;
+        }
+    }
+
+    fn insert(&mut self, x: &Vector<D>, index: u32) {
+        let k = self.lin(&self.cell_of(x));
+        self.grid[k].push(index);
+    }
+}
+
 /// Fills the empty box with `n` non-overlapping particles at random
 /// (random sequential placement, streams `(seed, Fill, k, 0)`).
 pub fn fill<const D: usize>(
@@ -126,82 +204,25 @@ pub fn fill<const D: usize>(
 ) -> Result<(), SimError> {
     let r = setup.radius;
     let side = 2.0 * r;
-    let mut cells = [1usize; D];
-    for d in 0..D {
-        cells[d] = ((setup.lengths[d] / side).floor() as usize).max(1);
-    }
-    let total: usize = cells.iter().product();
-    let mut grid: Vec<Vec<u32>> = vec![Vec::new(); total];
-    let cell_of = |x: &Vector<D>| -> [usize; D] {
-        let mut c = [0usize; D];
-        for d in 0..D {
-            c[d] = ((x[d] / setup.lengths[d] * cells[d] as f64).floor().max(0.0) as usize)
-                .min(cells[d] - 1);
-        }
-        c
-    };
-    let lin = |c: &[usize; D]| -> usize {
-        let mut k = 0;
-        for d in (0..D).rev() {
-            k = k * cells[d] + c[d];
-        }
-        k
-    };
+    let mut grid = FillGrid::new(setup.lengths, side);
     let mut pos: Vec<Vector<D>> = Vec::with_capacity(n);
     for k in 0..n {
         let mut rs = Stream::new(setup.seed, Purpose::Fill, k as u64, 0);
-        let mut ok = None;
-        'attempt: for _ in 0..FILL_TRIES {
+        let placed = (0..FILL_TRIES).find_map(|_| {
             let mut x = Vector::<D>::zeros();
             for d in 0..D {
                 x[d] = rs.range(r, setup.lengths[d] - r);
             }
-            let c = cell_of(&x);
-            let mut lo = [0usize; D];
-            let mut hi = [0usize; D];
-            for d in 0..D {
-                lo[d] = c[d].saturating_sub(1);
-                hi[d] = (c[d] + 1).min(cells[d] - 1);
-            }
-            let mut cur = lo;
-            loop {
-                for &j in &grid[lin(&cur)] {
-                    let dx = x - pos[j as usize];
-                    if dx.dot(&dx) < side * side {
-                        continue 'attempt;
-                    }
-                }
-                let mut d = 0;
-                loop {
-                    if d == D {
-                        break;
-                    }
-                    if cur[d] < hi[d] {
-                        cur[d] += 1;
-                        break;
-                    }
-                    cur[d] = lo[d];
-                    d += 1;
-                }
-                if d == D {
-                    break;
-                }
-            }
-            ok = Some((x, lin(&c)));
-            break;
-        }
-        match ok {
-            Some((x, cell)) => {
-                grid[cell].push(pos.len() as u32);
-                pos.push(x);
-            }
-            None => {
-                return Err(SimError::FillFailed {
-                    placed: k,
-                    wanted: n,
-                })
-            }
-        }
+            grid.fits(&x, &pos, side).then_some(x)
+        });
+        let Some(x) = placed else {
+            return Err(SimError::FillFailed {
+                placed: k,
+                wanted: n,
+            });
+        };
+        grid.insert(&x, pos.len() as u32);
+        pos.push(x);
     }
     // Ids (and so storage order) follow x, as they do for particles that
     // came through the inlet: neighbours then sit close in memory.

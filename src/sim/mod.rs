@@ -151,14 +151,145 @@ impl ContactStats {
     }
 }
 
+/// How a particle blew up in a drift.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Escape {
+    /// It crossed a side wall and its reflection (moved more than the box width).
+    ThroughWall,
+    /// Its position or velocity is not finite.
+    NonFinite,
+}
+
 /// Outcome of the drift pass over a chunk.
 #[derive(Clone, Copy, Default)]
 struct DriftOut {
     walls: u64,
     removed: u64,
     disp2: f64,
-    /// First (lowest id) particle that blew up, and how (1: left through a wall, 2: non-finite).
-    bad: Option<(u64, u8)>,
+    /// First (lowest id) particle that blew up, and how.
+    bad: Option<(u64, Escape)>,
+}
+
+/// The constants of one drift pass.
+struct DriftCtx<'a, const D: usize> {
+    dt: f64,
+    half: f64,
+    /// Whether the last step's second half kick is still owed.
+    owed: bool,
+    lengths: [f64; D],
+    seed: u64,
+    step: u64,
+    /// Tracers in the pool (0: no stochastic velocity).
+    pool: u64,
+    tvel: &'a [Vector<D>],
+    /// Whether the neighbour list is valid, so displacements are tracked.
+    track: bool,
+    /// The co-moving frame's shift since the list was built.
+    shift: f64,
+    ref_pos: &'a [Vector<D>],
+}
+
+/// One particle's mutable entries in the drift pass.
+struct ParticleSlot<'a, const D: usize> {
+    x: &'a mut Vector<D>,
+    v: &'a mut Vector<D>,
+    tracer: &'a mut u32,
+    fluid: &'a mut Vector<D>,
+    alive: &'a mut bool,
+}
+
+impl<const D: usize> DriftCtx<'_, D> {
+    /// Kick and drift particle `i`, reflect it at the side walls (a new
+    /// tracer), remove it past the outlet, and track its displacement.
+    #[inline(always)]
+    fn particle(&self, i: usize, id: u64, a: &Vector<D>, p: ParticleSlot<'_, D>, o: &mut DriftOut) {
+        let ParticleSlot {
+            x,
+            v,
+            tracer,
+            fluid,
+            alive,
+        } = p;
+        if self.owed {
+            *v += *a * self.half;
+        }
+        *v += *a * self.half;
+        *x += *v * self.dt;
+        let hit = reflect(x, v, &self.lengths);
+        if let Some(kind) = escaped(x, v, &self.lengths) {
+            if o.bad.is_none_or(|(b, _)| id < b) {
+                o.bad = Some((id, kind));
+            }
+            return;
+        }
+        if hit {
+            o.walls += 1;
+            if self.pool > 0 {
+                let mut r = crate::rng::Stream::new(
+                    self.seed,
+                    crate::rng::Purpose::WallTracer,
+                    id,
+                    self.step,
+                );
+                *tracer = r.below(self.pool) as u32;
+                *fluid = self.tvel[*tracer as usize];
+            }
+        }
+        let lx = self.lengths[0];
+        if x[0] > lx || x[0] < 0.0 {
+            // Removed: parked at +inf so that no pair test can touch it
+            // until the next compaction.
+            *alive = false;
+            x[0] = f64::INFINITY;
+            o.removed += 1;
+            return;
+        }
+        if self.track {
+            let mut dx = *x - self.ref_pos[i];
+            dx[0] -= self.shift;
+            o.disp2 = o.disp2.max(dx.dot(&dx));
+        }
+    }
+}
+
+/// Reflects a position (and velocity) at the side walls y = 0, L_y (and
+/// z = 0, L_z); whether it hit one.
+#[inline(always)]
+fn reflect<const D: usize>(x: &mut Vector<D>, v: &mut Vector<D>, lengths: &[f64; D]) -> bool {
+    let mut hit = false;
+    for d in 1..D {
+        let l = lengths[d];
+        if x[d] < 0.0 {
+            x[d] = -x[d];
+            v[d] = -v[d];
+            hit = true;
+        } else if x[d] > l {
+            x[d] = 2.0 * l - x[d];
+            v[d] = -v[d];
+            hit = true;
+        }
+    }
+    hit
+}
+
+/// Whether a reflected particle is still outside the side walls (or not
+/// finite). A non-finite velocity makes the position non-finite in the very
+/// drift, so checking positions catches both.
+#[inline(always)]
+fn escaped<const D: usize>(x: &Vector<D>, v: &Vector<D>, lengths: &[f64; D]) -> Option<Escape> {
+    let mut inside = x[0].is_finite();
+    for d in 1..D {
+        inside &= x[d] >= 0.0 && x[d] <= lengths[d];
+    }
+    if inside {
+        return None;
+    }
+    let finite = x.iter().all(|c| c.is_finite()) && v.iter().all(|c| c.is_finite());
+    Some(if finite {
+        Escape::ThroughWall
+    } else {
+        Escape::NonFinite
+    })
 }
 
 impl DriftOut {
@@ -405,23 +536,28 @@ impl<const D: usize> Simulation<D> {
         Ok(())
     }
 
+    /// Steps 2-3: the (owed and first) half kick, the drift, the side walls
+    /// and the outflow, in parallel over chunks of particles.
     fn drift(&mut self) -> Result<(), SimError> {
         let s = &self.setup;
-        let dt = s.dt;
-        let half = 0.5 * dt;
-        let lx = s.lengths[0];
-        let seed = s.seed;
         let step = self.state.step;
-        let pool = self.state.tracers.len() as u64;
-        let owed = self.work.pending_kick;
         self.work.pos_time = step + 1;
         let track = self.work.valid;
-        let shift = if track { self.frame_shift() } else { 0.0 };
-        let lengths = s.lengths;
+        let ctx = DriftCtx {
+            dt: s.dt,
+            half: 0.5 * s.dt,
+            owed: self.work.pending_kick,
+            lengths: s.lengths,
+            seed: s.seed,
+            step,
+            pool: self.state.tracers.len() as u64,
+            tvel: &self.state.tracers.vel,
+            track,
+            shift: if track { self.frame_shift() } else { 0.0 },
+            ref_pos: &self.work.ref_pos,
+        };
         let p = &mut self.state.particles;
         let (ids, acc) = (&p.id, &p.acc);
-        let ref_pos = &self.work.ref_pos;
-        let tvel = &self.state.tracers.vel;
         // (Stale entries, overwritten by the force pass, when not fluid_ok.)
         self.work.fluid.resize(p.pos.len(), Vector::<D>::zeros());
         let out = p
@@ -433,73 +569,19 @@ impl<const D: usize> Simulation<D> {
             .zip(self.work.fluid.par_chunks_mut(CHUNK))
             .enumerate()
             .map(|(c, ((((xs, vs), trs), alives), fls))| {
-                let mut o = DriftOut::default();
                 let base = c * CHUNK;
+                let mut o = DriftOut::default();
                 for k in 0..xs.len() {
-                    if !alives[k] {
-                        continue;
-                    }
-                    let i = base + k;
-                    let (x, v) = (&mut xs[k], &mut vs[k]);
-                    let a = acc[i];
-                    if owed {
-                        *v += a * half;
-                    }
-                    *v += a * half;
-                    *x += *v * dt;
-                    let mut hit = false;
-                    for d in 1..D {
-                        let l = lengths[d];
-                        if x[d] < 0.0 {
-                            x[d] = -x[d];
-                            v[d] = -v[d];
-                            hit = true;
-                        } else if x[d] > l {
-                            x[d] = 2.0 * l - x[d];
-                            v[d] = -v[d];
-                            hit = true;
-                        }
-                    }
-                    // A non-finite velocity makes the position non-finite in
-                    // this very drift, so checking positions catches both.
-                    let mut inside = x[0].is_finite();
-                    for d in 1..D {
-                        inside &= x[d] >= 0.0 && x[d] <= lengths[d];
-                    }
-                    if !inside {
-                        let finite =
-                            x.iter().all(|c| c.is_finite()) && v.iter().all(|c| c.is_finite());
-                        let kind = if finite { 1 } else { 2 };
-                        if o.bad.is_none_or(|(id, _)| ids[i] < id) {
-                            o.bad = Some((ids[i], kind));
-                        }
-                        continue;
-                    }
-                    if hit {
-                        o.walls += 1;
-                        if pool > 0 {
-                            let mut r = crate::rng::Stream::new(
-                                seed,
-                                crate::rng::Purpose::WallTracer,
-                                ids[i],
-                                step,
-                            );
-                            trs[k] = r.below(pool) as u32;
-                            fls[k] = tvel[trs[k] as usize];
-                        }
-                    }
-                    if x[0] > lx || x[0] < 0.0 {
-                        // Removed: parked at +inf so that no pair test
-                        // can touch it until the next compaction.
-                        alives[k] = false;
-                        x[0] = f64::INFINITY;
-                        o.removed += 1;
-                        continue;
-                    }
-                    if track {
-                        let mut dx = *x - ref_pos[i];
-                        dx[0] -= shift;
-                        o.disp2 = o.disp2.max(dx.dot(&dx));
+                    if alives[k] {
+                        let i = base + k;
+                        let slot = ParticleSlot {
+                            x: &mut xs[k],
+                            v: &mut vs[k],
+                            tracer: &mut trs[k],
+                            fluid: &mut fls[k],
+                            alive: &mut alives[k],
+                        };
+                        ctx.particle(i, ids[i], &acc[i], slot, &mut o);
                     }
                 }
                 o
@@ -510,10 +592,9 @@ impl<const D: usize> Simulation<D> {
             return Err(SimError::BlowUp {
                 step,
                 id,
-                what: if kind == 1 {
-                    "left the domain through a side wall (moved more than the box width in one step)".into()
-                } else {
-                    "has a non-finite position or velocity".into()
+                what: match kind {
+                    Escape::ThroughWall => "left the domain through a side wall (moved more than the box width in one step)".into(),
+                    Escape::NonFinite => "has a non-finite position or velocity".into(),
                 },
             });
         }
