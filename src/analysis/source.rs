@@ -9,7 +9,7 @@ use super::msd::MsdAccumulator;
 use crate::config::RunConfig;
 use crate::error::{Error, MessageError, OutOfRange, Result};
 use crate::record::wire::{DiagnosticsMsg, ParticlesMsg, SlicesMsg, Topic};
-use crate::record::{for_each_message, open_recording, recording_config};
+use crate::record::{for_each_message, for_each_raw, open_recording, recording_config};
 use crate::replay::{run_parallel, Job, SegmentOptions, Segments};
 use crate::sim::Flow;
 use serde::{Deserialize, Serialize};
@@ -289,10 +289,11 @@ pub fn counts_from_base(
             f.push(s);
         }
     }
-    for_each_message(path, |msg| {
-        if msg.topic != Topic::Slices {
+    for_each_raw(path, |raw| {
+        if raw.topic != Topic::Slices {
             return Ok(true);
         }
+        let msg = raw.with_step()?;
         if msg.step > until {
             return Ok(false);
         }
@@ -370,10 +371,11 @@ pub fn frame_pass(
     let mut msd = MsdAccumulator::new();
     let mut frames = 0u64;
     let mut last: Option<crate::record::Recorded> = None;
-    for_each_message(path, |msg| {
-        if msg.topic != Topic::Particles {
+    for_each_raw(path, |raw| {
+        if raw.topic != Topic::Particles {
             return Ok(true);
         }
+        let msg = raw.with_step()?;
         let step = msg.step;
         if step > until {
             return Ok(false);

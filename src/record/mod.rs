@@ -93,6 +93,31 @@ impl Recorded {
     }
 }
 
+/// A message as read, its step not yet decoded.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RawMessage {
+    /// Topic.
+    pub topic: Topic,
+    /// log_time [ns].
+    pub log_time: u64,
+    /// MessagePack payload.
+    pub data: Vec<u8>,
+}
+
+impl RawMessage {
+    /// Decodes the step (every wire type starts with it).
+    pub fn with_step(self) -> Result<Recorded, MessageError> {
+        let step = message_step(&self.data)
+            .ok_or_else(|| MessageError::new(self.topic.name(), None, "message without a step"))?;
+        Ok(Recorded {
+            topic: self.topic,
+            step,
+            log_time: self.log_time,
+            data: self.data,
+        })
+    }
+}
+
 /// The messages of a recording in order, streaming (one chunk in memory).
 /// Damage ends the stream with its [`ReadError`](reader::ReadError).
 pub struct MessageStream {
@@ -111,8 +136,9 @@ impl MessageStream {
         MessageStream { reader }
     }
 
-    /// The next message, `None` at the end of the data section.
-    pub fn next_message(&mut self) -> Result<Option<Recorded>, Error> {
+    /// The next message without decoding its step (cheap for a pass that
+    /// skips most messages), `None` at the end of the data section.
+    pub fn next_raw(&mut self) -> Result<Option<RawMessage>, Error> {
         loop {
             match self.reader.next_event()? {
                 Some(Event::Message {
@@ -121,16 +147,11 @@ impl MessageStream {
                     data,
                     ..
                 }) => {
-                    let step = message_step(&data);
                     let t = Topic::from_name(&topic).ok_or_else(|| {
-                        MessageError::new(topic.clone(), step, "not a chanmix topic")
+                        MessageError::new(topic.clone(), message_step(&data), "not a chanmix topic")
                     })?;
-                    let step = step.ok_or_else(|| {
-                        MessageError::new(topic.clone(), None, "message without a step")
-                    })?;
-                    return Ok(Some(Recorded {
+                    return Ok(Some(RawMessage {
                         topic: t,
-                        step,
                         log_time,
                         data,
                     }));
@@ -141,10 +162,33 @@ impl MessageStream {
         }
     }
 
+    /// The next message with its step, `None` at the end of the data section.
+    pub fn next_message(&mut self) -> Result<Option<Recorded>, Error> {
+        match self.next_raw()? {
+            Some(m) => Ok(Some(m.with_step()?)),
+            None => Ok(None),
+        }
+    }
+
     /// The reader underneath (offsets, chunk positions).
     pub fn reader(&self) -> &Reader {
         &self.reader
     }
+}
+
+/// Streams the messages of a recording, step not decoded, in order, to `f`
+/// until it returns `false`; stops at the first damage, returning it.
+pub fn for_each_raw(
+    path: &Path,
+    mut f: impl FnMut(RawMessage) -> Result<bool, Error>,
+) -> Result<(), Error> {
+    let mut s = MessageStream::open(path)?;
+    while let Some(m) = s.next_raw()? {
+        if !f(m)? {
+            break;
+        }
+    }
+    Ok(())
 }
 
 /// Streams the messages of a recording, in order, to `f` until it returns

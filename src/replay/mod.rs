@@ -23,7 +23,6 @@ use crate::sim::{AnySim, Flow};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Mutex;
 
 /// How a segment ends.
 #[derive(Clone, Debug)]
@@ -169,11 +168,18 @@ impl Segments {
     /// The next job, `None` at the end.
     pub fn next_job(&mut self) -> Result<Option<Job>> {
         while !self.done {
-            let Some(m) = self.stream.next_message()? else {
+            let Some(raw) = self.stream.next_raw()? else {
                 self.done = true;
                 return self.finish();
             };
             self.seen_message = true;
+            // Steps are decoded only where they are used: messages that a
+            // segment does not keep are skipped unread.
+            let keep = self.opt.messages || !self.seen_checkpoint && self.opt.initial;
+            if !keep && !raw.topic.is_resume_point() {
+                continue;
+            }
+            let m = raw.with_step()?;
             match m.topic {
                 Topic::Checkpoint => {
                     if let Some(job) = self.checkpoint(m)? {
@@ -264,39 +270,61 @@ impl Segments {
 }
 
 /// Runs `work` on every job of `jobs` in parallel on the current rayon pool
-/// (see the module doc) and returns the results in recording order. The
-/// first error, or a result for which `halt` is true, stops the reading:
-/// every job before it has run, so the earliest failure is reported.
+/// and returns the results in recording order, with the stream (which knows
+/// how far it got). A reader thread beside the pool streams the jobs through
+/// a channel of one place per worker, and each idle worker takes the next:
+/// reading overlaps simulation even on one thread, and memory holds about
+/// two segments per worker. The first error, or a result for which `halt`
+/// is true, stops the reading; every job before it has run, so the earliest
+/// failure is reported.
 pub fn run_parallel<T: Send>(
-    mut jobs: Segments,
+    jobs: Segments,
     work: impl Fn(Job) -> Result<T> + Sync,
     halt: impl Fn(&T) -> bool + Sync,
 ) -> Result<(Vec<T>, Segments)> {
     let stop = AtomicBool::new(false);
-    let read_error: Mutex<Option<Error>> = Mutex::new(None);
-    let feed = std::iter::from_fn(|| {
-        if stop.load(Ordering::Relaxed) {
-            return None;
-        }
-        match jobs.next_job() {
-            Ok(j) => j,
-            Err(e) => {
-                *read_error.lock().expect("error slot") = Some(e);
-                None
-            }
-        }
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Job>(rayon::current_num_threads());
+    let (mut results, (jobs, read_error)) = std::thread::scope(|scope| {
+        let reader = std::thread::Builder::new()
+            .name("chanmix-segments".into())
+            .spawn_scoped(scope, || {
+                let mut jobs = jobs;
+                let mut error = None;
+                while !stop.load(Ordering::Relaxed) {
+                    match jobs.next_job() {
+                        Ok(Some(j)) => {
+                            if tx.send(j).is_err() {
+                                break;
+                            }
+                        }
+                        Ok(None) => break,
+                        Err(e) => {
+                            error = Some(e);
+                            break;
+                        }
+                    }
+                }
+                drop(tx);
+                (jobs, error)
+            })
+            .expect("spawn the segment reader");
+        let results: Vec<(u64, Result<T>)> = rx
+            .into_iter()
+            .par_bridge()
+            .map(|job| {
+                let key = job.end_step();
+                let r = work(job);
+                if r.as_ref().map_or(true, &halt) {
+                    stop.store(true, Ordering::Relaxed);
+                }
+                (key, r)
+            })
+            .collect();
+        let read = reader
+            .join()
+            .unwrap_or_else(|p| std::panic::resume_unwind(p));
+        (results, read)
     });
-    let mut results: Vec<(u64, Result<T>)> = feed
-        .par_bridge()
-        .map(|job| {
-            let key = job.end_step();
-            let r = work(job);
-            if r.as_ref().map_or(true, &halt) {
-                stop.store(true, Ordering::Relaxed);
-            }
-            (key, r)
-        })
-        .collect();
     results.sort_by_key(|(k, _)| *k);
     let mut out = Vec::with_capacity(results.len());
     for (_, r) in results {
@@ -307,7 +335,7 @@ pub fn run_parallel<T: Send>(
         }
     }
     let halted = out.last().is_some_and(&halt);
-    if let Some(e) = read_error.into_inner().expect("error slot") {
+    if let Some(e) = read_error {
         if !halted {
             return Err(e);
         }
