@@ -44,6 +44,17 @@ impl OutOfRange {
     }
 }
 
+/// A number for a message: as written when short, in exponent form when
+/// its plain form would be long (1e300, not three hundred digits).
+pub fn num(v: f64) -> String {
+    let plain = v.to_string();
+    if plain.len() > 16 {
+        format!("{v:e}")
+    } else {
+        plain
+    }
+}
+
 /// A message whose payload cannot be right although its chunk's CRC was:
 /// undecodable, arrays of the wrong length, a checkpoint whose state does not
 /// hash to its recorded hash. Names the topic and, where known, the step.
@@ -139,6 +150,14 @@ pub enum Error {
     /// A figure that cannot be drawn or written.
     #[error(transparent)]
     Plot(#[from] crate::plot::PlotError),
+    /// The recording's metadata, configuration and checkpoints disagree.
+    #[error("{}: the recording's identity records disagree (edited or damaged):\n{}", path.display(), problems.iter().map(|p| format!("  {p}")).collect::<Vec<_>>().join("\n"))]
+    Identity {
+        /// The recording.
+        path: PathBuf,
+        /// One line per disagreeing field.
+        problems: Vec<String>,
+    },
     /// Nothing in the recording to resume from.
     #[error("{path}: {why}")]
     NotResumable {
@@ -194,7 +213,9 @@ impl Error {
             Error::Config(_) | Error::OutOfRange(_) | Error::Analysis(_) => ErrorKind::BadInput,
             Error::ConfigMismatch { .. } | Error::Usage(_) => ErrorKind::BadInput,
             Error::Read(e) => e.kind(),
-            Error::Message(_) | Error::NotResumable { .. } => ErrorKind::Corrupt,
+            Error::Message(_) | Error::NotResumable { .. } | Error::Identity { .. } => {
+                ErrorKind::Corrupt
+            }
             Error::Write(_) | Error::Sim(_) | Error::Plot(_) => ErrorKind::Failed,
             Error::Output(e) => e.kind(),
             Error::Mismatch { .. } => ErrorKind::Mismatch,

@@ -8,8 +8,11 @@ fn main() {
     // command-line tools do, instead of panicking in `println!`.
     // SAFETY: setting a signal's disposition to its default before any
     // thread is started has no preconditions.
+    // A file size limit (ulimit -f) ends a write with EFBIG, a clean
+    // error that keeps the partial, instead of killing the process.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
     }
     let cli = chanmix::cli::Cli::parse();
     std::process::exit(chanmix::cli::main(cli));

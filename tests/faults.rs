@@ -194,7 +194,10 @@ fn an_mcap_from_another_tool() {
         w.finish().unwrap();
     }
     assert!(matches!(Reader::open(&p), Err(ReadError::Foreign { .. })));
-    assert!(matches!(scan(&q), Err(ReadError::Foreign { .. })));
+    assert!(matches!(
+        scan(&q),
+        Err(chanmix::Error::Read(ReadError::Foreign { .. }))
+    ));
     let out = dir.join("out.mcap");
     for (f, needles) in [
         (
@@ -264,8 +267,20 @@ fn truncated_file_says_how_far_it_is_readable_and_recovers() {
         "{}",
         o.stdout
     );
+    assert!(
+        o.stdout.contains("dropped everything from byte"),
+        "{}",
+        o.stdout
+    );
+    // Valid (no damage) but not complete: its checkpoints stop short of
+    // the target, which `resume` can still reach.
     let v = info_json(&rec);
-    assert_eq!(v["complete"], true);
+    assert_eq!(v["complete"], false);
+    assert_eq!(v["error"], serde_json::Value::Null);
+    assert_eq!(
+        v["missing"],
+        serde_json::json!(["the checkpoints reach step 10000, the target is step 30000"])
+    );
     assert_eq!(v["checkpoints"], serde_json::json!([0, 10000]));
     assert_eq!(v["meta"], info_json(&r)["meta"]);
     let kept = messages(&rec);
@@ -274,7 +289,12 @@ fn truncated_file_says_how_far_it_is_readable_and_recovers() {
     assert_eq!(step_of(kept.last().unwrap()), 10_000);
     let o = chanmix([os("replay"), rec.as_os_str(), os("--verify")]).ok();
     assert!(o.stdout.contains("verified: 1 segments"), "{}", o.stdout);
-    assert!(!o.stdout.contains("note:"), "{}", o.stdout);
+    assert!(
+        o.stdout
+            .contains("incomplete: the checkpoints reach step 10000, the target is step 30000"),
+        "{}",
+        o.stdout
+    );
     // The mcap crate reads the recovered file, summary and all.
     let rb = std::fs::read(&rec).unwrap();
     assert_eq!(mcap::MessageStream::new(&rb).unwrap().count(), kept.len());
@@ -1110,7 +1130,7 @@ fn absurd_length_inside_a_message_is_rejected_before_allocating() {
 // ---------------------------------------------------------------------------
 // Truncation at many offsets and random flips never panic.
 
-fn scan_no_panic(p: &Path, what: &str) -> Result<Scan, ReadError> {
+fn scan_no_panic(p: &Path, what: &str) -> Result<Scan, chanmix::Error> {
     match std::panic::catch_unwind(|| scan(p)) {
         Ok(r) => r,
         Err(_) => panic!("scan panicked on {what}"),
@@ -1122,11 +1142,11 @@ fn truncation_at_many_offsets_never_panics() {
     let r = reference(STEPS);
     let bytes = std::fs::read(&r).unwrap();
     let orig = messages(&r);
-    let first_chunk = records(&bytes)
-        .iter()
+    let first = records(&bytes)
+        .into_iter()
         .find(|x| x.op == OP_CHUNK)
-        .unwrap()
-        .offset;
+        .unwrap();
+    let first_chunk = first.offset;
     let dir = TmpDir::new("truncation-sweep");
     let len = bytes.len();
     let mut offsets: Vec<usize> = (0..50).map(|k| k * len / 50).collect();
@@ -1163,10 +1183,24 @@ fn truncation_at_many_offsets_never_panics() {
             out.as_os_str(),
         ]);
         assert!(matches!(rc.code, Some(0 | 2 | 3)), "{what}: {rc:#?}");
+        // Recoverable exactly when the first chunk is whole: before that
+        // not one message is intact, which is an error, not an empty file.
+        assert_eq!(
+            rc.code == Some(0),
+            off as u64 >= first.end(),
+            "{what}: {rc:#?}"
+        );
         if rc.code == Some(0) {
             recovered += 1;
             let s = scan(&out).unwrap();
-            assert!(s.complete && s.error.is_none(), "{what}: recovered {s:?}");
+            assert!(s.error.is_none(), "{what}: recovered {s:?}");
+            assert!(
+                s.complete
+                    || s.missing
+                        .iter()
+                        .all(|m| m.contains("the checkpoints reach")),
+                "{what}: recovered {s:?}"
+            );
             let kept = messages(&out);
             assert!(
                 kept[..] == orig[..kept.len()],
@@ -1174,7 +1208,7 @@ fn truncation_at_many_offsets_never_panics() {
             );
         }
     }
-    assert!(recovered >= 45, "only {recovered} cuts recovered");
+    assert!(recovered >= 44, "only {recovered} cuts recovered");
 }
 
 #[test]

@@ -3,7 +3,7 @@
 //! binning of positions (the same integer arithmetic as the recorder's, so
 //! that both sources give identical counts where both apply).
 
-use crate::error::OutOfRange;
+use crate::error::{num, OutOfRange};
 use serde::Serialize;
 
 /// Relative tolerance for "on a base-grid box edge" (in units of a box).
@@ -102,13 +102,17 @@ impl Geometry {
 
 fn finite_positive(option: &str, v: f64, limit_hi: Option<(f64, &str)>) -> Result<(), OutOfRange> {
     if !v.is_finite() || v <= 0.0 {
-        return Err(OutOfRange::new(option, v, "must be a finite length > 0 m"));
+        return Err(OutOfRange::new(
+            option,
+            num(v),
+            "must be a finite length > 0 m",
+        ));
     }
     if let Some((hi, what)) = limit_hi {
         if v > hi * (1.0 + 1e-9) {
             return Err(OutOfRange::new(
                 option,
-                v,
+                num(v),
                 format!("must be at most {what} = {hi} m"),
             ));
         }

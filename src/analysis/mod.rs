@@ -265,6 +265,17 @@ fn gather(
     let on_base = base_map(g, &info.base);
     match on_base {
         Ok(_) if !opt.resimulate => {
+            if let Some(k) = opt.sample_every.filter(|&k| k != info.sample_every) {
+                return Err(OutOfRange::new(
+                    "--sample-every",
+                    k,
+                    format!(
+                        "applies to re-simulation only, and this geometry is summed from the base grid, sampled every {} steps; drop it, or add --resimulate",
+                        info.sample_every
+                    ),
+                )
+                .into());
+            }
             // Whole /slices windows within (from, until].
             let used: Vec<&(u64, u64, u32)> = info
                 .windows
@@ -382,7 +393,11 @@ pub fn analyze_with(path: &Path, info: &RecordingInfo, opt: &Options) -> Result<
     let (from, until, start_rule, steady) = range(info, opt)?;
     let d = cfg.derived();
     let cad = cfg.cadences()?;
-    let mut notes = Vec::new();
+    let mut notes: Vec<String> = info
+        .missing
+        .iter()
+        .map(|m| format!("incomplete recording: {m}"))
+        .collect();
     let src = gather(path, info, &g, opt, (from, until), &mut notes)?;
     let (from, until) = (src.from, src.until);
     if src.counts.samples == 0 {

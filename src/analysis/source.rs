@@ -7,12 +7,12 @@
 use super::geometry::{base_map, BaseGrid, Binner, Geometry};
 use super::msd::MsdAccumulator;
 use crate::config::RunConfig;
-use crate::error::{Error, MessageError, OutOfRange, Result};
+use crate::error::{Error, OutOfRange, Result};
 use crate::record::wire::{DiagnosticsMsg, ParticlesMsg, SlicesMsg, Topic};
-use crate::record::{for_each_message, for_each_raw, open_recording, recording_config};
+use crate::record::{for_each_raw, MessageStream};
 use crate::replay::{run_parallel, Job, SegmentOptions, Segments};
 use crate::sim::Flow;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use std::path::Path;
 
 /// Counts per box of a geometry, summed over samples.
@@ -127,35 +127,23 @@ pub struct RecordingInfo {
     pub first_step: u64,
     /// Last step.
     pub last_step: u64,
-}
-
-#[derive(Deserialize)]
-struct SliceHead {
-    step: u64,
-    first_step: u64,
-    sample_every: u64,
-    samples: u32,
-    grid: Vec<u32>,
-    lengths: Vec<f64>,
+    /// What keeps the recording from being complete (empty if it is).
+    pub missing: Vec<String>,
 }
 
 /// Reads the identity, cadences, checkpoints and diagnostics of a recording
-/// (one streaming pass, decoding only small headers).
+/// in one streaming pass that checks it whole: every CRC, the order of the
+/// messages, the invariants of every message it decodes, and the summary.
 pub fn scan_recording(path: &Path) -> Result<RecordingInfo> {
-    let (_r, _meta, toml) = open_recording(path)?;
-    let cfg = recording_config(&toml).map_err(|e| MessageError::new("config.toml", None, e))?;
+    let mut st = MessageStream::open(path)?;
+    let id = st.identity().clone();
+    let cfg = id.cfg.clone();
     let base = BaseGrid {
-        n: cfg
-            .record
-            .grid
-            .iter()
-            .take(cfg.dim().n())
-            .map(|&g| g as usize)
-            .collect(),
+        n: id.expect.grid.iter().map(|&g| g as usize).collect(),
         lengths: cfg.domain.lengths(),
     };
     let mut info = RecordingInfo {
-        sample_every: cfg.cadences()?.sample_every,
+        sample_every: id.expect.cadences.sample_every,
         cfg,
         base,
         windows: Vec::new(),
@@ -164,44 +152,48 @@ pub fn scan_recording(path: &Path) -> Result<RecordingInfo> {
         frames: Vec::new(),
         first_step: u64::MAX,
         last_step: 0,
+        missing: Vec::new(),
     };
-    for_each_message(path, |m| {
+    let mut stopped = None;
+    while let Some(m) = st.next_message()? {
         let step = m.step;
         info.first_step = info.first_step.min(step);
         info.last_step = info.last_step.max(step);
         match m.topic {
             Topic::Slices => {
-                let h: SliceHead = m.decode()?;
-                let grid: Vec<usize> = h.grid.iter().map(|&g| g as usize).collect();
-                if grid != info.base.n || h.lengths != info.base.lengths {
-                    return Err(MessageError::new(
-                        Topic::Slices.name(),
-                        Some(h.step),
-                        format!(
-                            "grid {:?} over {:?} m, the config says {:?} over {:?} m",
-                            grid, h.lengths, info.base.n, info.base.lengths
-                        ),
-                    )
-                    .into());
-                }
-                info.sample_every = h.sample_every;
+                let h: SlicesMsg = m.decode_checked(&id.expect)?;
                 info.windows.push((h.first_step, h.step, h.samples));
             }
             Topic::Diagnostics => {
-                let d: DiagnosticsMsg = m.decode()?;
+                let d: DiagnosticsMsg = m.decode_checked(&id.expect)?;
                 info.diagnostics.push((d.step, d.species.iter().sum()));
             }
             Topic::Checkpoint => info.checkpoints.push(step),
             Topic::Particles => info.frames.push(step),
-            Topic::Tracers | Topic::Stop => {}
+            Topic::Stop => stopped = Some(step),
+            Topic::Tracers => {}
         }
-        Ok(true)
-    })?;
+    }
     if info.first_step == u64::MAX {
         return Err(Error::NotResumable {
             path: path.to_path_buf(),
             why: "holds no messages to analyse".into(),
         });
+    }
+    if let Err(e) = st.reader_mut().check_summary() {
+        info.missing
+            .push(format!("the summary or footer is damaged ({e})"));
+    }
+    if let Some(s) = stopped {
+        info.missing
+            .push(format!("the run was stopped early at step {s}"));
+    }
+    let last_ck = info.checkpoints.last().copied().unwrap_or(0);
+    if last_ck != id.target {
+        info.missing.push(format!(
+            "the checkpoints reach step {last_ck}, the target is step {}",
+            id.target
+        ));
     }
     Ok(info)
 }
@@ -289,15 +281,15 @@ pub fn counts_from_base(
             f.push(s);
         }
     }
-    for_each_raw(path, |raw| {
+    for_each_raw(path, |id, raw| {
         if raw.topic != Topic::Slices {
             return Ok(true);
         }
-        let msg = raw.with_step()?;
+        let msg = raw.with_step(id.expect.dt)?;
         if msg.step > until {
             return Ok(false);
         }
-        let m: SlicesMsg = msg.decode()?;
+        let m: SlicesMsg = msg.decode_checked(&id.expect)?;
         if m.first_step <= from || m.samples == 0 {
             return Ok(true);
         }
@@ -371,28 +363,22 @@ pub fn frame_pass(
     let mut msd = MsdAccumulator::new();
     let mut frames = 0u64;
     let mut last: Option<crate::record::Recorded> = None;
-    for_each_raw(path, |raw| {
+    let mut expect = None;
+    for_each_raw(path, |id, raw| {
         if raw.topic != Topic::Particles {
             return Ok(true);
         }
-        let msg = raw.with_step()?;
+        let msg = raw.with_step(id.expect.dt)?;
         let step = msg.step;
         if step > until {
             return Ok(false);
         }
+        expect.get_or_insert_with(|| id.expect.clone());
         if step < from {
             last = Some(msg);
             return Ok(true);
         }
-        let m: ParticlesMsg = msg.decode()?;
-        if m.pos.len() != m.id.len() * dim || m.species.len() != m.id.len() {
-            return Err(MessageError::new(
-                Topic::Particles.name(),
-                Some(step),
-                "array lengths disagree",
-            )
-            .into());
-        }
+        let m: ParticlesMsg = msg.decode_checked(&id.expect)?;
         if step > from && step.is_multiple_of(every) {
             for (i, &sp) in m.species.iter().enumerate() {
                 sampler.particle(sp, &m.pos[i * dim..(i + 1) * dim]);
@@ -404,9 +390,9 @@ pub fn frame_pass(
         last = Some(msg);
         Ok(true)
     })?;
-    let snapshot = match last {
-        Some(d) => {
-            let m: ParticlesMsg = d.decode()?;
+    let snapshot = match (last, expect) {
+        (Some(d), Some(e)) => {
+            let m: ParticlesMsg = d.decode_checked(&e)?;
             let n = m.id.len();
             Some(Snapshot {
                 step: m.step,
@@ -416,7 +402,7 @@ pub fn frame_pass(
                 species: m.species,
             })
         }
-        None => None,
+        _ => None,
     };
     Ok(FramePass {
         counts: sampler.counts,

@@ -13,25 +13,30 @@ use std::path::{Path, PathBuf};
 #[derive(Args, Debug, Clone, Default)]
 pub struct AnalysisArgs {
     /// Slice centres x_s [m], comma-separated (default: one slice per base-grid column).
-    #[arg(long, value_delimiter = ',', conflicts_with = "slice_spacing")]
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        value_delimiter = ',',
+        conflicts_with = "slice_spacing"
+    )]
     pub slices_at: Option<Vec<f64>>,
     /// Slices every DX metres, starting at x = 0.
-    #[arg(long, value_name = "DX")]
+    #[arg(long, allow_hyphen_values = true, value_name = "DX")]
     pub slice_spacing: Option<f64>,
     /// Slice width [m] (default: one base-grid column, or DX with --slice-spacing).
-    #[arg(long, value_name = "W")]
+    #[arg(long, allow_hyphen_values = true, value_name = "W")]
     pub slice_width: Option<f64>,
     /// Lateral intervals n_s across y (default: the base grid's).
-    #[arg(long, value_name = "N")]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count_usize, value_name = "N")]
     pub ny: Option<usize>,
     /// Intervals across z, 3D only (default: the base grid's; averaged over).
-    #[arg(long, value_name = "N")]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count_usize, value_name = "N")]
     pub nz: Option<usize>,
     /// Analyse samples after this step (default: steady state from /diagnostics).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count)]
     pub from_step: Option<u64>,
     /// Up to and including this step (default: the end).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count)]
     pub until_step: Option<u64>,
     /// Re-simulate the segments from the checkpoints (automatic when the
     /// geometry is not on the base grid).
@@ -41,13 +46,13 @@ pub struct AnalysisArgs {
     #[arg(long)]
     pub base_only: bool,
     /// Re-simulation samples every K steps (default: the recording's record.sample_every).
-    #[arg(long, value_name = "K")]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count, value_name = "K")]
     pub sample_every: Option<u64>,
     /// Reference position of D(x)/D(x_ref) [m] (default 0.8 L_x, `analysis::X_REF_FRACTION`).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub x_ref: Option<f64>,
     /// Worker threads for re-simulation (default: all cores).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count_usize)]
     pub threads: Option<usize>,
 }
 
@@ -109,6 +114,13 @@ pub fn write_outputs(r: &Report, dir: &Path) -> Result<Vec<PathBuf>> {
 pub fn run(a: AnalyzeArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
     let r = a.analysis.run(&a.file)?;
+    for n in r
+        .notes
+        .iter()
+        .filter(|n| n.starts_with("incomplete recording"))
+    {
+        eprintln!("warning: {n}");
+    }
     match a.format.as_str() {
         "json" => println!("{}", output::json(&r)),
         "csv" => print!("{}", output::csv(&r)),

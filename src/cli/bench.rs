@@ -16,20 +16,20 @@ use std::time::Instant;
 #[derive(Args, Debug)]
 pub struct BenchArgs {
     /// Timed steps per case (after 200 warm-up steps).
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count, default_value_t = 2000)]
     pub steps: u64,
     /// Runs per case and thread count (thread counts interleaved); the
     /// fastest is reported, which filters out slow spells of a shared machine.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count_usize, default_value_t = 3)]
     pub repeats: usize,
     /// Thread counts to measure.
-    #[arg(long, value_delimiter = ',', default_value = "1,2")]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count_usize, value_delimiter = ',', default_value = "1,2")]
     pub threads: Vec<usize>,
     /// Cases to run (paper-2d-full, paper-2d-contacts, paper-3d-full, paper-3d-contacts).
     #[arg(long, value_delimiter = ',')]
     pub cases: Vec<String>,
     /// Reynolds number.
-    #[arg(long, default_value_t = 300.0)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 300.0)]
     pub reynolds: f64,
     /// Extra config overrides for every case, e.g. `--set numerics.skin=0.6`
     /// (speed knobs only make sense here: the cases fix the physics).
@@ -42,7 +42,7 @@ pub struct BenchArgs {
     #[arg(long, value_name = "PRESET", num_args = 0..=1, default_missing_value = "quick-2d")]
     pub record_overhead: Option<String>,
     /// Steps of each run of --record-overhead.
-    #[arg(long, default_value_t = 300_000)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count, default_value_t = 300_000)]
     pub record_steps: u64,
 }
 

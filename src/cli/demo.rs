@@ -19,7 +19,7 @@ use std::time::Instant;
 #[derive(Args, Debug)]
 pub struct DemoArgs {
     /// Worker threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count_usize)]
     pub threads: Option<usize>,
     /// Where the recording, tables and figures go.
     #[arg(long, default_value = "runs/demo")]

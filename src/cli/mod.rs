@@ -91,11 +91,29 @@ pub fn main(cli: Cli) -> i32 {
             if kind == ErrorKind::Stopped {
                 eprintln!("chanmix: {e}");
             } else {
-                eprintln!("Error: {e:#}");
+                eprintln!("Error: {}", message(&e));
             }
             kind.exit_code()
         }
     }
+}
+
+/// An error with its causes, each said once: a cause whose text its
+/// context already holds (an I/O error inside a message that quotes it) is
+/// not repeated.
+pub fn message(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let s = cause.to_string();
+        if out.contains(&s) {
+            continue;
+        }
+        if !out.is_empty() {
+            out += ": ";
+        }
+        out += &s;
+    }
+    out
 }
 
 /// Where a run's configuration comes from.
@@ -111,7 +129,7 @@ pub struct ConfigArgs {
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
     /// Seed of every random stream (overrides the config's).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true, value_parser = count)]
     pub seed: Option<u64>,
     /// Run even if dt exceeds t_c/10 (with a warning).
     #[arg(long)]
@@ -127,6 +145,7 @@ impl ConfigArgs {
         }
         let cfg = match &self.config {
             Some(f) => {
+                crate::record::reader::check_regular(f).map_err(crate::Error::from)?;
                 let text = std::fs::read_to_string(f)
                     .map_err(|e| crate::Error::io(f, e))
                     .context("cannot read the config file")?;
@@ -154,6 +173,23 @@ pub struct StopArgs {
     /// tenth of the time left if that is shorter).
     #[arg(long, value_name = "DURATION", value_parser = duration)]
     pub stop_margin: Option<Duration>,
+}
+
+/// A whole number >= 0 from the command line; a negative one is a range
+/// error (not "unexpected argument '-5'").
+pub fn count(s: &str) -> std::result::Result<u64, String> {
+    match s.trim().parse::<i128>() {
+        Ok(v) if v < 0 => Err(format!("{s} is out of range: must be a whole number >= 0")),
+        Ok(v) => u64::try_from(v)
+            .map_err(|_| format!("{s} is out of range: must be at most {}", u64::MAX)),
+        Err(_) => Err(format!("'{s}' is not a whole number")),
+    }
+}
+
+/// [`count`] for a `usize`.
+pub fn count_usize(s: &str) -> std::result::Result<usize, String> {
+    let v = count(s)?;
+    usize::try_from(v).map_err(|_| format!("{s} is out of range: must be at most {}", usize::MAX))
 }
 
 fn duration(s: &str) -> std::result::Result<Duration, String> {

@@ -14,19 +14,19 @@ use serde::Serialize;
 #[derive(Args, Debug)]
 pub struct ParamsArgs {
     /// Reynolds numbers R_lambda (default: the paper's Table I rows).
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, allow_hyphen_values = true, value_delimiter = ',')]
     pub reynolds: Vec<f64>,
     /// Volume (area) fraction rho_v, for the particle count.
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 0.2)]
     pub rho_v: f64,
     /// Dimension (2: paper-2d box, 3: paper-3d box), for the box, N and transit time.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count_usize, default_value_t = 2)]
     pub dim: usize,
     /// Output format.
     #[arg(long, default_value = "table", value_parser = ["table", "csv", "json"])]
     pub format: String,
     /// DEM time step [s].
-    #[arg(long, default_value_t = 1.0e-7)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 1.0e-7)]
     pub dt: f64,
 }
 

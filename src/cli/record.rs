@@ -35,11 +35,15 @@ pub fn run(a: RecordArgs) -> Result<()> {
         overwrite: a.overwrite,
         stop: Some(stop),
         deadline: a.stop.deadline()?,
+        force: a.run.config.force,
     };
     let pool = thread_pool(a.run.threads)?;
     let pb = progress(n, a.run.quiet, "record");
     let summary = pool.install(|| -> Result<_> {
         let mut rec = Recording::create(&a.output, &cfg, n, opts)?;
+        for w in rec.warnings() {
+            eprintln!("{w}");
+        }
         let outcome = rec.run(&mut |s| pb.set_position(s)).with_context(|| {
             format!(
                 "recording into {} (kept; resume it with `chanmix resume`)",

@@ -22,14 +22,6 @@ pub struct RecoverArgs {
 /// Runs `chanmix recover`.
 pub fn run(a: RecoverArgs) -> Result<()> {
     let r = recover(&a.file, &a.output, a.overwrite)?;
-    let step = |s: Option<u64>| s.map_or("-".into(), |s| s.to_string());
-    println!(
-        "recovered {} messages up to step {} (last checkpoint at step {}) into {}; {}",
-        r.kept,
-        step(r.last_step),
-        step(r.last_checkpoint),
-        r.output.display(),
-        r.stopped_at
-    );
+    println!("{}", r.describe());
     Ok(())
 }

@@ -17,7 +17,7 @@ pub struct ReplayArgs {
     #[arg(long)]
     pub verify: bool,
     /// Worker threads (segments run in parallel).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count_usize)]
     pub threads: Option<usize>,
 }
 
@@ -48,6 +48,11 @@ pub fn run(a: ReplayArgs) -> Result<()> {
         println!(
             "note: the recording ends without a closing checkpoint: its {n} messages after the last checkpoint (step {from}) up to step {last} were re-simulated from that checkpoint and match (counted above); resume it from step {from} to complete it"
         );
+    }
+    for m in &report.missing {
+        if report.stopped.is_none() || !m.contains("stopped early") {
+            println!("note: incomplete: {m}");
+        }
     }
     if let Some((from, stop, n)) = report.stopped {
         println!(

@@ -17,13 +17,13 @@ pub struct ResumeArgs {
     pub file: PathBuf,
     /// Resume from this checkpoint step (default: the last readable one,
     /// or where a stopped run stopped).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count)]
     pub from_step: Option<u64>,
     /// Run until this step (default: the recording's target).
-    #[arg(long, conflicts_with = "extend")]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count, conflicts_with = "extend")]
     pub until_step: Option<u64>,
     /// Run this many simulated seconds beyond the recording's target.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub extend: Option<f64>,
     /// Output (default: the input without `.partial`, or the input itself).
     #[arg(short, long)]
@@ -39,7 +39,7 @@ pub struct ResumeArgs {
     #[arg(long)]
     pub overwrite: bool,
     /// Worker threads.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count_usize)]
     pub threads: Option<usize>,
     /// No progress bar.
     #[arg(long)]
@@ -66,6 +66,7 @@ pub fn run(a: ResumeArgs) -> Result<()> {
             overwrite: a.overwrite,
             stop: Some(stop),
             deadline: a.stop.deadline()?,
+            force: a.force,
         },
     };
     let pool = thread_pool(a.threads)?;

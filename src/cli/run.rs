@@ -17,13 +17,13 @@ pub struct RunSpec {
     #[command(flatten)]
     pub config: ConfigArgs,
     /// Number of DEM steps.
-    #[arg(long, conflicts_with = "until")]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count, conflicts_with = "until")]
     pub steps: Option<u64>,
     /// Simulated time to reach [s] (default: one transit L_x/<u_s>).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub until: Option<f64>,
     /// Worker threads (default: all cores). Results do not depend on it.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count_usize)]
     pub threads: Option<usize>,
     /// No progress bar.
     #[arg(long)]
@@ -137,6 +137,9 @@ pub fn run(a: RunArgs) -> Result<()> {
     let cfg = a.run.config.load()?;
     let n = steps_for(&cfg, a.run.steps, a.run.until)?;
     let pool = thread_pool(a.run.threads)?;
+    for w in cfg.check_cost(n, pool.current_num_threads(), a.run.config.force)? {
+        eprintln!("{w}");
+    }
     let pb = progress(n, a.run.quiet, "run");
     let out = pool.install(|| simulate(&cfg, n, &pb))?;
     if a.format == "json" {

@@ -8,9 +8,11 @@
 //! once, when the text is read ([`RunConfig::from_toml_with`]).
 
 mod cadence;
+mod resources;
 mod validate;
 
 pub use cadence::{Cadence, Cadences, TimeUnit, CADENCE_FORMS};
+pub use resources::{available_memory, Cost};
 
 use crate::error::OutOfRange;
 use crate::math::particle_measure;

@@ -3,6 +3,7 @@
 //! back as a warning instead.
 
 use super::{range_err, ConfigError, Dim, RunConfig};
+use crate::error::num;
 
 type Check = Result<(), ConfigError>;
 
@@ -19,7 +20,7 @@ fn positive(field: &str, v: f64) -> Check {
     if v > 0.0 {
         Ok(())
     } else {
-        Err(range_err(field, v, "must be > 0"))
+        Err(range_err(field, num(v), "must be > 0"))
     }
 }
 
@@ -28,9 +29,16 @@ fn non_negative(field: &str, v: f64) -> Check {
     if v >= 0.0 {
         Ok(())
     } else {
-        Err(range_err(field, v, "must be >= 0"))
+        Err(range_err(field, num(v), "must be >= 0"))
     }
 }
+
+/// The largest R_lambda accepted (see `validate_turbulence`).
+const MAX_REYNOLDS: f64 = 1e5;
+/// The smallest DEM step [s]: a recording's log_time is in whole ns.
+const MIN_DT: f64 = 1e-9;
+/// The most tracer steps a burn-in may take before the first DEM step.
+const MAX_BURN_IN_STEPS: f64 = 1e8;
 
 /// Largest number of base-grid boxes per axis.
 const MAX_GRID_PER_AXIS: u32 = 100_000;
@@ -65,6 +73,13 @@ impl RunConfig {
     fn validate_turbulence(&self) -> Check {
         let t = &self.turbulence;
         positive("turbulence.reynolds", t.reynolds)?;
+        if t.reynolds > MAX_REYNOLDS {
+            return Err(range_err(
+                "turbulence.reynolds",
+                num(t.reynolds),
+                format!("must be at most {MAX_REYNOLDS:e}: the tracer model's constants are fitted to R_lambda up to ~1e3, and t_eta falls as R^-3 (the paper's sweep is 50 ... 1000)"),
+            ));
+        }
         if t.dissipation_fluctuations && self.derived().sigma_chi2 < 0.0 {
             return Err(range_err(
                 "turbulence.reynolds",
@@ -78,6 +93,34 @@ impl RunConfig {
                 "turbulence.burn_in",
                 t.burn_in,
                 "must be >= 3 (units of T_chi)",
+            ));
+        }
+        if !t.enabled {
+            return Ok(());
+        }
+        let d = self.derived();
+        let dt = self.numerics.dt;
+        if t.sde_every.is_none() && 0.1 * d.t_eta < dt {
+            return Err(range_err(
+                "turbulence.reynolds",
+                num(t.reynolds),
+                format!(
+                    "the tracer SDE needs a step h <= 0.1 t_eta = {:e} s at this R_lambda, below numerics.dt = {dt:e} s; lower numerics.dt",
+                    0.1 * d.t_eta
+                ),
+            ));
+        }
+        let h = self.sde_every() as f64 * dt;
+        let burn = (t.burn_in * d.t_chi / h).ceil();
+        if burn > MAX_BURN_IN_STEPS {
+            return Err(range_err(
+                "turbulence.burn_in",
+                num(t.burn_in),
+                format!(
+                    "the burn-in of {} T_chi = {:e} s takes {burn:e} tracer steps of h = {h:e} s; at most {MAX_BURN_IN_STEPS:e} (raise numerics.dt or turbulence.tracer_every)",
+                    t.burn_in,
+                    t.burn_in * d.t_chi
+                ),
             ));
         }
         Ok(())
@@ -94,7 +137,7 @@ impl RunConfig {
             if v < min_len {
                 return Err(range_err(
                     f,
-                    v,
+                    num(v),
                     format!("must be at least 4 particle diameters ({min_len:e} m)"),
                 ));
             }
@@ -122,6 +165,13 @@ impl RunConfig {
     fn validate_numerics(&self, force: bool, warnings: &mut Vec<String>) -> Check {
         let dt = self.numerics.dt;
         positive("numerics.dt", dt)?;
+        if dt < MIN_DT {
+            return Err(range_err(
+                "numerics.dt",
+                num(dt),
+                format!("must be at least {MIN_DT:e} s: recordings time their messages in whole nanoseconds, so finer steps cannot be told apart"),
+            ));
+        }
         positive("numerics.skin", self.numerics.skin)?;
         if !self.physics.contacts {
             return Ok(());

@@ -143,6 +143,12 @@ impl Output {
         &self.partial
     }
 
+    /// Gives up: removes the partial (nothing of it is worth keeping, e.g.
+    /// a recover or resume that failed before writing anything of use).
+    pub fn discard(self) {
+        let _ = std::fs::remove_file(&self.partial);
+    }
+
     /// Renames the finished partial to the output (and syncs the directory,
     /// so the rename survives a crash); the lock ends with it.
     pub fn commit(self) -> Result<PathBuf, OutputError> {

@@ -4,6 +4,7 @@
 //! checked against the file's size and a hard limit before anything is
 //! allocated, and every failure names the byte offset.
 
+use super::framing;
 use mcap::records::Record;
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::fs::File;
@@ -24,6 +25,15 @@ pub enum ReadError {
     NotMcap {
         /// File.
         path: PathBuf,
+    },
+    /// Not a regular file (a directory, a FIFO, a device, a socket):
+    /// opening a FIFO without a writer would block for ever.
+    #[error("{}: {what}, not a recording", path.display())]
+    NotAFile {
+        /// The path.
+        path: PathBuf,
+        /// What it is.
+        what: &'static str,
     },
     /// An MCAP file that chanmix did not write.
     #[error("{path}: an MCAP file, but not a chanmix recording ({why})")]
@@ -54,6 +64,22 @@ pub enum ReadError {
         offset: u64,
         /// Decompressed size.
         size: u64,
+        /// Recorded CRC.
+        saved: u32,
+        /// Computed CRC.
+        calculated: u32,
+    },
+    /// A CRC other than a chunk's (the data section, the summary section,
+    /// an attachment) that does not match. chanmix always writes every CRC,
+    /// so a recorded 0 is damage too.
+    #[error("{path}: {what} at byte {offset}: CRC is {calculated:08x}, recorded {saved:08x}")]
+    BadCrc {
+        /// File.
+        path: PathBuf,
+        /// Which CRC.
+        what: &'static str,
+        /// Offset of the record holding it.
+        offset: u64,
         /// Recorded CRC.
         saved: u32,
         /// Computed CRC.
@@ -102,6 +128,7 @@ impl ReadError {
         match self {
             ReadError::Truncated { offset, .. }
             | ReadError::BadChunkCrc { offset, .. }
+            | ReadError::BadCrc { offset, .. }
             | ReadError::BadLength { offset, .. }
             | ReadError::Corrupt { offset, .. } => Some(*offset),
             _ => None,
@@ -113,7 +140,9 @@ impl ReadError {
     pub fn kind(&self) -> crate::error::ErrorKind {
         use crate::error::ErrorKind;
         match self {
-            ReadError::NotMcap { .. } | ReadError::Foreign { .. } => ErrorKind::BadInput,
+            ReadError::NotMcap { .. } | ReadError::Foreign { .. } | ReadError::NotAFile { .. } => {
+                ErrorKind::BadInput
+            }
             ReadError::Io { source, .. } => crate::error::io_kind(source),
             _ => ErrorKind::Corrupt,
         }
@@ -170,10 +199,41 @@ pub struct Reader {
     done: bool,
     /// Offset of the chunk whose messages are being handed out.
     chunk_at: u64,
+    /// CRC of every byte read from the start of the file (none after a seek).
+    crc: Option<crc32fast::Hasher>,
+    /// That CRC just before the data end record.
+    data_crc: Option<u32>,
     /// Profile string from the header.
     pub profile: String,
     /// Library string from the header.
     pub library: String,
+}
+
+/// Checks that `path` is a regular file before anything opens it.
+pub fn check_regular(path: &Path) -> Result<(), ReadError> {
+    use std::os::unix::fs::FileTypeExt;
+    let m = std::fs::metadata(path).map_err(|source| ReadError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let t = m.file_type();
+    let what = if t.is_file() {
+        return Ok(());
+    } else if t.is_dir() {
+        "a directory"
+    } else if t.is_fifo() {
+        "a FIFO (named pipe)"
+    } else if t.is_socket() {
+        "a socket"
+    } else if t.is_block_device() || t.is_char_device() {
+        "a device"
+    } else {
+        "not a regular file"
+    };
+    Err(ReadError::NotAFile {
+        path: path.to_path_buf(),
+        what,
+    })
 }
 
 impl Reader {
@@ -183,6 +243,7 @@ impl Reader {
             path: path.to_path_buf(),
             source,
         };
+        check_regular(path)?;
         let f = File::open(path).map_err(io)?;
         let len = f.metadata().map_err(io)?.len();
         let mut file = BufReader::with_capacity(1 << 20, f);
@@ -192,6 +253,8 @@ impl Reader {
                 path: path.to_path_buf(),
             });
         }
+        let mut crc = crc32fast::Hasher::new();
+        crc.update(&magic);
         let mut r = Reader {
             path: path.to_path_buf(),
             file,
@@ -201,6 +264,8 @@ impl Reader {
             queue: VecDeque::new(),
             done: false,
             chunk_at: 0,
+            crc: Some(crc),
+            data_crc: None,
             profile: String::new(),
             library: String::new(),
         };
@@ -283,6 +348,9 @@ impl Reader {
         self.queue.clear();
         self.done = false;
         self.channels.clone_from(channels);
+        // The data section's CRC covers the file from its start: not
+        // checkable after a seek.
+        self.crc = None;
         Ok(())
     }
 
@@ -295,8 +363,18 @@ impl Reader {
         }
     }
 
-    /// Reads the next top-level record with its offset.
-    fn next_record(&mut self) -> Result<Option<(u64, Record<'static>)>, ReadError> {
+    fn corrupt(&self, offset: u64, detail: impl Into<String>) -> ReadError {
+        ReadError::Corrupt {
+            path: self.path.clone(),
+            offset,
+            detail: detail.into(),
+        }
+    }
+
+    /// Reads the next top-level record's opcode, header bytes and body,
+    /// with every length checked against the file and the hard limit
+    /// before anything is allocated.
+    fn read_raw(&mut self) -> Result<(u64, u8, [u8; 9], Vec<u8>), ReadError> {
         let at = self.offset;
         if at == self.len {
             return Err(self.truncated(at));
@@ -335,14 +413,114 @@ impl Reader {
             return Err(self.truncated(at));
         }
         self.offset = at + 9 + n;
+        Ok((at, op, head, body))
+    }
+
+    /// Reads the next top-level record with its offset: its framing (every
+    /// inner length) checked before it is parsed, an attachment's CRC
+    /// checked, the running CRC of the data section kept.
+    fn next_record(&mut self) -> Result<Option<(u64, Record<'static>)>, ReadError> {
+        let (at, op, head, body) = self.read_raw()?;
+        if let Some(h) = self.crc.as_mut() {
+            if op == mcap::records::op::DATA_END {
+                self.data_crc = Some(h.clone().finalize());
+            }
+            h.update(&head);
+            h.update(&body);
+        }
+        framing::check(op, &body).map_err(|e| self.corrupt(at, e))?;
+        if op == mcap::records::op::ATTACHMENT {
+            let k = body.len() - 4;
+            let saved = u32::from_le_bytes(body[k..].try_into().expect("4 bytes"));
+            let calculated = crc32fast::hash(&body[..k]);
+            if saved != calculated {
+                return Err(ReadError::BadCrc {
+                    path: self.path.clone(),
+                    what: "attachment",
+                    offset: at,
+                    saved,
+                    calculated,
+                });
+            }
+        }
         let rec = mcap::parse_record(op, &body)
-            .map_err(|e| ReadError::Corrupt {
-                path: self.path.clone(),
-                offset: at,
-                detail: e.to_string(),
-            })?
+            .map_err(|e| self.corrupt(at, e.to_string()))?
             .into_owned();
         Ok(Some((at, rec)))
+    }
+
+    /// After the data end record: reads the summary section and the footer,
+    /// checking each record's framing, the summary CRC, the footer's
+    /// offsets and the closing magic at the very end of the file.
+    pub fn check_summary(&mut self) -> Result<(), ReadError> {
+        use mcap::records::op;
+        let start = self.offset;
+        let mut h = crc32fast::Hasher::new();
+        loop {
+            let (at, opc, head, body) = self.read_raw()?;
+            if opc == op::FOOTER {
+                if body.len() != 20 {
+                    return Err(self.corrupt(at, format!("footer of {} bytes, not 20", body.len())));
+                }
+                h.update(&head);
+                h.update(&body[..16]);
+                let summary_start = u64::from_le_bytes(body[0..8].try_into().expect("8 bytes"));
+                let offsets_start = u64::from_le_bytes(body[8..16].try_into().expect("8 bytes"));
+                let saved = u32::from_le_bytes(body[16..20].try_into().expect("4 bytes"));
+                let expected_start = if at > start { start } else { 0 };
+                if summary_start != expected_start {
+                    return Err(self.corrupt(
+                        at,
+                        format!("the footer says the summary starts at byte {summary_start}, it starts at byte {expected_start}"),
+                    ));
+                }
+                if offsets_start != 0 && !(start..at).contains(&offsets_start) {
+                    return Err(self.corrupt(
+                        at,
+                        format!("the footer's summary offsets start at byte {offsets_start}, outside the summary"),
+                    ));
+                }
+                let calculated = h.finalize();
+                if saved != calculated {
+                    return Err(ReadError::BadCrc {
+                        path: self.path.clone(),
+                        what: "summary section",
+                        offset: at,
+                        saved,
+                        calculated,
+                    });
+                }
+                let mut magic = [0u8; 8];
+                if self.file.read_exact(&mut magic).is_err() || &magic != MAGIC {
+                    return Err(self.truncated(self.offset));
+                }
+                self.offset += 8;
+                if self.offset != self.len {
+                    return Err(self.corrupt(
+                        self.offset,
+                        format!("{} bytes after the closing magic", self.len - self.offset),
+                    ));
+                }
+                return Ok(());
+            }
+            h.update(&head);
+            h.update(&body);
+            let summary_record = matches!(
+                opc,
+                op::SCHEMA
+                    | op::CHANNEL
+                    | op::CHUNK_INDEX
+                    | op::ATTACHMENT_INDEX
+                    | op::METADATA_INDEX
+                    | op::STATISTICS
+                    | op::SUMMARY_OFFSET
+            );
+            if !summary_record {
+                return Err(self.corrupt(at, format!("record {opc:#04x} in the summary section")));
+            }
+            framing::check(opc, &body).map_err(|e| self.corrupt(at, e))?;
+            mcap::parse_record(opc, &body).map_err(|e| self.corrupt(at, e.to_string()))?;
+        }
     }
 
     fn unpack_chunk(
@@ -386,17 +564,16 @@ impl Reader {
                 h.uncompressed_size
             )));
         }
-        if h.uncompressed_crc != 0 {
-            let c = crc32fast::hash(&raw);
-            if c != h.uncompressed_crc {
-                return Err(ReadError::BadChunkCrc {
-                    path: self.path.clone(),
-                    offset: at,
-                    size: h.uncompressed_size,
-                    saved: h.uncompressed_crc,
-                    calculated: c,
-                });
-            }
+        // chanmix always writes the CRC, so a 0 is damage, not "unset".
+        let c = crc32fast::hash(&raw);
+        if c != h.uncompressed_crc {
+            return Err(ReadError::BadChunkCrc {
+                path: self.path.clone(),
+                offset: at,
+                size: h.uncompressed_size,
+                saved: h.uncompressed_crc,
+                calculated: c,
+            });
         }
         let mut p = 0usize;
         let mut events = Vec::new();
@@ -414,6 +591,7 @@ impl Reader {
             }
             let body = &raw[p + 9..p + 9 + n as usize];
             p += 9 + n as usize;
+            framing::check(op, body).map_err(&corrupt)?;
             match mcap::parse_record(op, body).map_err(|e| corrupt(e.to_string()))? {
                 Record::Channel(c) => {
                     self.channels.insert(c.id, c.topic.clone());
@@ -471,23 +649,27 @@ impl Reader {
                         data: data.into_owned(),
                     }))
                 }
-                Record::Channel(c) => {
-                    self.channels.insert(c.id, c.topic.clone());
+                Record::Channel(_) | Record::Schema { .. } | Record::Message { .. } => {
+                    return Err(self.corrupt(
+                        at,
+                        "a schema, channel or message record outside a chunk (chanmix writes them in chunks)",
+                    ));
                 }
-                Record::Message { header, data } => {
-                    let topic = self
-                        .channels
-                        .get(&header.channel_id)
-                        .cloned()
-                        .unwrap_or_default();
-                    return Ok(Some(Event::Message {
-                        topic,
-                        sequence: header.sequence,
-                        log_time: header.log_time,
-                        data: data.into_owned(),
-                    }));
+                Record::Footer(_) => {
+                    return Err(self.corrupt(at, "a footer before the data end record"));
                 }
-                Record::DataEnd(_) | Record::Footer(_) => {
+                Record::DataEnd(d) => {
+                    if let Some(calculated) = self.data_crc {
+                        if d.data_section_crc != calculated {
+                            return Err(ReadError::BadCrc {
+                                path: self.path.clone(),
+                                what: "data section",
+                                offset: at,
+                                saved: d.data_section_crc,
+                                calculated,
+                            });
+                        }
+                    }
                     self.done = true;
                     return Ok(Some(Event::DataEnd));
                 }

@@ -26,8 +26,9 @@
 //! renamed by [`Recording::finish`]. The simulation runs on the caller's
 //! rayon pool (`pool.install(|| ...)`); results do not depend on its size.
 
+use super::identity;
 use super::observer::{Message, Observer};
-use super::output::{partial_path, Claim, Output};
+use super::output::{partial_path, Claim, Output, OutputError};
 use super::scan::{scan, Scan};
 use super::stop::{Deadline, StopFlag, StopReason};
 use super::wire::{CheckpointMsg, Topic, WindowWire};
@@ -53,6 +54,8 @@ pub struct RecordOptions {
     pub stop: Option<StopFlag>,
     /// Stop gracefully when this deadline passes.
     pub deadline: Option<Deadline>,
+    /// Run although the estimated memory exceeds what this machine has.
+    pub force: bool,
 }
 
 /// Where a resumed run ends.
@@ -155,6 +158,11 @@ pub struct Recording {
     opts: RecordOptions,
     /// A `.partial` input that the finished output supersedes.
     consumed_input: Option<PathBuf>,
+    /// A shared lock on a resumed input, held for the life of the resume:
+    /// a writer of the input holds it exclusively, so a resume of a file
+    /// that is still being recorded is refused, and no writer can start on
+    /// an input while it is being resumed.
+    _input_lock: Option<std::fs::File>,
     warnings: Vec<String>,
     started: Instant,
 }
@@ -178,7 +186,9 @@ impl Recording {
     /// `--force`) into `out` for `target` steps: claims `out.partial`,
     /// writes the identity records and the messages of step 0.
     pub fn create(out: &Path, cfg: &RunConfig, target: u64, opts: RecordOptions) -> Result<Self> {
-        let warnings = cfg.validate(true)?;
+        let mut warnings = cfg.validate(true)?;
+        check_steps("steps", target)?;
+        warnings.extend(cfg.check_cost(target, rayon::current_num_threads(), opts.force)?);
         let meta = run_meta(cfg, target)?;
         let mut obs = Observer::of(cfg)?;
         let claim = Claim {
@@ -202,6 +212,7 @@ impl Recording {
             from: 0,
             opts,
             consumed_input: None,
+            _input_lock: None,
             warnings,
             started: Instant::now(),
         })
@@ -213,6 +224,7 @@ impl Recording {
     /// up to it into the new output and continues the run there. The result
     /// is byte-identical to the uninterrupted run.
     pub fn resume(input: &Path, opts: ResumeOptions) -> Result<Self> {
+        let input_lock = Some(lock_input(input)?);
         let s = scan(input)?;
         let recorded = recording_config(&s.config_toml)
             .map_err(|e| MessageError::new("config.toml", None, e))?;
@@ -252,24 +264,41 @@ impl Recording {
             ));
         }
         let until = resume_until(&s, opts.until, from, &cfg)?;
+        warnings.extend(cfg.check_cost(
+            until - from,
+            rayon::current_num_threads(),
+            opts.record.force,
+        )?);
         let (out, partial, same_as_input) = resume_output(input, opts.output.as_deref())?;
         let claim = Claim {
             overwrite: opts.record.overwrite || same_as_input,
             reuse_partial: true,
         };
         let output = Output::claim(&out, &partial, claim)?;
-        let mut rec = Recorder::create(
-            SyncFile::new(output.file()?),
-            &run_meta(&cfg, until)?,
-            &cfg.to_toml(),
-        )?;
-        copy_until(
-            input,
-            from,
-            matches!(point, ResumePoint::Stop(..)),
-            &mut rec,
-        )?;
-        let mut writer = Background::spawn(rec);
+        let mut meta = run_meta(&cfg, until)?;
+        let old_hash = &point.checkpoint().config_hash;
+        if *old_hash != cfg.hash_hex() {
+            // A forced resume with another configuration: the copied
+            // checkpoints carry the old hash (see `Identity`).
+            meta.fields
+                .insert(identity::FORCED_FROM_STEP.into(), from.to_string());
+            meta.fields
+                .insert(identity::FORCED_FROM_CONFIG_HASH.into(), old_hash.clone());
+        }
+        let from_stop = matches!(point, ResumePoint::Stop(..));
+        let start = || -> Result<Background<SyncFile>> {
+            let mut rec = Recorder::create(SyncFile::new(output.file()?), &meta, &cfg.to_toml())?;
+            copy_until(input, from, from_stop, &mut rec)?;
+            Ok(Background::spawn(rec))
+        };
+        let mut writer = match start() {
+            Ok(w) => w,
+            Err(e) => {
+                // Nothing of the new file is of use yet (the input is whole).
+                output.discard();
+                return Err(e);
+            }
+        };
         let mut obs = Observer::of(&cfg)?;
         if let ResumePoint::Stop(_, w) = &point {
             obs.restore_window(w, from)?;
@@ -279,7 +308,10 @@ impl Recording {
                 writer.write(obs.checkpoint_message(&mut sim))?;
             }
         }
-        let superseded = input.to_string_lossy().ends_with(".partial") && input != out;
+        // Only a partial that the output replaces in place is superseded;
+        // one resumed into another file (`-o`) is left alone.
+        let in_place = out == strip_partial(input);
+        let superseded = in_place && input.to_string_lossy().ends_with(".partial") && input != out;
         Ok(Recording {
             cfg,
             sim,
@@ -290,6 +322,7 @@ impl Recording {
             from,
             opts: opts.record,
             consumed_input: superseded.then(|| input.to_path_buf()),
+            _input_lock: input_lock,
             warnings,
             started: Instant::now(),
         })
@@ -435,6 +468,22 @@ impl Recording {
     }
 }
 
+/// Takes a shared lock on a recording that is about to be resumed, refusing
+/// one that a writer holds (it is still being recorded or resumed).
+fn lock_input(input: &Path) -> Result<std::fs::File> {
+    super::reader::check_regular(input)?;
+    let f = std::fs::File::open(input).map_err(|e| Error::io(input, e))?;
+    match f.try_lock_shared() {
+        Ok(()) => Ok(f),
+        Err(std::fs::TryLockError::WouldBlock) => Err(OutputError::Locked {
+            partial: input.to_path_buf(),
+        }
+        .into()),
+        // A file system without locks: go on unprotected, as before.
+        Err(std::fs::TryLockError::Error(_)) => Ok(f),
+    }
+}
+
 /// The resume step: `asked`, which must be a resume point, or the last one.
 fn resume_step(s: &Scan, asked: Option<u64>, cfg: &RunConfig) -> Result<u64> {
     let last = s.last_resume_point().ok_or_else(|| Error::NotResumable {
@@ -470,19 +519,50 @@ fn resume_step(s: &Scan, asked: Option<u64>, cfg: &RunConfig) -> Result<u64> {
     .into())
 }
 
-/// The step a resume runs to.
+/// Refuses a run longer than [`MAX_STEPS`](super::MAX_STEPS).
+fn check_steps(field: &str, steps: u64) -> Result<()> {
+    if steps > super::MAX_STEPS {
+        return Err(OutOfRange::new(
+            field,
+            steps,
+            format!(
+                "a run has at most {:e} steps (10^5 s of simulated time at dt = 1e-7 s)",
+                super::MAX_STEPS as f64
+            ),
+        )
+        .into());
+    }
+    Ok(())
+}
+
+/// The step a resume runs to. Targets come from the verified identity and
+/// checkpoints only (never from the step of some other message).
 fn resume_until(s: &Scan, until: Until, from: u64, cfg: &RunConfig) -> Result<u64> {
     let target = s.target_steps().unwrap_or(from);
+    let last_ck = s.checkpoints.last().copied().unwrap_or(from).max(from);
     let u = match until {
         Until::Target => target,
-        Until::Step(u) => u,
+        Until::Step(u) => {
+            check_steps("--until-step", u)?;
+            u
+        }
         Until::Extend(t) => {
-            if !(t.is_finite() && t >= 0.0) {
-                return Err(OutOfRange::new("--extend", t, "must be a finite time >= 0 s").into());
+            let steps = t / cfg.numerics.dt;
+            if !(t.is_finite() && t >= 0.0 && steps <= super::MAX_STEPS as f64) {
+                return Err(OutOfRange::new(
+                    "--extend",
+                    t,
+                    format!(
+                        "must be a finite time >= 0 s of at most {:e} steps",
+                        super::MAX_STEPS as f64
+                    ),
+                )
+                .into());
             }
-            target.max(s.last_step.unwrap_or(0)) + (t / cfg.numerics.dt).round() as u64
+            target.max(last_ck) + steps.round() as u64
         }
     };
+    check_steps("the resumed run's last step", u)?;
     if u < from {
         return Err(OutOfRange::new(
             "--until-step",

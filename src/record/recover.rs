@@ -1,41 +1,95 @@
-//! Rewrites a damaged recording as a valid one: every message of every
-//! complete chunk, the metadata and the config, then a fresh summary and
-//! footer. The identity records are required; the output follows the
-//! `.partial` protocol like any other.
+//! Rewrites a damaged recording as a valid one, keeping exactly what is
+//! intact and saying what it dropped.
+//!
+//! The recording is read with every check a reader makes (identity records
+//! that agree, chunk CRCs, the order of the messages, each message's
+//! invariants, the data section's CRC and the summary); the messages before
+//! the first failure are written anew with the metadata and the config, then
+//! a fresh summary and footer. Reading stops at the first damage: nothing
+//! after it is kept, so damage is never rewritten into a file that looks
+//! clean. The output follows the `.partial` protocol; if nothing can be
+//! kept, or writing fails, no output is left behind.
 
-use super::message_step;
+use super::check::Expect;
+use super::identity::Identity;
 use super::observer::Message;
 use super::output::{partial_path, Claim, Output};
-use super::reader::{Event, Reader};
-use super::scan::open_recording;
-use super::wire::Topic;
+use super::wire::{
+    CheckpointMsg, DiagnosticsMsg, ParticlesMsg, SlicesMsg, StopMsg, Topic, TracersMsg,
+};
 use super::writer::{Recorder, RunMeta, SyncFile};
+use super::{MessageStream, Recorded};
 use crate::error::{Error, MessageError, Result};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// What [`recover`] kept.
-#[derive(Clone, Debug, PartialEq)]
+/// What [`recover`] kept and dropped.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct RecoverReport {
     /// The rewritten file.
     pub output: PathBuf,
     /// Messages kept.
     pub kept: u64,
+    /// Messages kept per topic.
+    pub kept_per_topic: BTreeMap<String, u64>,
     /// Step of the last message kept.
     pub last_step: Option<u64>,
     /// Step of the last checkpoint kept.
     pub last_checkpoint: Option<u64>,
-    /// Why reading stopped: the end of the data, or the damage it met.
-    pub stopped_at: String,
+    /// Where reading stopped and why, if anything was dropped: (byte
+    /// offset from which nothing was kept, the damage found there).
+    pub dropped: Option<(u64, String)>,
+    /// The input's summary or footer was damaged (its data section was whole).
+    pub summary_damage: Option<String>,
 }
 
-/// Rewrites the readable part of `input` into `output` (refusing an
-/// existing output unless `overwrite`).
+impl RecoverReport {
+    /// One paragraph for a person.
+    pub fn describe(&self) -> String {
+        let step = |s: Option<u64>| s.map_or("-".into(), |s: u64| s.to_string());
+        let per: Vec<String> = self
+            .kept_per_topic
+            .iter()
+            .map(|(t, n)| format!("{n} {t}"))
+            .collect();
+        let mut s = format!(
+            "recovered {} messages ({}) up to step {} (last checkpoint at step {}) into {}; ",
+            self.kept,
+            per.join(", "),
+            step(self.last_step),
+            step(self.last_checkpoint),
+            self.output.display()
+        );
+        match (&self.dropped, &self.summary_damage) {
+            (Some((at, why)), _) => {
+                s += &format!("dropped everything from byte {at} on: {why}")
+            }
+            (None, Some(why)) => s += &format!(
+                "nothing dropped: the data section was whole, only the summary and footer were rewritten ({why})"
+            ),
+            (None, None) => s += "nothing dropped: the file was intact",
+        }
+        s
+    }
+}
+
+/// Checks a message's content against its channel's invariants.
+fn check_message(m: &Recorded, e: &Expect) -> std::result::Result<(), MessageError> {
+    match m.topic {
+        Topic::Particles => m.decode_checked::<ParticlesMsg>(e).map(drop),
+        Topic::Tracers => m.decode_checked::<TracersMsg>(e).map(drop),
+        Topic::Slices => m.decode_checked::<SlicesMsg>(e).map(drop),
+        Topic::Diagnostics => m.decode_checked::<DiagnosticsMsg>(e).map(drop),
+        Topic::Checkpoint => m.decode_checked::<CheckpointMsg>(e).map(drop),
+        Topic::Stop => m.decode_checked::<StopMsg>(e).map(drop),
+    }
+}
+
+/// Rewrites the intact part of `input` into `output` (refusing an existing
+/// output unless `overwrite`). Fails, leaving no output, when the identity
+/// records disagree or not a single message is intact.
 pub fn recover(input: &Path, output: &Path, overwrite: bool) -> Result<RecoverReport> {
-    let mut r = Reader::open(input)?;
-    // Without chanmix's identity records nothing can be recovered: refuse
-    // before the output is created.
-    open_recording(input)?;
+    let (reader, id) = Identity::open(input)?;
     let out = Output::claim(
         output,
         &partial_path(output),
@@ -44,73 +98,92 @@ pub fn recover(input: &Path, output: &Path, overwrite: bool) -> Result<RecoverRe
             reuse_partial: false,
         },
     )?;
-    let mut meta: Option<BTreeMap<String, String>> = None;
-    let mut config: Option<String> = None;
-    let mut rec: Option<Recorder<SyncFile>> = None;
+    match rewrite(input, output, reader, id, &out) {
+        Ok(report) => {
+            out.commit()?;
+            Ok(report)
+        }
+        Err(e) => {
+            out.discard();
+            Err(e)
+        }
+    }
+}
+
+fn rewrite(
+    input: &Path,
+    output: &Path,
+    reader: super::reader::Reader,
+    id: Identity,
+    out: &Output,
+) -> Result<RecoverReport> {
+    let mut rec = Recorder::create(
+        SyncFile::new(out.file()?),
+        &RunMeta {
+            fields: id.meta.clone(),
+        },
+        &id.config_toml,
+    )?;
+    let expect = id.expect.clone();
+    let mut st = MessageStream::with(reader, id);
     let mut report = RecoverReport {
         output: output.to_path_buf(),
         kept: 0,
+        kept_per_topic: BTreeMap::new(),
         last_step: None,
         last_checkpoint: None,
-        stopped_at: String::new(),
+        dropped: None,
+        summary_damage: None,
     };
-    let start = |meta: &Option<BTreeMap<String, String>>, config: &Option<String>| {
-        let (Some(m), Some(c)) = (meta, config) else {
-            return Err(Error::NotResumable {
-                path: input.to_path_buf(),
-                why: "nothing recoverable (no chanmix.run metadata and config.toml before the first message)".into(),
-            });
-        };
-        Ok(Recorder::create(
-            SyncFile::new(out.file()?),
-            &RunMeta { fields: m.clone() },
-            c,
-        )?)
-    };
-    report.stopped_at = loop {
-        match r.next_event() {
-            Ok(Some(Event::Metadata { name, fields })) if name == "chanmix.run" => {
-                meta = Some(fields)
-            }
-            Ok(Some(Event::Attachment { name, data, .. })) if name == "config.toml" => {
-                config = Some(String::from_utf8_lossy(&data).into_owned())
-            }
-            Ok(Some(Event::Message {
-                topic: t,
-                log_time,
-                data,
-                ..
-            })) => {
-                if rec.is_none() {
-                    rec = Some(start(&meta, &config)?);
-                }
-                let step = message_step(&data)
-                    .ok_or_else(|| MessageError::new(t.clone(), None, "message without a step"))?;
-                let topic = Topic::from_name(&t).ok_or_else(|| {
-                    MessageError::new(t.clone(), Some(step), "not a chanmix topic")
-                })?;
-                rec.as_mut().expect("started").write(&Message {
-                    topic,
-                    step,
-                    log_time,
-                    data,
-                })?;
+    loop {
+        let next = st.next_message().and_then(|m| match m {
+            Some(m) => check_message(&m, &expect)
+                .map(|()| Some(m))
+                .map_err(Error::from),
+            None => Ok(None),
+        });
+        match next {
+            Ok(Some(m)) => {
+                *report
+                    .kept_per_topic
+                    .entry(m.topic.name().into())
+                    .or_default() += 1;
                 report.kept += 1;
-                report.last_step = Some(step);
-                if topic == Topic::Checkpoint {
-                    report.last_checkpoint = Some(step);
+                report.last_step = Some(m.step);
+                if m.topic == Topic::Checkpoint {
+                    report.last_checkpoint = Some(m.step);
                 }
+                rec.write(&Message {
+                    topic: m.topic,
+                    step: m.step,
+                    log_time: m.log_time,
+                    data: m.data,
+                })?;
             }
-            Ok(Some(Event::DataEnd)) | Ok(None) => break "the file was complete".to_string(),
-            Ok(Some(_)) => {}
-            Err(e) => break format!("stopped at: {e}"),
+            Ok(None) => {
+                report.summary_damage =
+                    st.reader_mut().check_summary().err().map(|e| e.to_string());
+                break;
+            }
+            Err(e) => {
+                report.dropped = Some((st.good_until(), e.to_string()));
+                break;
+            }
         }
-    };
-    let rec = match rec {
-        Some(r) => r,
-        None => start(&meta, &config)?,
-    };
+    }
+    if report.kept == 0 {
+        return Err(Error::NotResumable {
+            path: input.to_path_buf(),
+            why: format!(
+                "nothing recoverable: not one intact message{}",
+                report
+                    .dropped
+                    .as_ref()
+                    .map(|(at, why)| format!(" (damage from byte {at}: {why})"))
+                    .unwrap_or_default()
+            ),
+        });
+    }
     drop(rec.finish()?);
-    out.commit()?;
     Ok(report)
 }

@@ -4,9 +4,11 @@
 //! readable part ends. Resume, recover and info read the file once for it;
 //! a checkpoint is then read by seeking to its chunk.
 
-use super::reader::{Event, ReadError, Reader, MAGIC};
-use super::wire::{decode, CheckpointMsg, DiagnosticsMsg, StopMsg, Topic};
-use super::{message_step, MessageStream, Recorded};
+use super::check::Expect;
+use super::identity::Identity;
+use super::reader::{Event, ReadError, Reader};
+use super::wire::{CheckpointMsg, DiagnosticsMsg, StopMsg, Topic};
+use super::{MessageStream, RawMessage, Recorded};
 use crate::error::{Error, MessageError};
 use serde::Serialize;
 use std::collections::{BTreeMap, HashMap};
@@ -41,9 +43,13 @@ pub struct Scan {
     pub first_step: Option<u64>,
     /// Last step seen.
     pub last_step: Option<u64>,
-    /// Whether the file is a finished recording: the data section ended
-    /// cleanly (summary and footer follow) and the run was not stopped early.
+    /// Whether the file is a complete recording: every CRC matches (chunks,
+    /// data section, summary), the summary and footer are whole, every
+    /// message is in order, the run was not stopped early, and its
+    /// checkpoints reach the target step of its metadata.
     pub complete: bool,
+    /// What keeps it from being complete (empty if it is).
+    pub missing: Vec<String>,
     /// Where the run stopped early on request, if it did (a resumable `.partial`).
     pub stopped: Option<StopPoint>,
     /// Offset just past the last complete chunk.
@@ -94,40 +100,40 @@ pub fn open_recording(
     }
 }
 
-/// Scans a whole recording (streaming), never failing on damage after the
-/// identity records: damage is reported in `Scan::error`.
-pub fn scan(path: &Path) -> Result<Scan, ReadError> {
-    let (mut r, meta, config_toml) = open_recording(path)?;
+/// Scans a whole recording (streaming). Its identity records must agree
+/// (else an error); damage after them is reported in `Scan::error`, and what
+/// keeps the file from being complete in `Scan::missing`.
+pub fn scan(path: &Path) -> Result<Scan, Error> {
+    let (r, id) = Identity::open(path)?;
     let mut s = Scan {
-        meta,
-        config_toml,
+        meta: id.meta.clone(),
+        config_toml: id.config_toml.clone(),
         len: r.len(),
         path: path.to_path_buf(),
+        good_until: r.offset(),
         ..Default::default()
     };
-    s.good_until = r.offset();
+    let target = id.target;
+    let mut st = MessageStream::with(r, id);
+    let mut data_end = false;
     loop {
-        match r.next_event() {
-            Ok(Some(Event::Message { topic: t, data, .. })) => s.message(&t, &data, &r),
-            Ok(Some(Event::ChunkEnd { end })) => s.good_until = end,
-            Ok(Some(Event::DataEnd)) => {
-                // Complete only with the summary and footer: the file must
-                // end with the closing magic.
-                if ends_with_magic(path) {
-                    s.complete = s.stopped.is_none();
-                } else {
-                    s.good_until = r.offset();
-                    s.truncated = true;
-                    s.error = Some(format!(
-                        "{p}: the data section is complete, but the summary and footer after byte {o} are cut off; run `chanmix recover {p} -o <out.mcap>` to rewrite it as a valid file",
-                        p = path.display(),
-                        o = r.offset()
-                    ));
-                }
+        let next = st.next_raw().and_then(|m| match m {
+            Some(raw) => {
+                s.count(&raw);
+                let chunk = st.reader().chunk_offset();
+                let m = raw.with_step(st.identity().expect.dt)?;
+                s.message(m, chunk, &st.identity().expect)?;
+                Ok(true)
+            }
+            None => Ok(false),
+        });
+        s.good_until = st.good_until();
+        match next {
+            Ok(true) => {}
+            Ok(false) => {
+                data_end = true;
                 break;
             }
-            Ok(Some(_)) => {}
-            Ok(None) => break,
             Err(e) => {
                 s.truncated = e.is_truncation();
                 s.error = Some(e.to_string());
@@ -135,41 +141,80 @@ pub fn scan(path: &Path) -> Result<Scan, ReadError> {
             }
         }
     }
-    s.channels = r.channels().clone();
+    if data_end {
+        if let Err(e) = st.reader_mut().check_summary() {
+            s.truncated = e.is_truncation();
+            s.error = Some(format!(
+                "the data section is whole (its CRC matches), but the summary and footer after byte {} are not: {e}; run `chanmix recover {} -o <out.mcap>` to rewrite the file",
+                s.good_until,
+                path.display()
+            ));
+        }
+    }
+    s.channels = st.reader().channels().clone();
+    s.missing = s.what_is_missing(target);
+    s.complete = s.missing.is_empty();
     Ok(s)
 }
 
 impl Scan {
-    fn message(&mut self, t: &str, data: &[u8], r: &Reader) {
-        *self.counts.entry(t.to_string()).or_default() += 1;
-        *self.bytes.entry(t.to_string()).or_default() += data.len() as u64;
-        let Some(st) = message_step(data) else {
-            return;
-        };
+    fn count(&mut self, m: &RawMessage) {
+        *self.counts.entry(m.topic.name().to_string()).or_default() += 1;
+        *self.bytes.entry(m.topic.name().to_string()).or_default() += m.data.len() as u64;
+    }
+
+    fn message(&mut self, m: Recorded, chunk: u64, e: &Expect) -> Result<(), Error> {
+        let st = m.step;
         self.first_step = Some(self.first_step.map_or(st, |f| f.min(st)));
         self.last_step = Some(self.last_step.map_or(st, |l| l.max(st)));
-        match Topic::from_name(t) {
-            Some(Topic::Checkpoint) => {
+        match m.topic {
+            Topic::Checkpoint => {
                 self.checkpoints.push(st);
-                self.checkpoint_chunks.push(r.chunk_offset());
+                self.checkpoint_chunks.push(chunk);
             }
-            Some(Topic::Diagnostics) => self.last_diagnostics = decode(data).ok(),
-            Some(Topic::Stop) => {
+            Topic::Diagnostics => self.last_diagnostics = Some(m.decode_checked(e)?),
+            Topic::Stop => {
                 #[derive(serde::Deserialize)]
                 struct Head {
                     step: u64,
                     reason: String,
                 }
-                if let Ok(h) = decode::<Head>(data) {
-                    self.stopped = Some(StopPoint {
-                        step: h.step,
-                        reason: h.reason,
-                        chunk: r.chunk_offset(),
-                    });
-                }
+                let h: Head = m.decode()?;
+                self.stopped = Some(StopPoint {
+                    step: h.step,
+                    reason: h.reason,
+                    chunk,
+                });
             }
             _ => {}
         }
+        Ok(())
+    }
+
+    /// What keeps the file from being a complete recording: damage, a
+    /// missing or damaged summary, a stop, checkpoints short of the target.
+    fn what_is_missing(&self, target: u64) -> Vec<String> {
+        let mut missing = Vec::new();
+        if let Some(e) = &self.error {
+            missing.push(format!(
+                "readable only up to byte {} ({e})",
+                self.good_until
+            ));
+        }
+        if let Some(sp) = &self.stopped {
+            missing.push(format!(
+                "stopped early at step {} ({}); `chanmix resume` continues it",
+                sp.step, sp.reason
+            ));
+        }
+        match self.checkpoints.last() {
+            Some(&c) if c == target => {}
+            Some(&c) => missing.push(format!(
+                "the checkpoints reach step {c}, the target is step {target}"
+            )),
+            None => missing.push(format!("no checkpoint (the target is step {target})")),
+        }
+        missing
     }
 
     /// The recording.
@@ -180,6 +225,13 @@ impl Scan {
     /// The run's target step from the metadata.
     pub fn target_steps(&self) -> Option<u64> {
         self.meta.get("target_steps").and_then(|t| t.parse().ok())
+    }
+
+    /// What the recording's messages must look like.
+    fn expect(&self) -> Result<Expect, Error> {
+        let cfg = super::recording_config(&self.config_toml)
+            .map_err(|e| MessageError::new("config.toml", None, e))?;
+        Ok(Expect::of(&cfg)?)
     }
 
     /// The step a resume continues from by default: the stop point if the
@@ -204,7 +256,7 @@ impl Scan {
                 why: format!("no checkpoint at step {step}"),
             })?;
         let m = self.find_at(self.checkpoint_chunks[k], Topic::Checkpoint, step)?;
-        Ok(m.decode()?)
+        Ok(m.decode_checked(&self.expect()?)?)
     }
 
     /// Reads the `/stop` message, if the run was stopped.
@@ -213,14 +265,14 @@ impl Scan {
             return Ok(None);
         };
         let m = self.find_at(sp.chunk, Topic::Stop, sp.step)?;
-        Ok(Some(m.decode()?))
+        Ok(Some(m.decode_checked(&self.expect()?)?))
     }
 
     /// The message of `topic` at `step` in the chunk at `chunk`.
     fn find_at(&self, chunk: u64, topic: Topic, step: u64) -> Result<Recorded, Error> {
-        let mut r = Reader::open(&self.path)?;
+        let (mut r, id) = Identity::open(&self.path)?;
         r.seek_to(chunk, &self.channels)?;
-        let mut s = MessageStream::new(r);
+        let mut s = MessageStream::with(r, id);
         while let Some(m) = s.next_message()? {
             if m.topic == topic && m.step == step {
                 return Ok(m);
@@ -236,17 +288,4 @@ impl Scan {
         )
         .into())
     }
-}
-
-/// Whether the file ends with the MCAP magic (a written footer).
-fn ends_with_magic(path: &Path) -> bool {
-    use std::io::{Read, Seek, SeekFrom};
-    let mut tail = [0u8; 8];
-    std::fs::File::open(path)
-        .and_then(|mut f| {
-            f.seek(SeekFrom::End(-8))?;
-            f.read_exact(&mut tail)
-        })
-        .is_ok()
-        && &tail == MAGIC
 }

@@ -128,6 +128,10 @@ pub struct Segments {
     done: bool,
     /// Largest end step of the segments yielded.
     reached: u64,
+    /// The last checkpoint read.
+    last_checkpoint: Option<u64>,
+    /// Whether the data section was read to its end.
+    ended: bool,
 }
 
 impl Segments {
@@ -143,6 +147,8 @@ impl Segments {
             seen_message: false,
             done: false,
             reached: 0,
+            last_checkpoint: None,
+            ended: false,
         })
     }
 
@@ -151,13 +157,38 @@ impl Segments {
         self.reached
     }
 
+    /// After the whole recording was streamed: what keeps it from being
+    /// complete (the summary and footer, a stop, checkpoints short of the
+    /// target), or `None` if it was not read to its end.
+    pub fn missing(&mut self, stopped: Option<u64>) -> Option<Vec<String>> {
+        if !self.ended {
+            return None;
+        }
+        let mut m = Vec::new();
+        if let Err(e) = self.stream.reader_mut().check_summary() {
+            m.push(format!("the summary or footer is damaged ({e})"));
+        }
+        if let Some(s) = stopped {
+            m.push(format!("the run was stopped early at step {s}"));
+        }
+        let target = self.stream.identity().target;
+        match self.last_checkpoint {
+            Some(c) if c == target => {}
+            Some(c) => m.push(format!(
+                "the checkpoints reach step {c}, the target is step {target}"
+            )),
+            None => m.push(format!("no checkpoint (the target is step {target})")),
+        }
+        Some(m)
+    }
+
     fn wanted(&self, start: u64, end: u64) -> bool {
         start < self.opt.until && end > self.opt.from
     }
 
     fn segment(&mut self, start: Recorded, messages: Vec<Recorded>, end: End) -> Result<Job> {
         let seg = Segment {
-            start: start.decode()?,
+            start: start.decode_checked(&self.stream.identity().expect)?,
             end,
             messages,
         };
@@ -170,6 +201,7 @@ impl Segments {
         while !self.done {
             let Some(raw) = self.stream.next_raw()? else {
                 self.done = true;
+                self.ended = true;
                 return self.finish();
             };
             self.seen_message = true;
@@ -179,7 +211,7 @@ impl Segments {
             if !keep && !raw.topic.is_resume_point() {
                 continue;
             }
-            let m = raw.with_step()?;
+            let m = raw.with_step(self.stream.identity().expect.dt)?;
             match m.topic {
                 Topic::Checkpoint => {
                     if let Some(job) = self.checkpoint(m)? {
@@ -191,7 +223,7 @@ impl Segments {
                     let Some((start, msgs)) = self.open.take() else {
                         continue;
                     };
-                    let stop: StopMsg = m.decode()?;
+                    let stop: StopMsg = m.decode_checked(&self.stream.identity().expect)?;
                     if self.opt.tail && self.wanted(start.step, stop.step) {
                         return self
                             .segment(start, msgs, End::Stop(Box::new(stop)))
@@ -217,6 +249,7 @@ impl Segments {
 
     fn checkpoint(&mut self, m: Recorded) -> Result<Option<Job>> {
         let step = m.step;
+        self.last_checkpoint = Some(step);
         let mut job = None;
         if !self.seen_checkpoint {
             self.seen_checkpoint = true;
@@ -376,6 +409,9 @@ pub struct VerifyReport {
     /// The run was stopped early: (checkpoint step, stop step, messages),
     /// the stop point's state and window verified too.
     pub stopped: Option<(u64, u64, usize)>,
+    /// What keeps the recording from being complete (empty if it is; also
+    /// empty after a mismatch, which ends the reading).
+    pub missing: Vec<String>,
 }
 
 /// Verifies a whole recording: step 0 against a fresh start from the
@@ -386,7 +422,7 @@ pub fn verify(path: &Path, progress: impl Fn(u64) + Sync) -> Result<VerifyReport
     let (_, _, toml) = open_recording(path)?;
     let cfg = recording_config(&toml).map_err(|e| MessageError::new("config.toml", None, e))?;
     let jobs = Segments::open(path, SegmentOptions::everything())?;
-    let (verdicts, _) = run_parallel(
+    let (verdicts, mut jobs) = run_parallel(
         jobs,
         |job| {
             let v = verify_job(&cfg, &job)?;
@@ -401,6 +437,7 @@ pub fn verify(path: &Path, progress: impl Fn(u64) + Sync) -> Result<VerifyReport
         mismatch: None,
         tail: None,
         stopped: None,
+        missing: Vec::new(),
     };
     for (job, v) in verdicts {
         let messages = match v {
@@ -420,6 +457,11 @@ pub fn verify(path: &Path, progress: impl Fn(u64) + Sync) -> Result<VerifyReport
             End::Open { .. } => report.tail = Some(span),
             End::Stop(_) => report.stopped = Some(span),
         }
+    }
+    if report.mismatch.is_none() {
+        report.missing = jobs
+            .missing(report.stopped.map(|s| s.1))
+            .unwrap_or_default();
     }
     Ok(report)
 }

@@ -1,0 +1,313 @@
+//! What a decoded message must satisfy before anything uses it.
+//!
+//! A chunk's CRC says its bytes are the bytes that were written, not that
+//! they were written by chanmix: a file re-encoded by another tool has valid
+//! CRCs whatever its messages hold. So every message is checked against its
+//! channel's invariants, from the recording's verified identity: array
+//! lengths against the particle count, the dimension, the base grid and the
+//! tracer pool; species in {1, 2}; particle ids increasing; finite values;
+//! the time equal to step x dt. A violation is a [`MessageError`] naming the
+//! channel, the step and the field.
+
+use super::wire::{
+    CheckpointMsg, DiagnosticsMsg, ParticlesMsg, SlicesMsg, StopMsg, Topic, TracersMsg, WindowWire,
+};
+use crate::config::{Cadences, RunConfig};
+use crate::error::MessageError;
+
+/// What the messages of one recording must look like (from its config).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Expect {
+    /// Dimension.
+    pub dim: usize,
+    /// DEM step [s].
+    pub dt: f64,
+    /// Base grid (one entry per axis).
+    pub grid: Vec<u32>,
+    /// Boxes of the base grid.
+    pub boxes: usize,
+    /// Box lengths [m].
+    pub lengths: Vec<f64>,
+    /// Tracers in the pool (0 without the stochastic velocity).
+    pub pool: usize,
+    /// The recording cadences in steps.
+    pub cadences: Cadences,
+    /// Hash of the configuration.
+    pub config_hash: String,
+}
+
+impl Expect {
+    /// The expectations of a validated configuration.
+    pub fn of(cfg: &RunConfig) -> Result<Self, crate::config::ConfigError> {
+        let dim = cfg.dim().n();
+        let grid: Vec<u32> = cfg.record.grid.iter().take(dim).copied().collect();
+        Ok(Expect {
+            dim,
+            dt: cfg.numerics.dt,
+            boxes: grid.iter().map(|&g| g as usize).product(),
+            grid,
+            lengths: cfg.domain.lengths(),
+            pool: if cfg.turbulence.enabled {
+                cfg.pool_size()
+            } else {
+                0
+            },
+            cadences: cfg.cadences()?,
+            config_hash: cfg.hash_hex(),
+        })
+    }
+}
+
+/// A wire type that can be checked against its channel's invariants.
+pub trait Invariants {
+    /// The channel.
+    const TOPIC: Topic;
+    /// The message's step.
+    fn step(&self) -> u64;
+    /// Its time field [s].
+    fn time(&self) -> f64;
+    /// The first violated invariant, naming the field.
+    fn violation(&self, e: &Expect) -> Option<String>;
+
+    /// Checks the invariants and the time (= step x dt, as written).
+    fn check(&self, e: &Expect) -> Result<(), MessageError> {
+        let step = self.step();
+        let detail = if self.time().to_bits() != (step as f64 * e.dt).to_bits() {
+            Some(format!(
+                "time = {:e} s, but step {step} x dt = {:e} s",
+                self.time(),
+                step as f64 * e.dt
+            ))
+        } else {
+            self.violation(e)
+        };
+        match detail {
+            Some(d) => Err(MessageError::new(Self::TOPIC.name(), Some(step), d)),
+            None => Ok(()),
+        }
+    }
+}
+
+/// `name` has `len` entries, `want` expected.
+fn len_is(name: &str, len: usize, want: usize) -> Option<String> {
+    (len != want).then(|| format!("{name} has {len} entries, expected {want}"))
+}
+
+/// The first non-finite value of `name`.
+fn finite(name: &str, v: &[f64]) -> Option<String> {
+    v.iter()
+        .position(|x| !x.is_finite())
+        .map(|k| format!("{name}[{k}] = {} is not finite", v[k]))
+}
+
+/// Particle arrays: lengths, species, increasing ids, tracer indices.
+fn particles(
+    e: &Expect,
+    id: &[u64],
+    species: &[u8],
+    tracer: &[u32],
+    vectors: &[(&str, &[f64])],
+) -> Option<String> {
+    let n = id.len();
+    len_is("species", species.len(), n)
+        .or_else(|| len_is("tracer", tracer.len(), n))
+        .or_else(|| {
+            vectors
+                .iter()
+                .find_map(|(name, v)| len_is(name, v.len(), n * e.dim).or_else(|| finite(name, v)))
+        })
+        .or_else(|| {
+            species
+                .iter()
+                .position(|&s| s != 1 && s != 2)
+                .map(|k| format!("species[{k}] = {}, must be 1 or 2", species[k]))
+        })
+        .or_else(|| {
+            id.windows(2).position(|w| w[0] >= w[1]).map(|k| {
+                format!(
+                    "ids not increasing: id[{k}] = {}, id[{}] = {}",
+                    id[k],
+                    k + 1,
+                    id[k + 1]
+                )
+            })
+        })
+        .or_else(|| {
+            let limit = e.pool.max(1) as u32;
+            tracer.iter().position(|&t| t >= limit).map(|k| {
+                format!(
+                    "tracer[{k}] = {}, the pool has {} tracers",
+                    tracer[k], e.pool
+                )
+            })
+        })
+}
+
+impl Invariants for ParticlesMsg {
+    const TOPIC: Topic = Topic::Particles;
+    fn step(&self) -> u64 {
+        self.step
+    }
+    fn time(&self) -> f64 {
+        self.time
+    }
+    fn violation(&self, e: &Expect) -> Option<String> {
+        particles(
+            e,
+            &self.id,
+            &self.species,
+            &self.tracer,
+            &[("pos", &self.pos), ("vel", &self.vel)],
+        )
+    }
+}
+
+impl Invariants for TracersMsg {
+    const TOPIC: Topic = Topic::Tracers;
+    fn step(&self) -> u64 {
+        self.step
+    }
+    fn time(&self) -> f64 {
+        self.time
+    }
+    fn violation(&self, e: &Expect) -> Option<String> {
+        len_is("chi", self.chi.len(), e.pool)
+            .or_else(|| len_is("acc", self.acc.len(), e.pool * e.dim))
+            .or_else(|| len_is("vel", self.vel.len(), e.pool * e.dim))
+            .or_else(|| finite("chi", &self.chi))
+            .or_else(|| finite("acc", &self.acc))
+            .or_else(|| finite("vel", &self.vel))
+    }
+}
+
+impl Invariants for SlicesMsg {
+    const TOPIC: Topic = Topic::Slices;
+    fn step(&self) -> u64 {
+        self.step
+    }
+    fn time(&self) -> f64 {
+        self.time
+    }
+    fn violation(&self, e: &Expect) -> Option<String> {
+        let c = &e.cadences;
+        let max_samples = c.slice_window / c.sample_every;
+        if self.dim as usize != e.dim {
+            return Some(format!("dim = {}, the recording is {}D", self.dim, e.dim));
+        }
+        if self.grid != e.grid {
+            return Some(format!(
+                "grid = {:?}, the config says {:?}",
+                self.grid, e.grid
+            ));
+        }
+        if self.lengths != e.lengths {
+            return Some(format!(
+                "lengths = {:?} m, the config says {:?} m",
+                self.lengths, e.lengths
+            ));
+        }
+        if self.sample_every != c.sample_every {
+            return Some(format!(
+                "sample_every = {}, the config says {}",
+                self.sample_every, c.sample_every
+            ));
+        }
+        if self.samples as u64 > max_samples {
+            return Some(format!(
+                "samples = {}, a window of {} steps holds at most {max_samples}",
+                self.samples, c.slice_window
+            ));
+        }
+        if self.samples > 0
+            && (self.first_step > self.step || self.step - self.first_step >= c.slice_window)
+        {
+            return Some(format!(
+                "first_step = {} is not in the window ending at step {}",
+                self.first_step, self.step
+            ));
+        }
+        len_is("counts1", self.counts1.len(), e.boxes)
+            .or_else(|| len_is("counts2", self.counts2.len(), e.boxes))
+    }
+}
+
+impl Invariants for DiagnosticsMsg {
+    const TOPIC: Topic = Topic::Diagnostics;
+    fn step(&self) -> u64 {
+        self.step
+    }
+    fn time(&self) -> f64 {
+        self.time
+    }
+    fn violation(&self, _e: &Expect) -> Option<String> {
+        len_is("species", self.species.len(), 2).or_else(|| {
+            finite(
+                "kinetic_energy, overlap_max, overlap_mean",
+                &[self.kinetic_energy, self.overlap_max, self.overlap_mean],
+            )
+        })
+    }
+}
+
+impl Invariants for CheckpointMsg {
+    const TOPIC: Topic = Topic::Checkpoint;
+    fn step(&self) -> u64 {
+        self.step
+    }
+    fn time(&self) -> f64 {
+        self.time
+    }
+    fn violation(&self, e: &Expect) -> Option<String> {
+        if self.dim as usize != e.dim {
+            return Some(format!("dim = {}, the recording is {}D", self.dim, e.dim));
+        }
+        particles(
+            e,
+            &self.id,
+            &self.species,
+            &self.tracer,
+            &[("pos", &self.pos), ("vel", &self.vel), ("acc", &self.acc)],
+        )
+        .or_else(|| len_is("tracer_chi", self.tracer_chi.len(), e.pool))
+        .or_else(|| len_is("tracer_acc", self.tracer_acc.len(), e.pool * e.dim))
+        .or_else(|| len_is("tracer_vel", self.tracer_vel.len(), e.pool * e.dim))
+        .or_else(|| finite("tracer_chi", &self.tracer_chi))
+        .or_else(|| finite("tracer_acc", &self.tracer_acc))
+        .or_else(|| finite("tracer_vel", &self.tracer_vel))
+        .or_else(|| finite("inflow_debt", &[self.inflow_debt]))
+        .or_else(|| {
+            self.id
+                .last()
+                .filter(|&&last| last >= self.next_id)
+                .map(|last| format!("next_id = {} is not above the last id {last}", self.next_id))
+        })
+    }
+}
+
+impl Invariants for StopMsg {
+    const TOPIC: Topic = Topic::Stop;
+    fn step(&self) -> u64 {
+        self.step
+    }
+    fn time(&self) -> f64 {
+        self.time
+    }
+    fn violation(&self, e: &Expect) -> Option<String> {
+        if self.checkpoint.step != self.step {
+            return Some(format!(
+                "checkpoint.step = {}, the stop is at step {}",
+                self.checkpoint.step, self.step
+            ));
+        }
+        window(&self.window, e).or_else(|| {
+            self.checkpoint
+                .violation(e)
+                .map(|v| format!("checkpoint: {v}"))
+        })
+    }
+}
+
+fn window(w: &WindowWire, e: &Expect) -> Option<String> {
+    len_is("window.counts1", w.counts1.len(), e.boxes)
+        .or_else(|| len_is("window.counts2", w.counts2.len(), e.boxes))
+}
