@@ -668,7 +668,7 @@ fn two_writers_of_one_output_are_refused_by_a_lock() {
     // Two real processes.
     let r = reference(STEPS);
     let out2 = dir.join("two.mcap");
-    let mut first = std::process::Command::new(BIN)
+    let mut first = std::process::Command::new(bin())
         .args(["record", "--steps", "30000", "--quiet", "-o"])
         .arg(&out2)
         .stderr(std::process::Stdio::piped())

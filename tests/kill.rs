@@ -16,7 +16,7 @@ const N: u64 = 200_000;
 /// Starts `chanmix args`, kills it with SIGKILL after `delay` seconds;
 /// returns whether it had already finished (successfully).
 fn kill_after(args: &[&OsStr], delay: f64) -> bool {
-    let mut child = Command::new(BIN)
+    let mut child = Command::new(bin())
         .args(args)
         .stdout(Stdio::null())
         .stderr(Stdio::null())

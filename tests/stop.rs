@@ -203,7 +203,7 @@ fn api_contract_deadline_and_durations() {
 // ------------------------------------------------------------ the binary
 
 fn spawn(args: &[&OsStr], env: &[(&str, String)]) -> Child {
-    let mut c = Command::new(BIN);
+    let mut c = Command::new(bin());
     c.args(args).stdout(Stdio::piped()).stderr(Stdio::piped());
     for (k, v) in env {
         c.env(k, v);

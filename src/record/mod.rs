@@ -161,25 +161,76 @@ impl RawMessage {
 }
 
 /// The order messages are written in: by time, and within a step by topic
-/// ([`Topic::ALL`]'s order). A duplicated, dropped-in or reordered chunk
-/// breaks it.
-#[derive(Clone, Debug, Default)]
+/// ([`Topic::ALL`]'s order); and no channel skips more than its cadence.
+/// A duplicated, dropped, dropped-in or reordered chunk breaks it. Checked
+/// on the message headers (log_time in ns), so a pass that skips most
+/// payloads still checks every message.
+#[derive(Clone, Debug)]
 struct Order {
     last: Option<(u64, Topic)>,
+    /// Per topic: the last log_time (unknown after a seek) and the largest
+    /// gap allowed [ns].
+    per_topic: Vec<(Topic, Option<u64>, u64)>,
+    /// The last log_time a message may have (the target step's) [ns].
+    end: u64,
+    /// Gaps are not checked up to this log_time (before a forced resume
+    /// with other cadences) [ns].
+    relaxed_until: Option<u64>,
 }
 
 impl Order {
+    /// The order of a stream that starts at the start (`from_start`: every
+    /// channel's previous message is at time 0) or after a seek.
+    fn new(id: &Identity, from_start: bool) -> Self {
+        let c = &id.expect.cadences;
+        let dt = id.expect.dt;
+        let gap = |steps: u64| observer::log_time(steps, dt) + 1;
+        let t0 = from_start.then_some(0);
+        Order {
+            last: None,
+            per_topic: vec![
+                (Topic::Particles, t0, gap(c.frame_every)),
+                (Topic::Tracers, t0, gap(c.tracer_frame_every)),
+                (Topic::Slices, t0, gap(c.slice_window)),
+                (Topic::Diagnostics, t0, gap(c.slice_window)),
+                (Topic::Checkpoint, t0, gap(c.checkpoint_every)),
+            ],
+            end: observer::log_time(id.target, dt) + 1,
+            relaxed_until: id
+                .meta
+                .get(identity::FORCED_FROM_STEP)
+                .and_then(|s| s.parse().ok())
+                .map(|s| observer::log_time(s, dt)),
+        }
+    }
+
     fn next(&mut self, t: Topic, log_time: u64) -> Result<(), MessageError> {
+        let err = |detail: String| Err(MessageError::new(t.name(), None, detail));
         if let Some((lt, lk)) = self.last {
             if (log_time, t) <= (lt, lk) {
-                return Err(MessageError::new(
-                    t.name(),
-                    None,
-                    format!(
-                        "out of order: log_time {log_time} ns after a {lk} message at {lt} ns (a duplicated or reordered chunk?)"
-                    ),
+                return err(format!(
+                    "out of order: log_time {log_time} ns after a {lk} message at {lt} ns (a duplicated or reordered chunk?)"
                 ));
             }
+        }
+        if log_time > self.end {
+            return err(format!(
+                "out of order: log_time {log_time} ns is beyond the run's target at {} ns",
+                self.end - 1
+            ));
+        }
+        let relaxed = self.relaxed_until.is_some_and(|r| log_time <= r);
+        if let Some(e) = self.per_topic.iter_mut().find(|e| e.0 == t) {
+            if let Some(prev) = e.1 {
+                if !relaxed && log_time - prev.min(log_time) > e.2 {
+                    return err(format!(
+                        "out of order or missing: log_time {log_time} ns comes {} ns after the last {t} message, more than its cadence allows ({} ns; a dropped, duplicated or reordered chunk?)",
+                        log_time - prev,
+                        e.2 - 1
+                    ));
+                }
+            }
+            e.1 = Some(log_time);
         }
         self.last = Some((log_time, t));
         Ok(())
@@ -203,13 +254,25 @@ impl MessageStream {
         Ok(MessageStream::with(reader, id))
     }
 
-    /// A stream over an open reader of a recording of identity `id`.
+    /// A stream over a reader of a recording of identity `id`, opened at
+    /// the start of its data (after its identity records).
     pub fn with(reader: Reader, id: Identity) -> Self {
         MessageStream {
             good_until: reader.offset(),
+            order: Order::new(&id, true),
             reader,
             id,
-            order: Order::default(),
+        }
+    }
+
+    /// A stream over a reader that was moved to a chunk further on
+    /// ([`Reader::seek_to`]): the order is checked from there on.
+    pub fn after_seek(reader: Reader, id: Identity) -> Self {
+        MessageStream {
+            good_until: reader.offset(),
+            order: Order::new(&id, false),
+            reader,
+            id,
         }
     }
 

@@ -470,7 +470,7 @@ impl Recording {
 
 /// Takes a shared lock on a recording that is about to be resumed, refusing
 /// one that a writer holds (it is still being recorded or resumed).
-fn lock_input(input: &Path) -> Result<std::fs::File> {
+pub(crate) fn lock_input(input: &Path) -> Result<std::fs::File> {
     super::reader::check_regular(input)?;
     let f = std::fs::File::open(input).map_err(|e| Error::io(input, e))?;
     match f.try_lock_shared() {

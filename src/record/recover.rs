@@ -37,8 +37,9 @@ pub struct RecoverReport {
     /// Step of the last checkpoint kept.
     pub last_checkpoint: Option<u64>,
     /// Where reading stopped and why, if anything was dropped: (byte
-    /// offset from which nothing was kept, the damage found there).
-    pub dropped: Option<(u64, String)>,
+    /// offset of the chunk where the damage is, messages of that chunk
+    /// kept before it, the damage).
+    pub dropped: Option<(u64, u64, String)>,
     /// The input's summary or footer was damaged (its data section was whole).
     pub summary_damage: Option<String>,
 }
@@ -61,9 +62,12 @@ impl RecoverReport {
             self.output.display()
         );
         match (&self.dropped, &self.summary_damage) {
-            (Some((at, why)), _) => {
+            (Some((at, 0, why)), _) => {
                 s += &format!("dropped everything from byte {at} on: {why}")
             }
+            (Some((at, n, why)), _) => s += &format!(
+                "dropped everything from byte {at} on but the {n} intact messages of that chunk before the damage: {why}"
+            ),
             (None, Some(why)) => s += &format!(
                 "nothing dropped: the data section was whole, only the summary and footer were rewritten ({why})"
             ),
@@ -89,6 +93,8 @@ fn check_message(m: &Recorded, e: &Expect) -> std::result::Result<(), MessageErr
 /// output unless `overwrite`). Fails, leaving no output, when the identity
 /// records disagree or not a single message is intact.
 pub fn recover(input: &Path, output: &Path, overwrite: bool) -> Result<RecoverReport> {
+    // Not a file that is being written (its writer holds the lock).
+    let _lock = super::recording::lock_input(input)?;
     let (reader, id) = Identity::open(input)?;
     let out = Output::claim(
         output,
@@ -135,6 +141,7 @@ fn rewrite(
         dropped: None,
         summary_damage: None,
     };
+    let (mut chunk, mut in_chunk) = (st.good_until(), 0u64);
     loop {
         let next = st.next_message().and_then(|m| match m {
             Some(m) => check_message(&m, &expect)
@@ -144,6 +151,10 @@ fn rewrite(
         });
         match next {
             Ok(Some(m)) => {
+                if st.good_until() != chunk {
+                    (chunk, in_chunk) = (st.good_until(), 0);
+                }
+                in_chunk += 1;
                 *report
                     .kept_per_topic
                     .entry(m.topic.name().into())
@@ -166,7 +177,12 @@ fn rewrite(
                 break;
             }
             Err(e) => {
-                report.dropped = Some((st.good_until(), e.to_string()));
+                let n = if st.good_until() == chunk {
+                    in_chunk
+                } else {
+                    0
+                };
+                report.dropped = Some((st.good_until(), n, e.to_string()));
                 break;
             }
         }
@@ -179,7 +195,7 @@ fn rewrite(
                 report
                     .dropped
                     .as_ref()
-                    .map(|(at, why)| format!(" (damage from byte {at}: {why})"))
+                    .map(|(at, _, why)| format!(" (damage from byte {at}: {why})"))
                     .unwrap_or_default()
             ),
         });

@@ -272,7 +272,7 @@ impl Scan {
     fn find_at(&self, chunk: u64, topic: Topic, step: u64) -> Result<Recorded, Error> {
         let (mut r, id) = Identity::open(&self.path)?;
         r.seek_to(chunk, &self.channels)?;
-        let mut s = MessageStream::with(r, id);
+        let mut s = MessageStream::after_seek(r, id);
         while let Some(m) = s.next_message()? {
             if m.topic == topic && m.step == step {
                 return Ok(m);

@@ -15,8 +15,13 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-/// The binary under test.
-pub const BIN: &str = env!("CARGO_BIN_EXE_chanmix");
+/// The binary under test: this build's, or `CHANMIX_TEST_BIN` (to show
+/// that a test fails on an older build, e.g. the one before a fix).
+pub fn bin() -> PathBuf {
+    std::env::var_os("CHANMIX_TEST_BIN")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_BIN_EXE_chanmix")))
+}
 
 /// Root of this process's temporary directories (stale roots of dead
 /// processes are removed on first use).
@@ -106,7 +111,7 @@ where
     S: AsRef<OsStr>,
 {
     let args: Vec<std::ffi::OsString> = args.into_iter().map(|a| a.as_ref().to_owned()).collect();
-    let out = Command::new(BIN)
+    let out = Command::new(bin())
         .args(&args)
         .output()
         .expect("chanmix runs");
@@ -383,4 +388,68 @@ pub fn reference(steps: u64) -> PathBuf {
 /// The `.partial` a recording of `out` is written as.
 pub fn partial_of(out: &Path) -> PathBuf {
     PathBuf::from(format!("{}.partial", out.display()))
+}
+
+/// Rewrites `src` into `dst` through a `Recorder` with edited identity
+/// records and messages (valid CRCs throughout): `meta` and `toml` edit the
+/// metadata and the config text, `f` each message (return false to drop
+/// it); the header's sequence follows the (possibly edited) payload step.
+pub fn rewrite_identity(
+    src: &Path,
+    dst: &Path,
+    meta: impl FnOnce(&mut BTreeMap<String, String>),
+    toml: impl FnOnce(String) -> String,
+    mut f: impl FnMut(&mut Msg) -> bool,
+) {
+    let (mut m0, t0) = identity(src);
+    meta(&mut m0);
+    let t1 = toml(t0);
+    let file = std::fs::File::create(dst).unwrap();
+    let mut rec = Recorder::create(
+        chanmix::record::writer::SyncFile::new(file),
+        &RunMeta { fields: m0 },
+        &t1,
+    )
+    .unwrap();
+    for mut m in stream(src) {
+        if !f(&mut m) {
+            continue;
+        }
+        rec.write(&Message {
+            topic: topic_of(&m.topic),
+            step: step_of(&m),
+            log_time: m.log_time,
+            data: m.data.clone(),
+        })
+        .unwrap();
+    }
+    rec.finish().unwrap();
+}
+
+/// Offsets of the data end record and of the footer in a complete file.
+pub fn data_end_and_footer(bytes: &[u8]) -> (Rec, Rec) {
+    let recs = records(bytes);
+    let de = recs.iter().find(|r| r.op == 0x0f).unwrap().clone();
+    let ft = recs.iter().find(|r| r.op == 0x02).unwrap().clone();
+    (de, ft)
+}
+
+/// `bytes` cut after `keep` bytes and closed with a data end record (its
+/// CRC computed over the kept bytes if `crc`, else 0), no summary, and a
+/// footer with a correct summary CRC: a file that looks finished.
+pub fn close_at(bytes: &[u8], keep: usize, crc: bool) -> Vec<u8> {
+    let mut b = bytes[..keep].to_vec();
+    let c = if crc { crc32fast::hash(&b) } else { 0 };
+    b.push(0x0f);
+    b.extend_from_slice(&4u64.to_le_bytes());
+    b.extend_from_slice(&c.to_le_bytes());
+    let mut footer = vec![0x02];
+    footer.extend_from_slice(&20u64.to_le_bytes());
+    footer.extend_from_slice(&0u64.to_le_bytes());
+    footer.extend_from_slice(&0u64.to_le_bytes());
+    let sc = crc32fast::hash(&footer);
+    b.extend_from_slice(&footer);
+    b.extend_from_slice(&sc.to_le_bytes());
+    b.extend_from_slice(b"\x89MCAP0\r\n");
+    b
 }
