@@ -395,11 +395,9 @@ fn a_file_cut_and_closed_half_way_is_not_complete() {
 fn edited_identity_records_are_refused_naming_the_fields() {
     let r = reference(STEPS);
     let dir = TmpDir::new("integrity-identity");
-    let mut cases: Vec<(
-        String,
-        Box<dyn Fn(&mut std::collections::BTreeMap<String, String>)>,
-        Box<dyn Fn(String) -> String>,
-    )> = Vec::new();
+    type MetaEdit = Box<dyn Fn(&mut std::collections::BTreeMap<String, String>)>;
+    type TomlEdit = Box<dyn Fn(String) -> String>;
+    let mut cases: Vec<(String, MetaEdit, TomlEdit)> = Vec::new();
     for (key, value) in [
         ("seed", "2"),
         ("dt", "2e-7"),
