@@ -88,6 +88,19 @@ pub trait Invariants {
     }
 }
 
+/// The channel, step and time of a wire type (each has `step` and `time`).
+macro_rules! head {
+    ($topic:expr) => {
+        const TOPIC: Topic = $topic;
+        fn step(&self) -> u64 {
+            self.step
+        }
+        fn time(&self) -> f64 {
+            self.time
+        }
+    };
+}
+
 /// `name` has `len` entries, `want` expected.
 fn len_is(name: &str, len: usize, want: usize) -> Option<String> {
     (len != want).then(|| format!("{name} has {len} entries, expected {want}"))
@@ -144,13 +157,7 @@ fn particles(
 }
 
 impl Invariants for ParticlesMsg {
-    const TOPIC: Topic = Topic::Particles;
-    fn step(&self) -> u64 {
-        self.step
-    }
-    fn time(&self) -> f64 {
-        self.time
-    }
+    head!(Topic::Particles);
     fn violation(&self, e: &Expect) -> Option<String> {
         particles(
             e,
@@ -163,13 +170,7 @@ impl Invariants for ParticlesMsg {
 }
 
 impl Invariants for TracersMsg {
-    const TOPIC: Topic = Topic::Tracers;
-    fn step(&self) -> u64 {
-        self.step
-    }
-    fn time(&self) -> f64 {
-        self.time
-    }
+    head!(Topic::Tracers);
     fn violation(&self, e: &Expect) -> Option<String> {
         len_is("chi", self.chi.len(), e.pool)
             .or_else(|| len_is("acc", self.acc.len(), e.pool * e.dim))
@@ -181,13 +182,7 @@ impl Invariants for TracersMsg {
 }
 
 impl Invariants for SlicesMsg {
-    const TOPIC: Topic = Topic::Slices;
-    fn step(&self) -> u64 {
-        self.step
-    }
-    fn time(&self) -> f64 {
-        self.time
-    }
+    head!(Topic::Slices);
     fn violation(&self, e: &Expect) -> Option<String> {
         let c = &e.cadences;
         let max_samples = c.slice_window / c.sample_every;
@@ -232,13 +227,7 @@ impl Invariants for SlicesMsg {
 }
 
 impl Invariants for DiagnosticsMsg {
-    const TOPIC: Topic = Topic::Diagnostics;
-    fn step(&self) -> u64 {
-        self.step
-    }
-    fn time(&self) -> f64 {
-        self.time
-    }
+    head!(Topic::Diagnostics);
     fn violation(&self, _e: &Expect) -> Option<String> {
         len_is("species", self.species.len(), 2).or_else(|| {
             finite(
@@ -250,13 +239,7 @@ impl Invariants for DiagnosticsMsg {
 }
 
 impl Invariants for CheckpointMsg {
-    const TOPIC: Topic = Topic::Checkpoint;
-    fn step(&self) -> u64 {
-        self.step
-    }
-    fn time(&self) -> f64 {
-        self.time
-    }
+    head!(Topic::Checkpoint);
     fn violation(&self, e: &Expect) -> Option<String> {
         if self.dim as usize != e.dim {
             return Some(format!("dim = {}, the recording is {}D", self.dim, e.dim));
@@ -285,13 +268,7 @@ impl Invariants for CheckpointMsg {
 }
 
 impl Invariants for StopMsg {
-    const TOPIC: Topic = Topic::Stop;
-    fn step(&self) -> u64 {
-        self.step
-    }
-    fn time(&self) -> f64 {
-        self.time
-    }
+    head!(Topic::Stop);
     fn violation(&self, e: &Expect) -> Option<String> {
         if self.checkpoint.step != self.step {
             return Some(format!(

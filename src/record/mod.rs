@@ -385,11 +385,5 @@ pub fn for_each_message(
     path: &Path,
     mut f: impl FnMut(&Identity, Recorded) -> Result<bool, Error>,
 ) -> Result<(), Error> {
-    let mut s = MessageStream::open(path)?;
-    while let Some(m) = s.next_message()? {
-        if !f(&s.id, m)? {
-            break;
-        }
-    }
-    Ok(())
+    for_each_raw(path, |id, raw| f(id, raw.with_step(id.expect.dt)?))
 }
