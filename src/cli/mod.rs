@@ -22,6 +22,9 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use std::time::Duration;
 
+/// The exit codes, for `chanmix --help` (and the README's table).
+pub const EXIT_CODES: &str = "Exit codes: 0 success, 1 run failed, 2 bad input, 3 corrupt or truncated recording, 4 verification mismatch, 5 output or input locked by another process, 75 stopped early and resumable (chanmix resume continues it), 130 aborted by a SIGINT after a stop signal.";
+
 /// chanmix: particle mixing in turbulent channel flow (Burgener, Kadau & Herrmann),
 /// simulated deterministically.
 ///
@@ -29,7 +32,7 @@ use std::time::Duration;
 /// recording, 4 verification mismatch, 5 output locked by another process,
 /// 75 stopped early and resumable, 130 aborted by a second Ctrl-C.
 #[derive(Parser, Debug)]
-#[command(name = "chanmix", version, about, long_about = None)]
+#[command(name = "chanmix", version, about, long_about = None, after_help = EXIT_CODES)]
 pub struct Cli {
     /// The subcommand.
     #[command(subcommand)]
