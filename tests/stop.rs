@@ -262,7 +262,7 @@ fn check_stopped(code: Option<i32>, stderr: &str, partial: &Path, why: &str) -> 
 #[test]
 fn signals_and_wall_time_at_random_moments_then_resume_is_byte_identical() {
     let dir = TmpDir::new("signals");
-    const STEPS: u64 = 100_000;
+    const STEPS: u64 = 150_000;
     let n = STEPS.to_string();
     let full = dir.join("full.mcap");
     let t0 = Instant::now();
@@ -283,12 +283,14 @@ fn signals_and_wall_time_at_random_moments_then_resume_is_byte_identical() {
         How::MaxWall,
         How::Signal(SIGTERM, "SIGTERM"),
         How::Signal(SIGUSR1, "SIGUSR1"),
+        How::Signal(SIGINT, "SIGINT"),
+        How::MaxWall,
     ];
     let mut g = Rng(0x0057_0b5e);
     let mut lines = Vec::new();
     for (k, how) in hows.into_iter().enumerate() {
         // Moments spread over the run (the first ones early, in its set-up).
-        let span = 0.9 * t_run / hows.len() as f64;
+        let span = 0.75 * t_run / hows.len() as f64;
         let delay = g.range(0.05 + k as f64 * span, 0.05 + (k + 1) as f64 * span);
         let out = dir.join(&format!("s{k}.mcap"));
         let partial = partial_of(&out);
