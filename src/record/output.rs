@@ -58,6 +58,23 @@ pub fn partial_path(out: &Path) -> PathBuf {
     PathBuf::from(s)
 }
 
+/// Takes a shared lock on an input that is about to be resumed or
+/// recovered, refusing one whose writer holds the exclusive lock (it is
+/// still being recorded or resumed); the lock is held while the file is used.
+pub fn lock_input(input: &Path) -> Result<File, crate::Error> {
+    super::reader::check_regular(input)?;
+    let f = File::open(input).map_err(|e| crate::Error::io(input, e))?;
+    match f.try_lock_shared() {
+        Ok(()) => Ok(f),
+        Err(std::fs::TryLockError::WouldBlock) => Err(OutputError::Locked {
+            partial: input.to_path_buf(),
+        }
+        .into()),
+        // A file system without locks: go on unprotected, as before.
+        Err(std::fs::TryLockError::Error(_)) => Ok(f),
+    }
+}
+
 /// How an existing file at the output is treated.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Claim {

@@ -28,14 +28,14 @@
 
 use super::identity;
 use super::observer::{Message, Observer};
-use super::output::{partial_path, Claim, Output, OutputError};
+use super::output::{lock_input, partial_path, Claim, Output};
 use super::scan::{scan, Scan};
 use super::stop::{Deadline, StopFlag, StopReason};
 use super::wire::{CheckpointMsg, Topic, WindowWire};
 use super::writer::{Background, Recorder, SyncFile};
-use super::{recording_config, run_meta, MessageStream};
+use super::{run_meta, MessageStream};
 use crate::config::RunConfig;
-use crate::error::{Error, MessageError, OutOfRange, Result};
+use crate::error::{Error, OutOfRange, Result};
 use crate::sim::{AnySim, Diagnostics, Flow};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -226,8 +226,7 @@ impl Recording {
     pub fn resume(input: &Path, opts: ResumeOptions) -> Result<Self> {
         let input_lock = Some(lock_input(input)?);
         let s = scan(input)?;
-        let recorded = recording_config(&s.config_toml)
-            .map_err(|e| MessageError::new("config.toml", None, e))?;
+        let recorded = s.identity()?.cfg.clone();
         let mut warnings = Vec::new();
         let cfg = if opts.overrides.is_empty() {
             recorded.clone()
@@ -465,22 +464,6 @@ impl Recording {
     /// Warnings for what `force` allowed (print them).
     pub fn warnings(&self) -> &[String] {
         &self.warnings
-    }
-}
-
-/// Takes a shared lock on a recording that is about to be resumed, refusing
-/// one that a writer holds (it is still being recorded or resumed).
-pub(crate) fn lock_input(input: &Path) -> Result<std::fs::File> {
-    super::reader::check_regular(input)?;
-    let f = std::fs::File::open(input).map_err(|e| Error::io(input, e))?;
-    match f.try_lock_shared() {
-        Ok(()) => Ok(f),
-        Err(std::fs::TryLockError::WouldBlock) => Err(OutputError::Locked {
-            partial: input.to_path_buf(),
-        }
-        .into()),
-        // A file system without locks: go on unprotected, as before.
-        Err(std::fs::TryLockError::Error(_)) => Ok(f),
     }
 }
 

@@ -94,7 +94,7 @@ fn check_message(m: &Recorded, e: &Expect) -> std::result::Result<(), MessageErr
 /// records disagree or not a single message is intact.
 pub fn recover(input: &Path, output: &Path, overwrite: bool) -> Result<RecoverReport> {
     // Not a file that is being written (its writer holds the lock).
-    let _lock = super::recording::lock_input(input)?;
+    let _lock = super::output::lock_input(input)?;
     let (reader, id) = Identity::open(input)?;
     let out = Output::claim(
         output,

@@ -71,6 +71,9 @@ pub struct Scan {
     /// The channels, for readers that seek.
     #[serde(skip)]
     channels: HashMap<u16, String>,
+    /// The checked identity (kept, so that later reads need not check it again).
+    #[serde(skip)]
+    identity: Option<Identity>,
 }
 
 /// Opens a recording and reads its metadata and config (the first records).
@@ -114,6 +117,7 @@ pub fn scan(path: &Path) -> Result<Scan, Error> {
         ..Default::default()
     };
     let target = id.target;
+    s.identity = Some(id.clone());
     let mut st = MessageStream::with(r, id);
     let mut data_end = false;
     loop {
@@ -227,11 +231,11 @@ impl Scan {
         self.meta.get("target_steps").and_then(|t| t.parse().ok())
     }
 
-    /// What the recording's messages must look like.
-    fn expect(&self) -> Result<Expect, Error> {
-        let cfg = super::recording_config(&self.config_toml)
-            .map_err(|e| MessageError::new("config.toml", None, e))?;
-        Ok(Expect::of(&cfg)?)
+    /// The recording's checked identity (of a Scan made by [`scan`]).
+    pub fn identity(&self) -> Result<&Identity, Error> {
+        self.identity
+            .as_ref()
+            .ok_or_else(|| Error::Usage("a Scan made without scan() has no identity".into()))
     }
 
     /// The step a resume continues from by default: the stop point if the
@@ -256,7 +260,7 @@ impl Scan {
                 why: format!("no checkpoint at step {step}"),
             })?;
         let m = self.find_at(self.checkpoint_chunks[k], Topic::Checkpoint, step)?;
-        Ok(m.decode_checked(&self.expect()?)?)
+        Ok(m.decode_checked(&self.identity()?.expect)?)
     }
 
     /// Reads the `/stop` message, if the run was stopped.
@@ -265,14 +269,14 @@ impl Scan {
             return Ok(None);
         };
         let m = self.find_at(sp.chunk, Topic::Stop, sp.step)?;
-        Ok(Some(m.decode_checked(&self.expect()?)?))
+        Ok(Some(m.decode_checked(&self.identity()?.expect)?))
     }
 
     /// The message of `topic` at `step` in the chunk at `chunk`.
     fn find_at(&self, chunk: u64, topic: Topic, step: u64) -> Result<Recorded, Error> {
-        let (mut r, id) = Identity::open(&self.path)?;
+        let mut r = Reader::open(&self.path)?;
         r.seek_to(chunk, &self.channels)?;
-        let mut s = MessageStream::after_seek(r, id);
+        let mut s = MessageStream::after_seek(r, self.identity()?.clone());
         while let Some(m) = s.next_message()? {
             if m.topic == topic && m.step == step {
                 return Ok(m);
