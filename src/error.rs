@@ -150,6 +150,9 @@ pub enum Error {
     /// A figure that cannot be drawn or written.
     #[error(transparent)]
     Plot(#[from] crate::plot::PlotError),
+    /// A study file or workspace that cannot be used.
+    #[error(transparent)]
+    Study(#[from] crate::study::StudyError),
     /// The recording's metadata, configuration and checkpoints disagree.
     #[error("{}: the recording's identity records disagree (edited or damaged):\n{}", path.display(), problems.iter().map(|p| format!("  {p}")).collect::<Vec<_>>().join("\n"))]
     Identity {
@@ -219,6 +222,7 @@ impl Error {
             Error::Write(_) | Error::Sim(_) | Error::Plot(_) => ErrorKind::Failed,
             Error::Output(e) => e.kind(),
             Error::Mismatch { .. } => ErrorKind::Mismatch,
+            Error::Study(e) => e.kind(),
             Error::Io { source, .. } => io_kind(source),
         }
     }
@@ -255,7 +259,12 @@ pub fn kind_of(e: &anyhow::Error) -> ErrorKind {
         if let Some(x) = cause.downcast_ref::<OutputError>() {
             return x.kind();
         }
-        if cause.downcast_ref::<crate::record::Stopped>().is_some() {
+        if let Some(x) = cause.downcast_ref::<crate::study::StudyError>() {
+            return x.kind();
+        }
+        if cause.downcast_ref::<crate::record::Stopped>().is_some()
+            || cause.downcast_ref::<crate::study::StudyStopped>().is_some()
+        {
             return ErrorKind::Stopped;
         }
     }

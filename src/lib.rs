@@ -41,5 +41,6 @@ pub mod record;
 pub mod replay;
 pub mod rng;
 pub mod sim;
+pub mod study;
 
 pub use error::{Error, ErrorKind, Result};

@@ -8,6 +8,7 @@ use crate::config::RunConfig;
 use crate::math::Vector;
 use crate::rng::{Purpose, Stream};
 use crate::sim::{PhaseTimes, Setup, Simulation, State};
+use crate::study::cost::Rate;
 use anyhow::Result;
 use clap::Args;
 use std::time::Instant;
@@ -327,5 +328,60 @@ pub fn run(a: BenchArgs) -> Result<()> {
             r.case, r.threads, r.particle_steps_per_s
         );
     }
+    if a.reynolds == 300.0 && a.set.is_empty() {
+        if let Some(rate) = rate_of(&results) {
+            if let Some(p) = rate.save() {
+                eprintln!(
+                    "saved the one-thread full-model rates into {} (study cost estimates use them)",
+                    p.display()
+                );
+            }
+        }
+    }
     Ok(())
+}
+
+/// The one-thread full-model rates of a bench run, if it measured both.
+fn rate_of(results: &[BenchResult]) -> Option<Rate> {
+    let find = |case: &str| {
+        results
+            .iter()
+            .find(|r| r.case == case && r.threads == 1)
+            .map(|r| r.particle_steps_per_s)
+    };
+    Some(Rate {
+        rate_2d: find("paper-2d-full")?,
+        rate_3d: find("paper-3d-full")?,
+        source: format!(
+            "chanmix {} bench on {}, {}",
+            env!("CARGO_PKG_VERSION"),
+            crate::study::workspace::host(),
+            crate::study::workspace::utc_now()
+        ),
+    })
+}
+
+/// This machine's one-thread full-model rate: the cached measurement, or
+/// a short one now (paper-2d and paper-3d, 300 steps each, about 7 s),
+/// which is then cached.
+pub fn machine_rate() -> Result<Rate> {
+    if let Some(r) = Rate::cached() {
+        return Ok(r);
+    }
+    eprintln!("measuring this machine's speed for the cost estimate (paper-2d and paper-3d, one thread; cached for next time) ...");
+    let a = BenchArgs {
+        steps: 300,
+        repeats: 1,
+        threads: vec![1],
+        cases: vec!["paper-2d-full".into(), "paper-3d-full".into()],
+        reynolds: 300.0,
+        set: Vec::new(),
+        record_overhead: None,
+        record_steps: 0,
+    };
+    let results = bench(&a)?;
+    let rate =
+        rate_of(&results).ok_or_else(|| anyhow::anyhow!("the speed measurement gave no result"))?;
+    rate.save();
+    Ok(rate)
 }

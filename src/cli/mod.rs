@@ -14,6 +14,7 @@ pub mod recover;
 pub mod replay;
 pub mod resume;
 pub mod run;
+pub mod study;
 
 use crate::config::RunConfig;
 use crate::error::{kind_of, ErrorKind, OutOfRange};
@@ -64,6 +65,9 @@ pub enum Command {
     Analyze(analyze::AnalyzeArgs),
     /// The paper's figures from a recording (SVG and PNG).
     Plot(plot::PlotArgs),
+    /// Parameter sweeps: a study file laid out as a signac/row workspace,
+    /// run here or through row on Slurm, resumable after any stop.
+    Study(study::StudyArgs),
 }
 
 /// Dispatches a parsed command line.
@@ -80,6 +84,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Command::Demo(a) => demo::run(a),
         Command::Analyze(a) => analyze::run(a),
         Command::Plot(a) => plot::run(a),
+        Command::Study(a) => study::run(a),
     }
 }
 

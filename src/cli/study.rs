@@ -1,0 +1,583 @@
+//! `chanmix study`: a parameter sweep as a signac/row workspace —
+//! `init` lays it out (or, with `--dry-run`, prices it), `run` runs its
+//! unfinished points on this machine, `run-point` runs given points (the
+//! command of row's actions), `status` says where every point stands.
+
+use super::{thread_pool, StopArgs};
+use crate::record::StopFlag;
+use crate::study::cost::{human_seconds, point_cost, Rate};
+use crate::study::workspace::{PointDir, LOG_FILE};
+use crate::study::{
+    run_point, PointOptions, PointOutcome, PointState, StudyFile, StudyStopped, Workspace,
+};
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+use std::path::{Path, PathBuf};
+
+/// Options of `chanmix study`.
+#[derive(Args, Debug)]
+pub struct StudyArgs {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: StudyCommand,
+}
+
+/// Subcommands of `chanmix study`.
+#[derive(Subcommand, Debug)]
+pub enum StudyCommand {
+    /// Lay out the workspace of a study file (signac project + row workflow).
+    Init(InitArgs),
+    /// Run every unfinished point here, longest first, N at a time.
+    Run(RunArgs),
+    /// Start, resume or finish the given point directories (row's action command).
+    RunPoint(RunPointArgs),
+    /// Where every point stands: complete, running, stopped, failed, not started.
+    Status(StatusArgs),
+}
+
+/// Options of `chanmix study init`.
+#[derive(Args, Debug)]
+pub struct InitArgs {
+    /// The study file (TOML), e.g. studies/quick.toml.
+    pub study: PathBuf,
+    /// The workspace directory to lay out.
+    #[arg(
+        short = 'w',
+        long = "workspace",
+        value_name = "DIR",
+        required_unless_present = "dry_run"
+    )]
+    pub workspace: Option<PathBuf>,
+    /// Print the points and their estimated cost; write nothing.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// Change a workspace made from another study file (products of
+    /// changed points are moved aside, never deleted).
+    #[arg(long)]
+    pub force: bool,
+    /// Output format of the dry run.
+    #[arg(long, default_value = "text", value_parser = ["text", "json"])]
+    pub format: String,
+}
+
+/// Options of `chanmix study run`.
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    /// The workspace.
+    pub workspace: PathBuf,
+    /// Points run at once (default: cores / threads-per-job).
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count_usize)]
+    pub jobs: Option<usize>,
+    /// Threads of each point.
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count_usize, default_value_t = 1)]
+    pub threads_per_job: usize,
+    /// Only these points (job ids or unique prefixes).
+    #[arg(long, value_delimiter = ',')]
+    pub only: Vec<String>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Graceful stop of every point on a wall-time limit.
+    #[command(flatten)]
+    pub stop: StopArgs,
+}
+
+/// Options of `chanmix study run-point`.
+#[derive(Args, Debug)]
+pub struct RunPointArgs {
+    /// Point directories (WORKSPACE/workspace/<id>).
+    #[arg(required = true)]
+    pub dirs: Vec<PathBuf>,
+    /// Worker threads.
+    #[arg(long, allow_hyphen_values = true, value_parser = super::count_usize)]
+    pub threads: Option<usize>,
+    /// Run although the memory estimate exceeds what the machine has.
+    #[arg(long)]
+    pub force: bool,
+    /// Record only (row's `record` action); the analysis is left for later.
+    #[arg(long)]
+    pub record_only: bool,
+    /// Graceful stop on a wall-time limit (ACTION_WALLTIME_IN_MINUTES and
+    /// SLURM_JOB_END_TIME are honoured as well).
+    #[command(flatten)]
+    pub stop: StopArgs,
+}
+
+/// Options of `chanmix study status`.
+#[derive(Args, Debug)]
+pub struct StatusArgs {
+    /// The workspace.
+    pub workspace: PathBuf,
+    /// Output format.
+    #[arg(long, default_value = "text", value_parser = ["text", "json"])]
+    pub format: String,
+}
+
+/// Runs `chanmix study`.
+pub fn run(a: StudyArgs) -> Result<()> {
+    match a.command {
+        StudyCommand::Init(a) => init(a),
+        StudyCommand::Run(a) => run_all(a),
+        StudyCommand::RunPoint(a) => run_points(a),
+        StudyCommand::Status(a) => status(a),
+    }
+}
+
+fn init(a: InitArgs) -> Result<()> {
+    let rate = super::bench::machine_rate()?;
+    if a.dry_run {
+        let study = StudyFile::read(&a.study).map_err(crate::Error::from)?;
+        let dir = a.study.parent().unwrap_or(Path::new("."));
+        let points = study
+            .points(dir)
+            .map_err(|e| crate::Error::from(e.in_file(&a.study)))?;
+        return dry_run(&study, &points, &rate, &a.format);
+    }
+    let root = a.workspace.expect("clap requires -w without --dry-run");
+    let (ws, rep) = Workspace::init(&a.study, &root, a.force, &rate).map_err(crate::Error::from)?;
+    eprintln!(
+        "workspace {}: {} points ({} new, {} unchanged{})",
+        root.display(),
+        rep.created + rep.unchanged + rep.changed.len(),
+        rep.created,
+        rep.unchanged,
+        if rep.changed.is_empty() {
+            String::new()
+        } else {
+            format!(
+                ", {} changed: their earlier products moved into superseded-N/",
+                rep.changed.len()
+            )
+        }
+    );
+    for e in &rep.extra {
+        eprintln!("note: point {e} is not in this study; its directory is kept");
+    }
+    eprintln!(
+        "next: chanmix study run {0}    (here), or: cd {0} && row submit    (through row)",
+        ws.root.display()
+    );
+    Ok(())
+}
+
+fn dry_run(
+    study: &StudyFile,
+    points: &[crate::study::Point],
+    rate: &Rate,
+    format: &str,
+) -> Result<()> {
+    let costs: Vec<_> = points.iter().map(|p| point_cost(p, rate)).collect();
+    if format == "json" {
+        let rows: Vec<serde_json::Value> = points
+            .iter()
+            .zip(&costs)
+            .map(|(p, c)| {
+                serde_json::json!({
+                    "id": p.id,
+                    "statepoint": serde_json::from_str::<serde_json::Value>(&p.statepoint.to_json()).unwrap_or_default(),
+                    "steps": c.steps,
+                    "particles": c.particles,
+                    "particle_steps": c.particle_steps,
+                    "core_hours": c.core_seconds / 3600.0,
+                })
+            })
+            .collect();
+        let total: f64 = costs.iter().map(|c| c.core_seconds).sum::<f64>() / 3600.0;
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "study": study.name,
+                "rate": rate,
+                "points": rows,
+                "total_core_hours": total,
+            }))?
+        );
+        return Ok(());
+    }
+    let keys = study.axis_keys();
+    let mut header = vec!["id".to_string()];
+    header.extend(keys.iter().cloned());
+    header.extend(["steps", "N", "particle-steps", "core-hours"].map(String::from));
+    println!("| {} |", header.join(" | "));
+    println!("|{}", "---|".repeat(header.len()));
+    for (p, c) in points.iter().zip(&costs) {
+        let mut row = vec![p.id[..8].to_string()];
+        row.extend(
+            keys.iter()
+                .map(|k| p.statepoint.get(k).map(|v| v.display()).unwrap_or_default()),
+        );
+        row.push(c.steps.to_string());
+        row.push(format!("{:.0}", c.particles));
+        row.push(format!("{:.3e}", c.particle_steps));
+        row.push(crate::analysis::output::sig(c.core_seconds / 3600.0, 3));
+        println!("| {} |", row.join(" | "));
+    }
+    println!();
+    for d in [2usize, 3] {
+        let sel: Vec<_> = points
+            .iter()
+            .zip(&costs)
+            .filter(|(p, _)| p.cfg.dim().n() == d)
+            .collect();
+        if sel.is_empty() {
+            continue;
+        }
+        let ch: f64 = sel.iter().map(|(_, c)| c.core_seconds).sum::<f64>() / 3600.0;
+        let ps: f64 = sel.iter().map(|(_, c)| c.particle_steps).sum();
+        println!(
+            "{d}D: {} points, {ps:.3e} particle-steps, {ch:.1} core-hours",
+            sel.len()
+        );
+    }
+    let total: f64 = costs.iter().map(|c| c.core_seconds).sum();
+    println!(
+        "total: {} points, {:.1} core-hours ({} on 2 cores); rate {:.3e} (2D) / {:.3e} (3D) particle-steps/s per core from {}",
+        points.len(),
+        total / 3600.0,
+        human_seconds(total / 2.0),
+        rate.rate_2d,
+        rate.rate_3d,
+        rate.source
+    );
+    Ok(())
+}
+
+fn open_points(root: &Path) -> Result<(Workspace, Vec<PointDir>)> {
+    let ws = Workspace::open(root).map_err(crate::Error::from)?;
+    let pts = ws.points().map_err(crate::Error::from)?;
+    Ok((ws, pts))
+}
+
+fn status(a: StatusArgs) -> Result<()> {
+    let rate = Rate::cached().unwrap_or_else(nominal_rate);
+    let ws = Workspace::open(&a.workspace).map_err(crate::Error::from)?;
+    let st = ws.status(&rate).map_err(crate::Error::from)?;
+    let count = |w: &str| st.iter().filter(|s| s.state.word() == w).count();
+    let left: f64 = st.iter().map(|s| s.core_seconds_left).sum();
+    if a.format == "json" {
+        let mut totals = serde_json::Map::new();
+        for w in [
+            "complete",
+            "recorded",
+            "running",
+            "stopped",
+            "failed",
+            "corrupt",
+            "not started",
+        ] {
+            totals.insert(w.replace(' ', "_"), count(w).into());
+        }
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "study": ws.study.name,
+                "points": st,
+                "totals": totals,
+                "core_hours_left": left / 3600.0,
+                "rate": rate,
+            }))?
+        );
+        return Ok(());
+    }
+    println!("| id | point | state | steps |");
+    println!("|---|---|---|---|");
+    for s in &st {
+        let state = match &s.state {
+            PointState::Running { step } => format!(
+                "running, at step {step} of {} ({:.1} %)",
+                s.target,
+                100.0 * *step as f64 / s.target as f64
+            ),
+            PointState::Stopped { step, reason } => format!(
+                "stopped at step {step} of {} ({:.1} %){}",
+                s.target,
+                100.0 * *step as f64 / s.target as f64,
+                reason
+                    .as_ref()
+                    .map(|r| format!(": {r}"))
+                    .unwrap_or_default()
+            ),
+            PointState::Failed { step, error } => format!(
+                "FAILED{}: {error}",
+                step.map(|x| format!(" at step {x}")).unwrap_or_default()
+            ),
+            PointState::Corrupt { error } => {
+                format!("CORRUPT recording: {error} (run-point recovers or restarts it)")
+            }
+            PointState::Recorded => "recorded, not analysed".into(),
+            other => other.word().into(),
+        };
+        println!("| {} | {} | {state} | {} |", &s.id[..8], s.label, s.target);
+    }
+    println!(
+        "\n{} points: {} complete, {} recorded, {} running, {} stopped, {} failed, {} corrupt, {} not started; about {:.2} core-hours left ({})",
+        st.len(),
+        count("complete"),
+        count("recorded"),
+        count("running"),
+        count("stopped"),
+        count("failed"),
+        count("corrupt"),
+        count("not started"),
+        left / 3600.0,
+        rate.source
+    );
+    Ok(())
+}
+
+/// The rates of `config::resources` when nothing was measured.
+fn nominal_rate() -> Rate {
+    Rate {
+        rate_2d: 3.0e7,
+        rate_3d: 1.2e7,
+        source: "nominal rates (run `chanmix bench` to measure this machine)".into(),
+    }
+}
+
+fn run_points(a: RunPointArgs) -> Result<()> {
+    let stop = StopFlag::on_signals()?;
+    let deadline = a.stop.deadline()?;
+    let pool = thread_pool(a.threads)?;
+    let opts = PointOptions {
+        stop: Some(stop.clone()),
+        deadline,
+        force: a.force,
+        record_only: a.record_only,
+    };
+    let (mut failed, mut stopped) = (0usize, None);
+    for dir in &a.dirs {
+        if stop.requested().is_some() || opts.deadline.as_ref().is_some_and(|d| d.passed()) {
+            eprintln!("{}: not started (stop requested)", dir.display());
+            continue;
+        }
+        let (ws, p) = match Workspace::of_point(dir) {
+            Ok(x) => x,
+            Err(e) => {
+                eprintln!("Error: {e}");
+                failed += 1;
+                continue;
+            }
+        };
+        eprintln!("{}: {}", p.point.id, p.label());
+        match pool.install(|| run_point(&ws, &p, &opts)) {
+            Ok(PointOutcome::AlreadyComplete) => {
+                eprintln!("{}: complete already, nothing to do", p.point.id)
+            }
+            Ok(PointOutcome::AlreadyRecorded) => {
+                eprintln!("{}: recorded already, nothing to do", p.point.id)
+            }
+            Ok(PointOutcome::Recorded { from_step, seconds }) => eprintln!(
+                "{}: recorded ({}in {seconds:.1} s); the analysis is left for later",
+                p.point.id,
+                if from_step == 0 {
+                    String::new()
+                } else {
+                    format!("resumed at step {from_step}, ")
+                }
+            ),
+            Ok(PointOutcome::Busy) => eprintln!(
+                "{}: skipped: another runner holds its lock (it is being run)",
+                p.point.id
+            ),
+            Ok(PointOutcome::Completed { from_step, seconds }) => eprintln!(
+                "{}: complete ({} in {seconds:.1} s)",
+                p.point.id,
+                if from_step == 0 {
+                    "recorded and analysed".to_string()
+                } else {
+                    format!("resumed at step {from_step}, recorded and analysed")
+                }
+            ),
+            Ok(PointOutcome::Stopped(s)) => {
+                eprintln!(
+                    "{}: stopped at step {} ({}); run-point resumes it",
+                    p.point.id, s.step, s.reason
+                );
+                stopped = Some(s);
+            }
+            Err(e) => {
+                eprintln!("{}: FAILED: {e}", p.point.id);
+                failed += 1;
+            }
+        }
+    }
+    if let Some(s) = stopped {
+        return Err(s.into());
+    }
+    if failed > 0 {
+        anyhow::bail!(
+            "{failed} of {} points failed (see their point.log)",
+            a.dirs.len()
+        );
+    }
+    Ok(())
+}
+
+fn run_all(a: RunArgs) -> Result<()> {
+    use std::process::{Child, Command, Stdio};
+    let stop = StopFlag::on_signals()?;
+    let deadline = a.stop.deadline()?;
+    if a.threads_per_job == 0 {
+        return Err(crate::error::OutOfRange::new("--threads-per-job", 0, "must be >= 1").into());
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let jobs = a.jobs.unwrap_or((cores / a.threads_per_job).max(1));
+    if jobs == 0 {
+        return Err(crate::error::OutOfRange::new("--jobs", 0, "must be >= 1").into());
+    }
+    let rate = Rate::cached().unwrap_or_else(nominal_rate);
+    let (ws, pts) = open_points(&a.workspace)?;
+    let mut todo: Vec<(PointDir, f64)> = Vec::new();
+    let (mut done, mut total) = (0usize, 0usize);
+    for p in pts {
+        if !a.only.is_empty() && !a.only.iter().any(|o| p.point.id.starts_with(o.as_str())) {
+            continue;
+        }
+        total += 1;
+        let st = crate::study::workspace::point_state(&p);
+        match st {
+            PointState::Complete => done += 1,
+            _ => {
+                let left = p
+                    .point
+                    .particle_steps_between(st.steps_done(p.point.target), p.point.target)
+                    / rate.of(p.point.cfg.dim());
+                todo.push((p, left));
+            }
+        }
+    }
+    // Longest first, so that the last to finish is a short one.
+    todo.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let exe = std::env::current_exe().context("cannot find the chanmix executable")?;
+    let pb = if a.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let pb = indicatif::ProgressBar::new(total as u64);
+        pb.set_style(
+            indicatif::ProgressStyle::with_template(
+                "study [{elapsed_precise}] {bar:40} {pos}/{len} points {msg}",
+            )
+            .expect("valid template"),
+        );
+        pb
+    };
+    pb.set_position(done as u64);
+    eprintln!(
+        "study {}: {} of {total} points to run, {jobs} at a time with {} thread(s) each",
+        ws.study.name,
+        todo.len(),
+        a.threads_per_job
+    );
+    let mut running: Vec<(Child, PointDir, f64)> = Vec::new();
+    let mut queue = todo.into_iter();
+    let (mut failed, mut stopped) = (Vec::new(), Vec::new());
+    let mut asked_to_stop = false;
+    loop {
+        let stopping = stop.requested().is_some() || deadline.as_ref().is_some_and(|d| d.passed());
+        if stopping && !asked_to_stop {
+            asked_to_stop = true;
+            pb.println("stopping: asking the running points to stop at their next step");
+            for (c, _, _) in &running {
+                // SAFETY: kill(2) on our own child's pid.
+                unsafe {
+                    libc::kill(c.id() as libc::pid_t, libc::SIGTERM);
+                }
+            }
+        }
+        while !asked_to_stop && running.len() < jobs {
+            let Some((p, left)) = queue.next() else { break };
+            let log = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(p.file(LOG_FILE))
+                .map_err(|e| crate::Error::io(p.file(LOG_FILE), e))?;
+            let mut cmd = Command::new(&exe);
+            cmd.args(["study", "run-point"])
+                .arg(&p.dir)
+                .args(["--threads", &a.threads_per_job.to_string()])
+                .stdin(Stdio::null())
+                .stdout(log.try_clone()?)
+                .stderr(log);
+            // Own process group: a Ctrl-C reaches the runner, which asks each
+            // point to stop once (a second signal would abort it).
+            std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+            if let Some(d) = &deadline {
+                let left_s = d.at.saturating_duration_since(std::time::Instant::now());
+                cmd.args(["--max-wall", &format!("{}", left_s.as_secs().max(1))])
+                    .args(["--stop-margin", "0"]);
+            }
+            let child = cmd
+                .spawn()
+                .context("cannot start chanmix study run-point")?;
+            running.push((child, p, left));
+        }
+        if running.is_empty() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        let mut k = 0;
+        while k < running.len() {
+            if let Some(status) = running[k].0.try_wait()? {
+                let (_, p, _) = running.remove(k);
+                match status.code() {
+                    Some(0) => {
+                        pb.inc(1);
+                    }
+                    Some(75) => stopped.push(p.point.id.clone()),
+                    _ => {
+                        let st = crate::study::workspace::point_state(&p);
+                        pb.println(format!(
+                            "{}: failed ({}); see {}",
+                            p.point.id,
+                            match &st {
+                                PointState::Failed { error, .. } => error.clone(),
+                                s => format!("exit {status}, {}", s.word()),
+                            },
+                            p.file(LOG_FILE).display()
+                        ));
+                        failed.push(p.point.id.clone());
+                    }
+                }
+            } else {
+                k += 1;
+            }
+        }
+        // Core-time left: queued points in full, running ones from their status.
+        let running_left: f64 = running
+            .iter()
+            .map(|(_, p, _)| {
+                let step = crate::study::workspace::read_status(p).map_or(0, |s| s.step);
+                p.point.particle_steps_between(step, p.point.target) / rate.of(p.point.cfg.dim())
+            })
+            .sum();
+        let queued_left: f64 = queue.as_slice().iter().map(|(_, l)| l).sum();
+        pb.set_message(format!(
+            "({} running, core-time left ~{})",
+            running.len(),
+            human_seconds(running_left + queued_left)
+        ));
+    }
+    pb.finish_and_clear();
+    let complete = pb.position() as usize;
+    eprintln!(
+        "study {}: {complete} of {total} points complete, {} stopped, {} failed",
+        ws.study.name,
+        stopped.len(),
+        failed.len()
+    );
+    if !failed.is_empty() {
+        anyhow::bail!(
+            "{} points failed: {} (see `chanmix study status {}`)",
+            failed.len(),
+            failed.join(", "),
+            a.workspace.display()
+        );
+    }
+    if !stopped.is_empty() || asked_to_stop {
+        return Err(StudyStopped {
+            stopped: stopped.len(),
+        }
+        .into());
+    }
+    Ok(())
+}

@@ -1,0 +1,123 @@
+//! Studies: a parameter sweep defined in one file ([`spec::StudyFile`]),
+//! laid out as a signac workspace with a row workflow ([`workspace`],
+//! [`workflow`]), each point recorded, resumed after any stop and analysed
+//! by [`point::run_point`], and its state read back from the workspace by
+//! [`workspace::Workspace::status`].
+//!
+//! The workspace is the record: what has run, what stopped where and what
+//! failed is in each point's directory (`status.json`, `point.log`, the
+//! recording itself), never only in the memory of a runner, so any number
+//! of runners on any machines, row, Slurm or a person can pick a study up.
+
+pub mod cost;
+pub mod point;
+pub mod spec;
+pub mod statepoint;
+pub mod workflow;
+pub mod workspace;
+
+pub use point::{run_point, PointOptions, PointOutcome};
+pub use spec::{Point, StudyFile};
+pub use statepoint::StatePoint;
+pub use workspace::{PointState, PointStatus, Workspace};
+
+use crate::config::ConfigError;
+use crate::error::{ErrorKind, OutOfRange};
+use std::path::PathBuf;
+
+/// What can be wrong with a study file or a workspace.
+#[derive(Debug, thiserror::Error)]
+pub enum StudyError {
+    /// The study file is not valid TOML or has an unknown key.
+    #[error("study file: {0}")]
+    Parse(String),
+    /// An error inside a named study file.
+    #[error("{}: {source}", path.display())]
+    InFile {
+        /// The study file.
+        path: PathBuf,
+        /// The error.
+        source: Box<StudyError>,
+    },
+    /// An error of one point (its axis values named).
+    #[error("point {point}: {source}")]
+    InPoint {
+        /// The point's axis values.
+        point: String,
+        /// The error.
+        source: Box<StudyError>,
+    },
+    /// A value out of range.
+    #[error(transparent)]
+    Range(#[from] OutOfRange),
+    /// A point's configuration is invalid.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The directory is not a chanmix study workspace.
+    #[error("{}: not a study workspace ({why}); make one with `chanmix study init STUDY.toml -w DIR`", path.display())]
+    NotAWorkspace {
+        /// The directory.
+        path: PathBuf,
+        /// What is missing.
+        why: String,
+    },
+    /// The directory is not a point of a workspace.
+    #[error("{}: not a point of a study workspace ({why})", path.display())]
+    NotAPoint {
+        /// The directory.
+        path: PathBuf,
+        /// Why.
+        why: String,
+    },
+    /// The workspace was made from another study file.
+    #[error("{}: the workspace was made from a different study (pass --force to change it; points with products are kept, never overwritten):\n{}", dir.display(), differences.iter().map(|d| format!("  {d}")).collect::<Vec<_>>().join("\n"))]
+    OtherStudy {
+        /// The workspace.
+        dir: PathBuf,
+        /// One line per difference.
+        differences: Vec<String>,
+    },
+    /// I/O on a named file.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+}
+
+impl StudyError {
+    /// What kind of failure this is (for the exit code).
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            StudyError::InFile { source, .. } | StudyError::InPoint { source, .. } => source.kind(),
+            StudyError::Io { source, .. } => crate::error::io_kind(source),
+            _ => ErrorKind::BadInput,
+        }
+    }
+
+    /// The error placed in study file `path`.
+    pub fn in_file(self, path: &std::path::Path) -> StudyError {
+        StudyError::InFile {
+            path: path.to_path_buf(),
+            source: Box::new(self),
+        }
+    }
+
+    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> StudyError {
+        StudyError::Io {
+            path: path.into(),
+            source,
+        }
+    }
+}
+
+/// A study run stopped on request with points left (exit 75, resumable:
+/// `chanmix study run` continues it).
+#[derive(Debug, thiserror::Error)]
+#[error("study stopped on request ({stopped} points stopped resumably); `chanmix study run` continues it")]
+pub struct StudyStopped {
+    /// Points stopped resumably.
+    pub stopped: usize,
+}
