@@ -85,9 +85,13 @@ pub struct RunArgs {
 /// Options of `chanmix study run-point`.
 #[derive(Args, Debug)]
 pub struct RunPointArgs {
-    /// Point directories (WORKSPACE/workspace/<id>).
+    /// Point directories (WORKSPACE/workspace/<id>), or their names with --in.
     #[arg(required = true)]
     pub dirs: Vec<PathBuf>,
+    /// The directories are named relative to this one (row passes the
+    /// names of its workspace's directories: `--in {workspace_path}`).
+    #[arg(long = "in", value_name = "DIR")]
+    pub within: Option<PathBuf>,
     /// Worker threads.
     #[arg(long, allow_hyphen_values = true, value_parser = super::count_usize)]
     pub threads: Option<usize>,
@@ -350,6 +354,11 @@ fn run_points(a: RunPointArgs) -> Result<()> {
             eprintln!("{}: not started (stop requested)", dir.display());
             continue;
         }
+        let dir = match &a.within {
+            Some(w) => w.join(dir),
+            None => dir.clone(),
+        };
+        let dir = &dir;
         let (ws, p) = match Workspace::of_point(dir) {
             Ok(x) => x,
             Err(e) => {

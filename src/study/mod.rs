@@ -70,7 +70,7 @@ pub enum StudyError {
         why: String,
     },
     /// The workspace was made from another study file.
-    #[error("{}: the workspace was made from a different study (pass --force to change it; points with products are kept, never overwritten):\n{}", dir.display(), differences.iter().map(|d| format!("  {d}")).collect::<Vec<_>>().join("\n"))]
+    #[error("{}: the workspace was made from a different study (pass --force to change it; the products of changed points are then moved aside, never overwritten):\n{}", dir.display(), differences.iter().map(|d| format!("  {d}")).collect::<Vec<_>>().join("\n"))]
     OtherStudy {
         /// The workspace.
         dir: PathBuf,

@@ -67,7 +67,7 @@ fn include(values: &[(String, Value)]) -> String {
 /// The command of the actions.
 fn command(exe: &str, extra: &str) -> String {
     format!(
-        "trap '' TERM; {exe} study run-point{extra} --threads \"$ACTION_THREADS_PER_PROCESS\" {{directories}}"
+        "trap '' TERM; {exe} study run-point{extra} --threads \"$ACTION_THREADS_PER_PROCESS\" --in {{workspace_path}} {{directories}}"
     )
 }
 

@@ -421,12 +421,24 @@ impl Workspace {
                         for d in op.point.cfg.diff(&p.cfg) {
                             differences.push(format!("point {}: {d}", op.label()));
                         }
+                        if op.point.target != p.target {
+                            differences.push(format!(
+                                "point {}: run length was {} steps, now {}",
+                                op.label(),
+                                op.point.target,
+                                p.target
+                            ));
+                        }
                     }
                 }
             }
             for p in &points {
                 if !old_points.iter().any(|o| o.point.id == p.id) {
-                    differences.push(format!("new point {} ({})", p.id, p.statepoint.label()));
+                    differences.push(format!(
+                        "new point {} ({})",
+                        p.id,
+                        p.statepoint.label_in(&study.axis_keys())
+                    ));
                 }
             }
             if !differences.is_empty() && !force {
@@ -448,7 +460,7 @@ impl Workspace {
             let cfg_text = p.cfg.to_toml();
             let old = old_points.iter().find(|o| o.point.id == p.id);
             match old {
-                Some(o) if o.point.cfg == p.cfg => {
+                Some(o) if o.point.cfg == p.cfg && o.point.target == p.target => {
                     report.unchanged += 1;
                     continue;
                 }

@@ -7,7 +7,12 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// The packages, pinned.
-pub const PACKAGES: [&str; 3] = ["mcap==1.6.0", "msgpack==1.2.4", "pymcap-cli==0.34.0"];
+pub const PACKAGES: [&str; 4] = [
+    "mcap==1.6.0",
+    "msgpack==1.2.4",
+    "pymcap-cli==0.34.0",
+    "signac==2.4.1",
+];
 
 pub fn venv() -> PathBuf {
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("pyenv");

@@ -1,0 +1,588 @@
+//! Studies end to end through the binary: the workspace is a signac
+//! project (checked with the real signac package), the dry run prices every
+//! point, bad study files are refused naming the key, a changed study is
+//! refused unless forced (and then nothing is lost), and points stopped any
+//! number of times, by a wall-time limit or a signal, with two runners or a
+//! damaged recording, end byte-identical to an uninterrupted recording.
+
+#[path = "common/python.rs"]
+mod python;
+#[path = "common/rec.rs"]
+mod rec;
+
+use rec::{bin, TmpDir};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// A rate file with round numbers, so that no test measures the machine.
+fn rate_file(t: &TmpDir) -> PathBuf {
+    let p = t.join("rate.json");
+    std::fs::write(
+        &p,
+        r#"{"rate_2d": 1.0e7, "rate_3d": 5.0e6, "source": "test rates"}"#,
+    )
+    .unwrap();
+    p
+}
+
+struct Out {
+    code: Option<i32>,
+    stdout: String,
+    stderr: String,
+}
+
+fn cm(t: &TmpDir, args: &[&str]) -> Out {
+    let o = Command::new(bin())
+        .args(args)
+        .env("CHANMIX_RATE_FILE", rate_file(t))
+        .output()
+        .expect("chanmix runs");
+    let r = Out {
+        code: o.status.code(),
+        stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
+    };
+    assert!(
+        !r.stderr.contains("panicked"),
+        "chanmix {args:?} panicked:\n{}",
+        r.stderr
+    );
+    r
+}
+
+fn ok(t: &TmpDir, args: &[&str]) -> Out {
+    let r = cm(t, args);
+    assert_eq!(r.code, Some(0), "chanmix {args:?} failed:\n{}", r.stderr);
+    r
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn repo() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A small study on quick-2d (318 particles, pre-filled).
+fn tiny_study(t: &TmpDir, name: &str, body: &str) -> PathBuf {
+    let p = t.join(&format!("{name}.toml"));
+    std::fs::write(
+        &p,
+        format!("name = \"{name}\"\n[base]\npreset = \"quick-2d\"\n{body}"),
+    )
+    .unwrap();
+    p
+}
+
+fn status_json(t: &TmpDir, ws: &Path) -> serde_json::Value {
+    let r = ok(t, &["study", "status", s(ws), "--format", "json"]);
+    serde_json::from_str(&r.stdout).unwrap()
+}
+
+fn point_dirs(ws: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(ws.join("workspace"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_dir())
+        .collect();
+    v.sort();
+    v
+}
+
+fn target_of(dir: &Path) -> u64 {
+    let st: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("status.json")).unwrap()).unwrap();
+    st["target"].as_u64().unwrap()
+}
+
+/// Records the point's config uninterrupted into `out`.
+fn reference(t: &TmpDir, dir: &Path, steps: u64, out: &Path) {
+    ok(
+        t,
+        &[
+            "record",
+            "--config",
+            s(&dir.join("config.toml")),
+            "--steps",
+            &steps.to_string(),
+            "-o",
+            s(out),
+            "--quiet",
+            "--overwrite",
+        ],
+    );
+}
+
+fn same_bytes(a: &Path, b: &Path) {
+    let (x, y) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
+    assert!(
+        x == y,
+        "{} and {} differ ({} vs {} bytes; first difference: {:?})",
+        a.display(),
+        b.display(),
+        x.len(),
+        y.len(),
+        rec::first_difference(a, b)
+    );
+}
+
+#[test]
+fn signac_opens_the_workspace_and_finds_every_point_by_its_values() {
+    let t = TmpDir::new("study-signac");
+    let ws = t.join("quick");
+    ok(
+        &t,
+        &[
+            "study",
+            "init",
+            s(&repo().join("studies/quick.toml")),
+            "-w",
+            s(&ws),
+        ],
+    );
+    let py = python::venv().join("bin/python");
+    let out = Command::new(py)
+        .arg(repo().join("tests/python/check_signac.py"))
+        .arg(&ws)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "signac check failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["count"], 40);
+    // The same ids and values as chanmix's own listing.
+    let dry = ok(
+        &t,
+        &[
+            "study",
+            "init",
+            s(&repo().join("studies/quick.toml")),
+            "--dry-run",
+            "--format",
+            "json",
+        ],
+    );
+    let d: serde_json::Value = serde_json::from_str(&dry.stdout).unwrap();
+    let pts = d["points"].as_array().unwrap();
+    assert_eq!(pts.len(), 40);
+    for p in pts {
+        let id = p["id"].as_str().unwrap();
+        assert_eq!(v["jobs"][id], p["statepoint"], "point {id}");
+        assert!(ws.join("workspace").join(id).join("config.toml").is_file());
+    }
+}
+
+#[test]
+fn the_dry_run_prices_every_point_at_the_measured_rate() {
+    let t = TmpDir::new("study-dry");
+    let r = ok(
+        &t,
+        &[
+            "study",
+            "init",
+            s(&repo().join("studies/paper.toml")),
+            "--dry-run",
+            "--format",
+            "json",
+        ],
+    );
+    let d: serde_json::Value = serde_json::from_str(&r.stdout).unwrap();
+    let pts = d["points"].as_array().unwrap();
+    // 2D: 12 R x 4 densities x 3 seeds; 3D: 12 R x 3 seeds.
+    assert_eq!(pts.len(), 144 + 36);
+    let mut total = 0.0;
+    for p in pts {
+        let dim = p["statepoint"]["dim"].as_u64().unwrap();
+        let rate = if dim == 2 { 1.0e7 } else { 5.0e6 };
+        let ps = p["particle_steps"].as_f64().unwrap();
+        let ch = p["core_hours"].as_f64().unwrap();
+        assert!((ch - ps / rate / 3600.0).abs() <= 1e-12 * ch, "{p}");
+        // Three transits of L_x / <u_s> at dt = 1e-7 s.
+        let r = p["statepoint"]["reynolds"].as_f64().unwrap();
+        let cfg = chanmix::config::RunConfig::preset(
+            if dim == 2 { "paper-2d" } else { "paper-3d" },
+            &[format!("turbulence.reynolds={r:?}")],
+        )
+        .unwrap();
+        let steps = (3.0 * cfg.transit_time() / 1e-7).ceil() as u64;
+        assert_eq!(p["steps"].as_u64().unwrap(), steps, "{p}");
+        // The empty channel fills during the first transit.
+        let n = p["particles"].as_f64().unwrap();
+        assert!(ps < n * steps as f64 && ps > n * steps as f64 * 0.8, "{p}");
+        total += ch;
+    }
+    let t_all = d["total_core_hours"].as_f64().unwrap();
+    assert!((t_all - total).abs() <= 1e-9 * total);
+    // The text form has one row per point and the per-dimension totals.
+    let txt = ok(
+        &t,
+        &[
+            "study",
+            "init",
+            s(&repo().join("studies/paper.toml")),
+            "--dry-run",
+        ],
+    );
+    assert_eq!(
+        txt.stdout.lines().filter(|l| l.starts_with("| ")).count(),
+        181
+    );
+    assert!(txt.stdout.contains("2D: 144 points"), "{}", txt.stdout);
+    assert!(txt.stdout.contains("3D: 36 points"), "{}", txt.stdout);
+    assert!(txt.stdout.contains("test rates"), "{}", txt.stdout);
+}
+
+#[test]
+fn bad_study_files_are_refused_naming_the_key_the_value_and_the_point() {
+    let t = TmpDir::new("study-bad");
+    let run = "[run]\ntransits = 2\n";
+    let cases: Vec<(&str, String, Vec<&str>)> = vec![
+        (
+            "unknown",
+            format!("{run}colour = \"red\"\n[axes]\nseeds = [1]\n"),
+            vec!["unknown field `colour`"],
+        ),
+        (
+            "axiskey",
+            format!("{run}[axes]\n\"physics.contact\" = [true, false]\n"),
+            vec!["physics.contact=true", "unknown field `contact`"],
+        ),
+        (
+            "range",
+            format!("{run}[axes]\nreynolds = [300.0, -5.0]\n"),
+            vec!["point reynolds=-5.0", "turbulence.reynolds", "-5"],
+        ),
+        (
+            "reserved",
+            format!("{run}[axes]\nseed = [1, 2]\n"),
+            vec!["axes.seed", "use the named axis `seeds`"],
+        ),
+        (
+            "scalar",
+            format!("{run}[axes]\nreynolds = 300.0\n"),
+            vec!["axes.reynolds", "non-empty array"],
+        ),
+        (
+            "twice",
+            format!("{run}[axes]\nseeds = [1, 1]\n"),
+            vec!["axes.seeds", "appears twice"],
+        ),
+        (
+            "dim3",
+            format!("{run}[axes]\ndim = [3]\n"),
+            vec!["point dim=3", "axes.dim", "[base.3d]"],
+        ),
+        (
+            "transits",
+            "[run]\ntransits = 0\n[axes]\nseeds = [1]\n".to_string(),
+            vec!["run.transits = 0", "(0, 1000]"],
+        ),
+        (
+            "steady",
+            "[run]\ntransits = 2\nsteady_after = 2\n[axes]\nseeds = [1]\n".to_string(),
+            vec!["run.steady_after = 2", "below run.transits"],
+        ),
+    ];
+    for (name, body, needles) in cases {
+        let f = tiny_study(&t, name, &body);
+        let ws = t.join(&format!("ws-{name}"));
+        let r = cm(&t, &["study", "init", s(&f), "-w", s(&ws)]);
+        assert_eq!(r.code, Some(2), "{name}: {}", r.stderr);
+        assert!(
+            r.stderr.contains(&format!("{name}.toml")),
+            "{name}: {}",
+            r.stderr
+        );
+        for n in needles {
+            assert!(
+                r.stderr.contains(n),
+                "{name}: stderr lacks {n:?}:\n{}",
+                r.stderr
+            );
+        }
+        assert!(
+            !ws.join("workspace").exists(),
+            "{name}: a workspace was made"
+        );
+    }
+    // Not a workspace.
+    let r = cm(&t, &["study", "status", s(&t.0)]);
+    assert_eq!(r.code, Some(2));
+    assert!(r.stderr.contains("not a study workspace"), "{}", r.stderr);
+}
+
+#[test]
+fn another_study_is_refused_unless_forced_and_then_nothing_is_lost() {
+    let t = TmpDir::new("study-other");
+    let body = "[run]\ntransits = 2\n[axes]\nreynolds = [1000.0]\nseeds = [1, 2]\n";
+    let f = tiny_study(&t, "tiny", body);
+    let ws = t.join("ws");
+    ok(&t, &["study", "init", s(&f), "-w", s(&ws)]);
+    // Same study again: nothing to do.
+    let again = ok(&t, &["study", "init", s(&f), "-w", s(&ws)]);
+    assert!(
+        again.stderr.contains("0 new, 2 unchanged"),
+        "{}",
+        again.stderr
+    );
+    let dirs = point_dirs(&ws);
+    ok(&t, &["study", "run-point", s(&dirs[0])]);
+    let before = std::fs::read(dirs[0].join("run.mcap")).unwrap();
+    // A longer run and a third seed: refused, with the differences.
+    let f2 = tiny_study(
+        &t,
+        "tiny",
+        "[run]\ntransits = 3\n[axes]\nreynolds = [1000.0]\nseeds = [1, 2, 3]\n",
+    );
+    let r = cm(&t, &["study", "init", s(&f2), "-w", s(&ws)]);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    for n in [
+        "different study",
+        "run.transits: was 2.0, now 3.0",
+        "new point",
+        "seed=3",
+        "--force",
+    ] {
+        assert!(r.stderr.contains(n), "lacks {n:?}:\n{}", r.stderr);
+    }
+    assert_eq!(point_dirs(&ws).len(), 2);
+    // Forced: the new point is added; the recorded point's products move
+    // aside (its run length changed), nothing is deleted.
+    let r = ok(&t, &["study", "init", s(&f2), "-w", s(&ws), "--force"]);
+    assert!(
+        r.stderr.contains("3 points (1 new, 0 unchanged, 2 changed"),
+        "{}",
+        r.stderr
+    );
+    assert_eq!(
+        std::fs::read(dirs[0].join("superseded-1/run.mcap")).unwrap(),
+        before
+    );
+    assert!(!dirs[0].join("run.mcap").exists());
+    ok(&t, &["study", "run-point", s(&dirs[0])]);
+    let after = std::fs::read(dirs[0].join("run.mcap")).unwrap();
+    // A changed configuration supersedes the products.
+    let f3 = tiny_study(
+        &t,
+        "tiny",
+        "[run]\ntransits = 3\n[record]\nframe_every = 2000\n[axes]\nreynolds = [1000.0]\nseeds = [1, 2, 3]\n",
+    );
+    let r = ok(&t, &["study", "init", s(&f3), "-w", s(&ws), "--force"]);
+    assert!(r.stderr.contains("3 changed"), "{}", r.stderr);
+    assert_eq!(
+        std::fs::read(dirs[0].join("superseded-2/run.mcap")).unwrap(),
+        after
+    );
+    assert!(dirs[0].join("superseded-2/config.toml").is_file());
+    ok(&t, &["study", "run-point", s(&dirs[0])]);
+    assert!(std::fs::read(dirs[0].join("run.mcap")).unwrap() != after);
+}
+
+#[test]
+fn stopped_points_resume_to_the_uninterrupted_recording_byte_for_byte() {
+    let t = TmpDir::new("study-stop");
+    // quick-2d at R = 300: 4 transits are about 2.1e5 steps, a few seconds.
+    let f = tiny_study(
+        &t,
+        "stop",
+        "[run]\ntransits = 4\n[axes]\nreynolds = [300.0]\nseeds = [7]\n",
+    );
+    let ws = t.join("ws");
+    ok(&t, &["study", "init", s(&f), "-w", s(&ws)]);
+    let dir = point_dirs(&ws).remove(0);
+    let mut stops = Vec::new();
+    for round in 0..40 {
+        let r = cm(
+            &t,
+            &[
+                "study",
+                "run-point",
+                s(&dir),
+                "--max-wall",
+                "0.7",
+                "--stop-margin",
+                "0",
+            ],
+        );
+        match r.code {
+            Some(0) => break,
+            Some(75) => {
+                let st = status_json(&t, &ws);
+                let p = &st["points"][0];
+                assert_eq!(p["state"], "stopped", "{st}");
+                let step = p["step"].as_u64().unwrap();
+                assert!(
+                    stops.last().is_none_or(|&l| step > l),
+                    "no progress: {stops:?} {step}"
+                );
+                stops.push(step);
+            }
+            c => panic!("round {round}: exit {c:?}:\n{}", r.stderr),
+        }
+    }
+    assert!(
+        stops.len() >= 2,
+        "the point was not stopped twice: {stops:?}"
+    );
+    let st = status_json(&t, &ws);
+    assert_eq!(st["points"][0]["state"], "complete", "{st}");
+    assert_eq!(st["totals"]["complete"], 1);
+    let target = target_of(&dir);
+    let reference_file = t.join("ref.mcap");
+    reference(&t, &dir, target, &reference_file);
+    same_bytes(&dir.join("run.mcap"), &reference_file);
+    // Every stop resumed exactly where it stopped: no step was run twice.
+    let log = std::fs::read_to_string(dir.join("point.log")).unwrap();
+    for s in &stops {
+        assert!(log.contains(&format!("stopped at step {s} ")), "{log}");
+        assert!(log.contains(&format!("resumed at step {s} of")), "{log}");
+    }
+    // The analysis is there, relative to the point, from the steady state.
+    let a: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("analysis.json")).unwrap()).unwrap();
+    assert_eq!(a["file"], "run.mcap");
+    assert!(a["from_step"].as_u64().unwrap() > 0);
+    assert!(a["measures"].is_object() || a["measures"].is_array());
+    // Safe to run again on a finished point.
+    let r = ok(&t, &["study", "run-point", s(&dir)]);
+    assert!(r.stderr.contains("complete already"), "{}", r.stderr);
+    same_bytes(&dir.join("run.mcap"), &reference_file);
+}
+
+/// Waits until `f` holds (or panics after `secs`).
+fn wait_for(secs: u64, what: &str, mut f: impl FnMut() -> bool) {
+    let t0 = Instant::now();
+    while !f() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(secs),
+            "timed out waiting for {what}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn state_of(dir: &Path) -> String {
+    std::fs::read_to_string(dir.join("status.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v["state"].as_str().map(String::from))
+        .unwrap_or_default()
+}
+
+#[test]
+fn a_second_runner_skips_a_busy_point_and_a_signalled_study_run_resumes() {
+    let t = TmpDir::new("study-busy");
+    let f = tiny_study(
+        &t,
+        "busy",
+        "[run]\ntransits = 6\n[axes]\nreynolds = [300.0]\nseeds = [1, 2]\n",
+    );
+    let ws = t.join("ws");
+    ok(&t, &["study", "init", s(&f), "-w", s(&ws)]);
+    let dirs = point_dirs(&ws);
+    let child = Command::new(bin())
+        .args(["study", "run", s(&ws), "--jobs", "2", "--quiet"])
+        .env("CHANMIX_RATE_FILE", rate_file(&t))
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for(60, "both points running", || {
+        dirs.iter().all(|d| state_of(d) == "running")
+    });
+    // A second runner on a running point leaves it alone and says so.
+    let r = ok(&t, &["study", "run-point", s(&dirs[0])]);
+    assert!(
+        r.stderr.contains("another runner holds its lock"),
+        "{}",
+        r.stderr
+    );
+    let st = status_json(&t, &ws);
+    assert_eq!(st["totals"]["running"], 2, "{st}");
+    std::thread::sleep(Duration::from_millis(300));
+    // SIGTERM to the study runner: every point stops resumably, exit 75.
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGTERM);
+    }
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(75), "{err}");
+    assert!(err.contains("stopped resumably"), "{err}");
+    let st = status_json(&t, &ws);
+    assert_eq!(st["totals"]["stopped"], 2, "{st}");
+    // Run again: both complete, each identical to an uninterrupted recording.
+    ok(&t, &["study", "run", s(&ws), "--quiet"]);
+    let st = status_json(&t, &ws);
+    assert_eq!(st["totals"]["complete"], 2, "{st}");
+    for (k, d) in dirs.iter().enumerate() {
+        let refp = t.join(&format!("ref-{k}.mcap"));
+        reference(&t, d, target_of(d), &refp);
+        same_bytes(&d.join("run.mcap"), &refp);
+        let log = std::fs::read_to_string(d.join("point.log")).unwrap();
+        assert!(log.contains("(SIGTERM)"), "{log}");
+    }
+    // Nothing left to run.
+    let r = ok(&t, &["study", "run", s(&ws), "--quiet"]);
+    assert!(r.stderr.contains("0 of 2 points to run"), "{}", r.stderr);
+}
+
+#[test]
+fn a_damaged_recording_is_shown_then_recovered_and_finished_saying_so() {
+    let t = TmpDir::new("study-damaged");
+    let f = tiny_study(
+        &t,
+        "dmg",
+        "[run]\ntransits = 3\n[axes]\nreynolds = [300.0]\nseeds = [3]\n",
+    );
+    let ws = t.join("ws");
+    ok(&t, &["study", "init", s(&f), "-w", s(&ws)]);
+    let dir = point_dirs(&ws).remove(0);
+    ok(&t, &["study", "run-point", s(&dir)]);
+    let good = std::fs::read(dir.join("run.mcap")).unwrap();
+    // Flip bytes in the middle of the data (inside a chunk).
+    let mut bad = good.clone();
+    let mid = bad.len() / 2;
+    for b in &mut bad[mid..mid + 8] {
+        *b ^= 0x5a;
+    }
+    std::fs::write(dir.join("run.mcap"), &bad).unwrap();
+    let st = status_json(&t, &ws);
+    assert_eq!(st["points"][0]["state"], "corrupt", "{st}");
+    let txt = ok(&t, &["study", "status", s(&ws)]);
+    assert!(txt.stdout.contains("CORRUPT"), "{}", txt.stdout);
+    let r = ok(&t, &["study", "run-point", s(&dir)]);
+    for n in [
+        "damaged",
+        "run.mcap.damaged-1",
+        "recovered its intact part",
+        "resumed",
+    ] {
+        assert!(
+            r.stderr.contains(n)
+                || std::fs::read_to_string(dir.join("point.log"))
+                    .unwrap()
+                    .contains(n),
+            "lacks {n:?}:\n{}",
+            r.stderr
+        );
+    }
+    assert_eq!(std::fs::read(dir.join("run.mcap.damaged-1")).unwrap(), bad);
+    assert!(
+        std::fs::read(dir.join("run.mcap")).unwrap() == good,
+        "the repaired run differs from the original"
+    );
+    let st = status_json(&t, &ws);
+    assert_eq!(st["points"][0]["state"], "complete", "{st}");
+    // A partial cut mid-chunk (a runner killed hard) resumes from its last checkpoint.
+    std::fs::remove_file(dir.join("run.mcap")).unwrap();
+    std::fs::remove_file(dir.join("analysis.json")).unwrap();
+    std::fs::write(dir.join("run.mcap.partial"), &good[..good.len() * 2 / 3]).unwrap();
+    let st = status_json(&t, &ws);
+    assert_eq!(st["points"][0]["state"], "stopped", "{st}");
+    ok(&t, &["study", "run-point", s(&dir)]);
+    assert!(std::fs::read(dir.join("run.mcap")).unwrap() == good);
+}
