@@ -198,6 +198,24 @@ pub enum Error {
     },
 }
 
+/// An error with its causes, each said once (a cause whose text is already
+/// in the message, as thiserror's `{0}` puts it, is not repeated): what a
+/// log or a status file needs, e.g. `writing the recording failed: I/O
+/// error ...: No space left on device (os error 28)`.
+pub fn chain(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut out = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let s = c.to_string();
+        if !out.contains(&s) {
+            out += ": ";
+            out += &s;
+        }
+        cause = c.source();
+    }
+    out
+}
+
 /// The library's result type.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 

@@ -586,3 +586,94 @@ fn a_damaged_recording_is_shown_then_recovered_and_finished_saying_so() {
     ok(&t, &["study", "run-point", s(&dir)]);
     assert!(std::fs::read(dir.join("run.mcap")).unwrap() == good);
 }
+
+/// Unmounts the test's small file system when the test ends.
+struct Mount(PathBuf);
+
+impl Drop for Mount {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+    }
+}
+
+#[test]
+fn a_full_disk_stops_a_point_resumably_and_the_runner_goes_on() {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        let msg = "*** DISK-FULL TEST NOT RUN: mounting a small tmpfs needs root ***";
+        eprintln!("\n\n{msg}\n\n");
+        assert!(std::env::var("CI").as_deref() != Ok("true"), "{msg}");
+        return;
+    }
+    let t = TmpDir::new("study-full");
+    let f = tiny_study(
+        &t,
+        "full",
+        "[run]\ntransits = 4\n[axes]\nreynolds = [300.0]\nseeds = [1, 2]\n",
+    );
+    let m = t.join("small");
+    std::fs::create_dir_all(&m).unwrap();
+    // Room for the workspace and about half of one point's recording.
+    let st = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=1m", "tmpfs"])
+        .arg(&m)
+        .status()
+        .unwrap();
+    assert!(st.success(), "mount tmpfs failed");
+    let _mount = Mount(m.clone());
+    let ws = m.join("ws");
+    ok(&t, &["study", "init", s(&f), "-w", s(&ws)]);
+    let r = cm(&t, &["study", "run", s(&ws), "--jobs", "1", "--quiet"]);
+    assert_eq!(r.code, Some(1), "{}", r.stderr);
+    assert!(r.stderr.contains("2 points failed"), "{}", r.stderr);
+    let dirs = point_dirs(&ws);
+    // The runner went on to the second point after the first failed (both
+    // are named), the error says why, and the first kept what it had
+    // written, resumably.
+    for d in &dirs {
+        let id = d.file_name().unwrap().to_str().unwrap();
+        assert!(r.stderr.contains(id), "{id} not attempted:\n{}", r.stderr);
+    }
+    let logs: String = dirs
+        .iter()
+        .map(|d| std::fs::read_to_string(d.join("point.log")).unwrap_or_default())
+        .collect();
+    assert!(logs.contains("No space left on device"), "{logs}");
+    let partials: Vec<&PathBuf> = dirs
+        .iter()
+        .filter(|d| d.join("run.mcap.partial").exists())
+        .collect();
+    assert!(!partials.is_empty(), "no partial kept");
+    // (A point whose directory had no room even for its status is, as far
+    // as the workspace can tell, not started.)
+    let stj = status_json(&t, &ws);
+    for p in stj["points"].as_array().unwrap() {
+        assert!(
+            ["stopped", "failed", "not_started"].contains(&p["state"].as_str().unwrap()),
+            "{stj}"
+        );
+    }
+    assert!(
+        stj["points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|p| p["step"].as_u64().unwrap_or(0) > 0),
+        "nothing kept: {stj}"
+    );
+    // More room: the same command finishes both, as if nothing had happened.
+    let st = Command::new("mount")
+        .args(["-o", "remount,size=64m"])
+        .arg(&m)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    ok(&t, &["study", "run", s(&ws), "--quiet"]);
+    let stj = status_json(&t, &ws);
+    assert_eq!(stj["totals"]["complete"], 2, "{stj}");
+    for (k, d) in dirs.iter().enumerate() {
+        let refp = t.join(&format!("ref-{k}.mcap"));
+        reference(&t, d, target_of(d), &refp);
+        same_bytes(&d.join("run.mcap"), &refp);
+    }
+}

@@ -405,7 +405,7 @@ fn run_points(a: RunPointArgs) -> Result<()> {
                 stopped = Some(s);
             }
             Err(e) => {
-                eprintln!("{}: FAILED: {e}", p.point.id);
+                eprintln!("{}: FAILED: {}", p.point.id, crate::error::chain(&e));
                 failed += 1;
             }
         }

@@ -396,10 +396,11 @@ pub fn run_point(ws: &Workspace, p: &PointDir, opts: &PointOptions) -> Result<Po
         }
         Err(e) => {
             status.state = "failed".into();
-            status.error = Some(e.to_string());
+            let text = crate::error::chain(e);
+            status.error = Some(text.clone());
             // Best effort: the failure may be the disk itself.
             let _ = write_status(p, &status);
-            log(p, &format!("FAILED: {e}"));
+            log(p, &format!("FAILED: {text}"));
         }
     }
     result
