@@ -203,6 +203,43 @@ fn row_runs_a_study_locally_with_cluster_none() {
     ))
     .unwrap();
     assert_eq!(cs["totals"]["complete"], 4, "{cs}");
+    // row reads the paper's workflow as it is: every point eligible for
+    // exactly one record element, short points grouped, long ones alone.
+    let paper = t.join("paper");
+    chanmix(
+        &t,
+        &[
+            "study",
+            "init",
+            s(&repo().join("studies/paper.toml")),
+            "-w",
+            s(&paper),
+        ],
+    );
+    let st = sh(&mut row(
+        &rowbin,
+        &paper,
+        &home,
+        &["show", "status", "--cluster=none"],
+    ));
+    let eligible: u64 = st
+        .lines()
+        .filter(|l| l.starts_with("record"))
+        .map(|l| l.split_whitespace().nth(3).unwrap().parse::<u64>().unwrap())
+        .sum();
+    assert_eq!(eligible, 180, "{st}");
+    let dry = sh(&mut row(
+        &rowbin,
+        &paper,
+        &home,
+        &["submit", "--dry-run", "--cluster=none", "-a", "record"],
+    ));
+    let scripts = dry.matches("directories=(").count();
+    assert!(
+        scripts > 1 && scripts < 180,
+        "short points are grouped: {scripts} jobs"
+    );
+    assert!(dry.contains("ACTION_WALLTIME_IN_MINUTES"), "{dry}");
 }
 
 /// Stops the daemons of the test cluster when the test ends.

@@ -677,3 +677,152 @@ fn a_full_disk_stops_a_point_resumably_and_the_runner_goes_on() {
         same_bytes(&d.join("run.mcap"), &refp);
     }
 }
+
+/// Whether row's condition `[pointer, op, value]` holds for a state point.
+fn holds(cond: &toml::Value, sp: &serde_json::Value) -> bool {
+    let c = cond.as_array().unwrap();
+    let (ptr, op, want) = (c[0].as_str().unwrap(), c[1].as_str().unwrap(), &c[2]);
+    assert_eq!(op, "==");
+    let have = sp
+        .pointer(ptr)
+        .unwrap_or_else(|| panic!("{ptr} missing in {sp}"));
+    match want {
+        toml::Value::Float(f) => have.as_f64() == Some(*f) && have.is_f64(),
+        toml::Value::Integer(i) => have.as_i64() == Some(*i) && have.is_i64(),
+        toml::Value::Boolean(b) => have.as_bool() == Some(*b),
+        toml::Value::String(s) => have.as_str() == Some(s.as_str()),
+        other => panic!("unexpected condition value {other}"),
+    }
+}
+
+#[test]
+fn the_workflow_groups_short_points_and_gives_every_point_one_record_job_class() {
+    let t = TmpDir::new("study-workflow");
+    let ws = t.join("paper");
+    ok(
+        &t,
+        &[
+            "study",
+            "init",
+            s(&repo().join("studies/paper.toml")),
+            "-w",
+            s(&ws),
+        ],
+    );
+    let wf: toml::Table = std::fs::read_to_string(ws.join("workflow.toml"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert_eq!(
+        wf["workspace"]["value_file"].as_str(),
+        Some("signac_statepoint.json")
+    );
+    let actions = wf["action"].as_array().unwrap();
+    let records: Vec<&toml::Value> = actions
+        .iter()
+        .filter(|a| {
+            a.get("name").and_then(|n| n.as_str()) == Some("record") || a.get("from").is_some()
+        })
+        .collect();
+    let analyze = actions
+        .iter()
+        .find(|a| a.get("name").and_then(|n| n.as_str()) == Some("analyze"))
+        .unwrap();
+    assert_eq!(
+        analyze["previous_actions"].as_array().unwrap()[0].as_str(),
+        Some("record")
+    );
+    assert_eq!(
+        analyze["products"].as_array().unwrap()[0].as_str(),
+        Some("analysis.json")
+    );
+    assert!(records.len() >= 3, "{records:?}");
+    assert_eq!(
+        records[0]["products"].as_array().unwrap()[0].as_str(),
+        Some("run.mcap")
+    );
+    assert!(records[0]["command"]
+        .as_str()
+        .unwrap()
+        .contains("study run-point --record-only"));
+    // The first element groups the short points, the others run alone.
+    assert!(records[0]["group"]["maximum_size"].as_integer().unwrap() > 1);
+    for r in &records[1..] {
+        assert_eq!(r["group"]["maximum_size"].as_integer(), Some(1));
+        assert!(r["resources"]["walltime"]["per_submission"].is_str());
+    }
+    // Every point is in exactly one element; R = 1000 at rho_v = 0.1 in 2D
+    // is short, R = 50 long.
+    for d in point_dirs(&ws) {
+        let sp: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(d.join("signac_statepoint.json")).unwrap(),
+        )
+        .unwrap();
+        let matching: Vec<usize> = records
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| {
+                r["group"]["include"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .any(|inc| inc["all"].as_array().unwrap().iter().all(|c| holds(c, &sp)))
+            })
+            .map(|(k, _)| k)
+            .collect();
+        assert_eq!(matching.len(), 1, "{sp}: {matching:?}");
+        // (At 1e7 particle-steps/s: about 4 minutes.)
+        if sp["dim"] == 2 && sp["reynolds"] == 1000.0 && sp["volume_fraction"] == 0.1 {
+            assert_eq!(matching[0], 0, "{sp}");
+        }
+        if sp["reynolds"] == 50.0 {
+            assert_ne!(matching[0], 0, "{sp}");
+        }
+    }
+}
+
+#[test]
+fn a_base_config_file_with_overrides_is_found_next_to_the_study_file() {
+    let t = TmpDir::new("study-base");
+    let sub = t.join("studies");
+    std::fs::create_dir_all(&sub).unwrap();
+    std::fs::write(
+        sub.join("base.toml"),
+        chanmix::config::RunConfig::preset_text("quick-2d").unwrap(),
+    )
+    .unwrap();
+    let f = sub.join("b.toml");
+    std::fs::write(
+        &f,
+        "name = \"b\"\n[base]\nconfig = \"base.toml\"\nset = [\"numerics.skin=0.5\"]\n[run]\ntransits = 1.5\nsteady_after = 0.5\n[record]\nframe_every = \"0.25 transit\"\n[axes]\nreynolds = [1000]\n\"numerics.dt\" = [1e-7, 5e-8]\n",
+    )
+    .unwrap();
+    let ws = t.join("ws");
+    ok(&t, &["study", "init", s(&f), "-w", s(&ws)]);
+    let dirs = point_dirs(&ws);
+    assert_eq!(dirs.len(), 2);
+    let mut dts = Vec::new();
+    for d in &dirs {
+        let cfg = chanmix::config::RunConfig::from_toml_with(
+            &std::fs::read_to_string(d.join("config.toml")).unwrap(),
+            &[],
+        )
+        .unwrap();
+        assert_eq!(cfg.numerics.skin, 0.5);
+        assert_eq!(cfg.turbulence.reynolds, 1000.0);
+        let sp: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(d.join("signac_statepoint.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(sp["numerics"]["dt"].as_f64(), Some(cfg.numerics.dt));
+        assert_eq!(sp["reynolds"], 1000.0);
+        dts.push(cfg.numerics.dt);
+    }
+    dts.sort_by(f64::total_cmp);
+    assert_eq!(dts, vec![5e-8, 1e-7]);
+    // A missing base file is named.
+    std::fs::remove_file(sub.join("base.toml")).unwrap();
+    let r = cm(&t, &["study", "init", s(&f), "-w", s(&t.join("ws2"))]);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(r.stderr.contains("base.toml"), "{}", r.stderr);
+}

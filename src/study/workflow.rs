@@ -38,12 +38,12 @@ const ANALYZE_MINUTES: u64 = 2;
 /// Points per `analyze` job.
 const ANALYZE_GROUP: usize = 50;
 
-/// `HH:MM:SS` (Slurm's `D-HH:MM:SS` from a day on).
+/// `HH:MM:SS`, or row's `D days, HH:MM:SS` from a day on.
 fn walltime(minutes: f64) -> String {
     let m = minutes.ceil().max(1.0) as u64;
     let (d, h, mm) = (m / 1440, m / 60 % 24, m % 60);
     if d > 0 {
-        format!("{d}-{h:02}:{mm:02}:00")
+        format!("{d} days, {h:02}:{mm:02}:00")
     } else {
         format!("{h:02}:{mm:02}:00")
     }
