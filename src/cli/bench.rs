@@ -42,6 +42,26 @@ pub struct BenchArgs {
     /// that a slow spell of a shared machine hits both alike.
     #[arg(long, value_name = "PRESET", num_args = 0..=1, default_missing_value = "quick-2d")]
     pub record_overhead: Option<String>,
+    /// Instead of the cases: cost per particle-step against N. Runs the
+    /// paper-2d and paper-3d contacts cases with the box stretched in x to
+    /// hold N = 10^3 ... 10^6 particles (`--scaling-n` to choose), each for
+    /// about 5e7 particle-steps on `--threads`' first entry, and prints
+    /// particle-steps/s and the memory per particle (resident-set growth).
+    #[arg(long)]
+    pub scaling: bool,
+    /// The N of --scaling.
+    #[arg(long, value_delimiter = ',', value_parser = super::count, default_value = "1000,3000,10000,30000,100000,300000,1000000")]
+    pub scaling_n: Vec<u64>,
+    /// Renumber the prepared box's particles in order of x (as the inflow
+    /// of a real run leaves them: ids follow entry time, hence x), instead
+    /// of the random order of a pre-filled box. A benchmark state only.
+    #[arg(long)]
+    pub sort_x: bool,
+    /// Instead of the cases: this machine's memory roof, a streaming copy
+    /// (read + write) of a buffer far larger than the caches, and of one
+    /// that fits in them, best of 5, in GB/s.
+    #[arg(long)]
+    pub roof: bool,
     /// Steps of each run of --record-overhead.
     #[arg(long, allow_hyphen_values = true, value_parser = super::count, default_value_t = 300_000)]
     pub record_steps: u64,
@@ -102,6 +122,18 @@ fn case_config(name: &str, reynolds: f64, extra: &[String]) -> Result<RunConfig>
 /// velocities of a developed flow, so that the neighbour list ages as it
 /// does in a real run: contacts only, <u_s> + N(0, sigma_u^2) per component;
 /// full model, each particle on its streamline <u_s> + u_t.
+/// The particles of `st` renumbered in order of x (ids 0, 1, ... follow x).
+fn sort_by_x<const D: usize>(st: &mut State<D>) {
+    let p = &st.particles;
+    let mut order: Vec<usize> = (0..p.len()).collect();
+    order.sort_by(|&a, &b| p.pos[a][0].total_cmp(&p.pos[b][0]));
+    let mut q = crate::sim::Particles::<D>::default();
+    for (new_id, &k) in order.iter().enumerate() {
+        q.push(new_id as u64, p.species[k], p.tracer[k], p.pos[k], p.vel[k]);
+    }
+    st.particles = q;
+}
+
 fn prepare<const D: usize>(cfg: &RunConfig, contacts_only: bool) -> Result<(Setup<D>, State<D>)> {
     let mut setup = Setup::<D>::new(cfg);
     // The pool starts in its stationary law; the benchmark skips the burn-in.
@@ -162,7 +194,10 @@ fn measure_case<const D: usize>(
     cfg: &RunConfig,
 ) -> Result<Vec<BenchResult>> {
     let contacts_only = case.ends_with("contacts");
-    let (setup, state) = prepare::<D>(cfg, contacts_only)?;
+    let (setup, mut state) = prepare::<D>(cfg, contacts_only)?;
+    if a.sort_x {
+        sort_by_x(&mut state);
+    }
     let mut best: Vec<Option<BenchResult>> = vec![None; a.threads.len()];
     for rep in 0..a.repeats.max(1) {
         for (k, &t) in a.threads.iter().enumerate() {
@@ -287,10 +322,149 @@ fn record_overhead(preset: &str, steps: u64) -> Result<()> {
     Ok(())
 }
 
+/// Resident set size of this process [bytes] (`/proc/self/statm`).
+fn rss() -> f64 {
+    let page = 4096.0;
+    std::fs::read_to_string("/proc/self/statm")
+        .ok()
+        .and_then(|t| t.split_whitespace().nth(1)?.parse::<f64>().ok())
+        .map_or(0.0, |p| p * page)
+}
+
+/// One scaling point: (particles, particle-steps/s, bytes per particle,
+/// neighbour-list rebuilds per 100 steps).
+fn scaling_point<const D: usize>(
+    cfg: &RunConfig,
+    target_ps: f64,
+    sort_x: bool,
+) -> Result<(f64, f64, f64, f64)> {
+    // SAFETY: malloc_trim only returns free memory to the system.
+    unsafe {
+        libc::malloc_trim(0);
+    }
+    let before = rss();
+    let (setup, mut state) = prepare::<D>(cfg, true)?;
+    if sort_x {
+        sort_by_x(&mut state);
+    }
+    let n = state.particles.len().max(1) as f64;
+    let steps = ((target_ps / n).ceil() as u64).clamp(20, 20_000);
+    let (ps, secs, rebuilds, _) = measure::<D>(&setup, &state, steps)?;
+    let bytes = (rss() - before).max(0.0) / n;
+    Ok((
+        ps / steps as f64,
+        ps / secs,
+        bytes,
+        100.0 * rebuilds as f64 / steps as f64,
+    ))
+}
+
+/// `chanmix bench --scaling`.
+fn scaling(a: &BenchArgs) -> Result<()> {
+    let threads = a.threads.first().copied().unwrap_or(1);
+    let pool = super::thread_pool(Some(threads))?;
+    eprintln!(
+        "chanmix bench --scaling: contacts only, R = {}, rho_v = 0.2, the paper's cross-sections stretched in x, {threads} thread(s), best of {}",
+        a.reynolds,
+        a.repeats.max(1)
+    );
+    println!("| geometry | N | L_x [m] | particle-steps/s | ns per particle-step | bytes per particle | rebuilds per 100 steps |");
+    println!("|---|---|---|---|---|---|---|");
+    let mut lines = Vec::new();
+    for (preset, d) in [("paper-2d", 2usize), ("paper-3d", 3)] {
+        let mut rates = Vec::new();
+        for &n in &a.scaling_n {
+            let base = case_config(&format!("{preset}-contacts"), a.reynolds, &a.set)?;
+            let per = base.expected_particles() / base.domain.lx;
+            let lx = n as f64 / per;
+            let mut set = a.set.clone();
+            set.push(format!("domain.lx={lx:e}"));
+            let cfg = match case_config(&format!("{preset}-contacts"), a.reynolds, &set) {
+                Ok(c) => c,
+                Err(e) => {
+                    eprintln!("  {preset} N={n}: skipped ({e})");
+                    continue;
+                }
+            };
+            let mut best: (f64, f64, f64, f64) = (0.0, 0.0, 0.0, 0.0);
+            for _ in 0..a.repeats.max(1) {
+                let r = pool.install(|| {
+                    crate::with_dim!(cfg.dim(), D => scaling_point::<D>(&cfg, 5e7, a.sort_x))
+                })?;
+                if r.1 > best.1 {
+                    best = (
+                        r.0,
+                        r.1,
+                        if best.2 > 0.0 { best.2.min(r.2) } else { r.2 },
+                        r.3,
+                    );
+                }
+            }
+            let (np, rate, bytes, rebuilds) = best;
+            eprintln!("  {preset} N={np:.0}: {rate:.3e} particle-steps/s");
+            println!(
+                "| {preset} | {np:.0} | {lx:.4} | {rate:.3e} | {:.1} | {bytes:.0} | {rebuilds:.1} |",
+                1e9 / rate
+            );
+            lines.push(format!(
+                "bench case=scaling-{preset} n={np:.0} threads={threads} particle_steps_per_s={rate:.4e} bytes_per_particle={bytes:.0}"
+            ));
+            rates.push(rate);
+        }
+        let (lo, hi) = rates
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(l, h), &r| (l.min(r), h.max(r)));
+        lines.push(format!(
+            "bench case=scaling-{preset} dim={d} fastest_over_slowest={:.3}",
+            hi / lo
+        ));
+    }
+    for l in lines {
+        println!("{l}");
+    }
+    Ok(())
+}
+
+/// `chanmix bench --roof`: streaming-copy bandwidth (bytes read + written).
+fn roof() -> Result<()> {
+    let mut out = Vec::new();
+    for (what, bytes) in [("memory (1 GiB)", 1usize << 30), ("cache (1 MiB)", 1 << 20)] {
+        let n = bytes / 8;
+        let src: Vec<f64> = (0..n).map(|k| k as f64).collect();
+        let mut dst = vec![0.0f64; n];
+        let reps = ((1usize << 31) / bytes).max(1);
+        let mut best = f64::INFINITY;
+        for _ in 0..5 {
+            let t0 = Instant::now();
+            for _ in 0..reps {
+                dst.copy_from_slice(&src);
+                std::hint::black_box(&mut dst);
+            }
+            best = best.min(t0.elapsed().as_secs_f64() / reps as f64);
+        }
+        let gbs = 2.0 * bytes as f64 / best / 1e9;
+        println!("| streaming copy, {what} | {gbs:.1} GB/s |");
+        out.push(format!(
+            "bench case=roof-{} gb_per_s={gbs:.2}",
+            if bytes > 1 << 24 { "memory" } else { "cache" }
+        ));
+    }
+    for l in out {
+        println!("{l}");
+    }
+    Ok(())
+}
+
 /// Runs `chanmix bench`.
 pub fn run(a: BenchArgs) -> Result<()> {
     if let Some(p) = &a.record_overhead {
         return record_overhead(p, a.record_steps);
+    }
+    if a.scaling {
+        return scaling(&a);
+    }
+    if a.roof {
+        return roof();
     }
     eprintln!(
         "chanmix bench: R = {}, rho_v = 0.2, dt = 1e-7 s, {} timed steps per run, best of {}",
@@ -378,6 +552,10 @@ pub fn machine_rate() -> Result<Rate> {
         set: Vec::new(),
         record_overhead: None,
         record_steps: 0,
+        scaling: false,
+        scaling_n: Vec::new(),
+        sort_x: false,
+        roof: false,
     };
     let results = bench(&a)?;
     let rate =
