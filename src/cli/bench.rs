@@ -388,9 +388,9 @@ fn scaling(a: &BenchArgs) -> Result<()> {
             };
             let mut best: (f64, f64, f64, f64) = (0.0, 0.0, 0.0, 0.0);
             for _ in 0..a.repeats.max(1) {
-                let r = pool.install(|| {
-                    crate::with_dim!(cfg.dim(), D => scaling_point::<D>(&cfg, 5e7, a.sort_x))
-                })?;
+                let r = pool.install(
+                    || crate::with_dim!(cfg.dim(), D => scaling_point::<D>(&cfg, 5e7, a.sort_x)),
+                )?;
                 if r.1 > best.1 {
                     best = (
                         r.0,
