@@ -72,6 +72,30 @@ fn row(rowbin: &Path, proj: &Path, home: &Path, args: &[&str]) -> Command {
     c
 }
 
+/// The sum of column `col` (1: completed, 2: submitted, 3: eligible,
+/// 4: waiting) over the lines of `row show status` for `action` (one line
+/// per action element).
+fn row_column(status: &str, action: &str, col: usize) -> u64 {
+    status
+        .lines()
+        .filter(|l| l.starts_with(action))
+        .map(|l| {
+            l.split_whitespace()
+                .nth(col)
+                .unwrap()
+                .parse::<u64>()
+                .unwrap()
+        })
+        .sum()
+}
+
+/// Whether Slurm's queue is empty.
+fn queue_empty() -> bool {
+    String::from_utf8_lossy(&Command::new("squeue").args(["-h"]).output().unwrap().stdout)
+        .trim()
+        .is_empty()
+}
+
 fn chanmix(t: &TmpDir, args: &[&str]) -> String {
     sh(Command::new(bin())
         .args(args)
@@ -169,11 +193,7 @@ fn row_runs_a_study_locally_with_cluster_none() {
         &home,
         &["show", "status", "--cluster=none"],
     ));
-    assert!(
-        st.lines()
-            .any(|l| l.starts_with("record") && l.split_whitespace().nth(3) == Some("4")),
-        "{st}"
-    );
+    assert_eq!(row_column(&st, "record", 3), 4, "{st}");
     // Two submissions: record, then (its previous action done) analyze.
     for _ in 0..2 {
         sh(&mut row(
@@ -190,12 +210,7 @@ fn row_runs_a_study_locally_with_cluster_none() {
         &["show", "status", "--cluster=none"],
     ));
     for action in ["record", "analyze"] {
-        let done: u64 = st
-            .lines()
-            .filter(|l| l.starts_with(action))
-            .map(|l| l.split_whitespace().nth(1).unwrap().parse::<u64>().unwrap())
-            .sum();
-        assert_eq!(done, 4, "{action}: {st}");
+        assert_eq!(row_column(&st, action, 1), 4, "{action}: {st}");
     }
     let cs: serde_json::Value = serde_json::from_str(&chanmix(
         &t,
@@ -222,12 +237,7 @@ fn row_runs_a_study_locally_with_cluster_none() {
         &home,
         &["show", "status", "--cluster=none"],
     ));
-    let eligible: u64 = st
-        .lines()
-        .filter(|l| l.starts_with("record"))
-        .map(|l| l.split_whitespace().nth(3).unwrap().parse::<u64>().unwrap())
-        .sum();
-    assert_eq!(eligible, 180, "{st}");
+    assert_eq!(row_column(&st, "record", 3), 180, "{st}");
     let dry = sh(&mut row(
         &rowbin,
         &paper,
@@ -387,30 +397,17 @@ fn slurm_preemption_and_cancellation_lose_nothing_and_change_no_bit() {
     wait_for(300, "every record job done", || {
         squeue_state(&ja).is_empty() && pts.iter().all(|d| d.join("run.mcap").exists())
     });
-    wait_for(60, "the queue to drain", || {
-        String::from_utf8_lossy(&Command::new("squeue").args(["-h"]).output().unwrap().stdout)
-            .trim()
-            .is_empty()
-    });
+    wait_for(60, "the queue to drain", queue_empty);
     submit(&pts, "analyze");
     wait_for(120, "the analyses", || {
         pts.iter().all(|d| d.join("analysis.json").exists())
     });
-    wait_for(60, "the queue to drain", || {
-        String::from_utf8_lossy(&Command::new("squeue").args(["-h"]).output().unwrap().stdout)
-            .trim()
-            .is_empty()
-    });
+    wait_for(60, "the queue to drain", queue_empty);
     let t_jobs = t0.elapsed().as_secs_f64() - t_cluster - t_row;
     // row agrees: 4 points recorded and analysed.
     let st = sh(&mut row(&rowbin, &ws, &home, &["show", "status"]));
     for action in ["record", "analyze"] {
-        let done: u64 = st
-            .lines()
-            .filter(|l| l.starts_with(action))
-            .map(|l| l.split_whitespace().nth(1).unwrap().parse::<u64>().unwrap())
-            .sum();
-        assert_eq!(done, 4, "{action}: {st}");
+        assert_eq!(row_column(&st, action, 1), 4, "{action}: {st}");
     }
     // Each interrupted point stopped on the SIGTERM and resumed where it stopped.
     for d in [&a[0], &b[0]] {

@@ -472,6 +472,48 @@ impl From<RunConfig> for RawConfig {
     }
 }
 
+/// How [`toml_diff`] words one difference: `(dotted key, old, new)`, `None`
+/// for an absent key.
+pub type DiffWording<'a> = &'a dyn Fn(&str, Option<&toml::Value>, Option<&toml::Value>) -> String;
+
+/// Differences between two TOML values, one line per differing dotted key
+/// in key order, worded by `say(key, old, new)` (`None`: absent). One walk
+/// for a resume's config diff and a study's changed settings.
+pub fn toml_diff(a: &toml::Value, b: &toml::Value, say: DiffWording<'_>) -> Vec<String> {
+    fn walk(
+        prefix: &str,
+        a: &toml::Value,
+        b: &toml::Value,
+        say: DiffWording<'_>,
+        out: &mut Vec<String>,
+    ) {
+        match (a, b) {
+            (toml::Value::Table(ta), toml::Value::Table(tb)) => {
+                let mut keys: Vec<&String> = ta.keys().chain(tb.keys()).collect();
+                keys.sort();
+                keys.dedup();
+                for k in keys {
+                    let p = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    match (ta.get(k), tb.get(k)) {
+                        (Some(x), Some(y)) => walk(&p, x, y, say, out),
+                        (None, None) => {}
+                        (x, y) => out.push(say(&p, x, y)),
+                    }
+                }
+            }
+            (x, y) if x != y => out.push(say(prefix, Some(x), Some(y))),
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    walk("", a, b, say, &mut out);
+    out
+}
+
 /// Parses a `--set` value: a TOML literal if it is one (number, bool,
 /// quoted string, array), otherwise a bare string.
 fn parse_value(text: &str) -> toml::Value {
@@ -583,37 +625,16 @@ impl RunConfig {
     /// `turbulence.reynolds: recorded 300.0, now 500.0`: what a resume with
     /// changed settings would change.
     pub fn diff(&self, other: &RunConfig) -> Vec<String> {
-        fn walk(prefix: &str, a: &toml::Value, b: &toml::Value, out: &mut Vec<String>) {
-            match (a, b) {
-                (toml::Value::Table(ta), toml::Value::Table(tb)) => {
-                    let mut keys: Vec<&String> = ta.keys().chain(tb.keys()).collect();
-                    keys.sort();
-                    keys.dedup();
-                    for k in keys {
-                        let p = if prefix.is_empty() {
-                            k.clone()
-                        } else {
-                            format!("{prefix}.{k}")
-                        };
-                        match (ta.get(k), tb.get(k)) {
-                            (Some(x), Some(y)) => walk(&p, x, y, out),
-                            (Some(x), None) => out.push(format!("{p}: recorded {x}, now absent")),
-                            (None, Some(y)) => {
-                                out.push(format!("{p}: absent in the recording, now {y}"))
-                            }
-                            (None, None) => {}
-                        }
-                    }
-                }
-                (x, y) if x != y => out.push(format!("{prefix}: recorded {x}, now {y}")),
-                _ => {}
-            }
-        }
         let va = toml::Value::try_from(self).expect("config to toml");
         let vb = toml::Value::try_from(other).expect("config to toml");
-        let mut out = Vec::new();
-        walk("", &va, &vb, &mut out);
-        out
+        toml_diff(&va, &vb, &|key, a, b| match (a, b) {
+            (Some(x), Some(y)) => format!("{key}: recorded {x}, now {y}"),
+            (Some(x), None) => format!("{key}: recorded {x}, now absent"),
+            (None, y) => format!(
+                "{key}: absent in the recording, now {}",
+                y.map(|v| v.to_string()).unwrap_or_default()
+            ),
+        })
     }
 
     /// The dimension (that of the box).

@@ -227,32 +227,6 @@ fn read(path: &Path) -> Result<String, StudyError> {
     std::fs::read_to_string(path).map_err(|e| StudyError::io(path, e))
 }
 
-/// Differences between two TOML values, as dotted-key lines.
-fn toml_diff(prefix: &str, a: &toml::Value, b: &toml::Value, out: &mut Vec<String>) {
-    match (a, b) {
-        (toml::Value::Table(ta), toml::Value::Table(tb)) => {
-            let mut keys: Vec<&String> = ta.keys().chain(tb.keys()).collect();
-            keys.sort();
-            keys.dedup();
-            for k in keys {
-                let p = if prefix.is_empty() {
-                    k.clone()
-                } else {
-                    format!("{prefix}.{k}")
-                };
-                match (ta.get(k), tb.get(k)) {
-                    (Some(x), Some(y)) => toml_diff(&p, x, y, out),
-                    (Some(x), None) => out.push(format!("{p}: was {x}, now absent")),
-                    (None, Some(y)) => out.push(format!("{p}: was absent, now {y}")),
-                    (None, None) => {}
-                }
-            }
-        }
-        (x, y) if x != y => out.push(format!("{prefix}: was {x}, now {y}")),
-        _ => {}
-    }
-}
-
 impl Workspace {
     /// Opens the workspace at `root` (made by [`Workspace::init`]).
     pub fn open(root: &Path) -> Result<Workspace, StudyError> {
@@ -405,7 +379,11 @@ impl Workspace {
                     t.remove("axes");
                 }
             }
-            toml_diff("", &a, &b, &mut differences);
+            differences.extend(crate::config::toml_diff(&a, &b, &|key, x, y| {
+                let word =
+                    |v: Option<&toml::Value>| v.map_or("absent".to_string(), |v| v.to_string());
+                format!("{key}: was {}, now {}", word(x), word(y))
+            }));
             old_points = old.points()?;
             for op in &old_points {
                 match points.iter().find(|p| p.id == op.point.id) {
