@@ -84,6 +84,12 @@ pub struct BenchResult {
     pub particle_steps_per_s: f64,
     /// Neighbour-list rebuilds during the timed steps.
     pub rebuilds: u64,
+    /// Touching pairs per particle and step, times two (contacts per
+    /// particle, the figure LAMMPS and the C peer print).
+    pub contacts_per_particle: f64,
+    /// Candidate pairs of the neighbour list per particle (the half list:
+    /// each pair once), at the end of the timed steps.
+    pub candidates_per_particle: f64,
     /// Wall time per phase during the timed steps.
     pub phases: PhaseTimes,
 }
@@ -159,16 +165,18 @@ fn prepare<const D: usize>(cfg: &RunConfig, contacts_only: bool) -> Result<(Setu
 }
 
 /// One timed run from the prepared state: 200 untimed warm-up steps, then
-/// `steps` timed ones. Returns (particle-steps, seconds, rebuilds, phases).
+/// `steps` timed ones. Returns (particle-steps, seconds, rebuilds, phases,
+/// contacts per particle, candidate pairs per particle).
 fn measure<const D: usize>(
     setup: &Setup<D>,
     state: &State<D>,
     steps: u64,
-) -> Result<(f64, f64, u64, PhaseTimes)> {
+) -> Result<(f64, f64, u64, PhaseTimes, f64, f64)> {
     let mut sim = Simulation::from_state(setup.clone(), state.clone());
     sim.initialize_forces();
     sim.run(200)?;
     let r0 = sim.rebuilds();
+    let c0 = sim.counters().contact_pair_steps;
     sim.enable_timing();
     let mut count = 0.0;
     let t0 = Instant::now();
@@ -177,11 +185,14 @@ fn measure<const D: usize>(
         count += sim.particle_count() as f64;
     }
     let secs = t0.elapsed().as_secs_f64();
+    let n = sim.particle_count().max(1) as f64;
     Ok((
         count,
         secs,
         sim.rebuilds() - r0,
         sim.timing().unwrap_or_default(),
+        2.0 * (sim.counters().contact_pair_steps - c0) as f64 / count.max(1.0),
+        sim.candidate_pairs() as f64 / n,
     ))
 }
 
@@ -202,7 +213,7 @@ fn measure_case<const D: usize>(
     for rep in 0..a.repeats.max(1) {
         for (k, &t) in a.threads.iter().enumerate() {
             let pool = super::thread_pool(Some(t))?;
-            let (ps, secs, rebuilds, phases) =
+            let (ps, secs, rebuilds, phases, contacts, candidates) =
                 pool.install(|| measure::<D>(&setup, &state, a.steps))?;
             let r = BenchResult {
                 case: case.to_string(),
@@ -213,6 +224,8 @@ fn measure_case<const D: usize>(
                 particle_steps_per_s: ps / secs,
                 rebuilds,
                 phases,
+                contacts_per_particle: contacts,
+                candidates_per_particle: candidates,
             };
             eprintln!(
                 "  {:<18} threads={} N={:.0} {:.3e} particle-steps/s (run {} of {})",
@@ -349,7 +362,7 @@ fn scaling_point<const D: usize>(
     }
     let n = state.particles.len().max(1) as f64;
     let steps = ((target_ps / n).ceil() as u64).clamp(20, 20_000);
-    let (ps, secs, rebuilds, _) = measure::<D>(&setup, &state, steps)?;
+    let (ps, secs, rebuilds, ..) = measure::<D>(&setup, &state, steps)?;
     let bytes = (rss() - before).max(0.0) / n;
     Ok((
         ps / steps as f64,
@@ -474,14 +487,14 @@ pub fn run(a: BenchArgs) -> Result<()> {
     );
     let results = bench(&a)?;
     println!(
-        "| case | threads | N | steps | seconds | particle-steps/s | rebuilds | tracers | drift | inflow | rebuild | forces |"
+        "| case | threads | N | steps | seconds | particle-steps/s | rebuilds | contacts per particle | candidate pairs per particle | tracers | drift | inflow | rebuild | forces |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &results {
         let p = &r.phases;
         let pct = |x: f64| format!("{:.0} %", 100.0 * x / r.seconds);
         println!(
-            "| {} | {} | {:.0} | {} | {:.3} | {:.3e} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {:.0} | {} | {:.3} | {:.3e} | {} | {:.3} | {:.2} | {} | {} | {} | {} | {} |",
             r.case,
             r.threads,
             r.particles,
@@ -489,6 +502,8 @@ pub fn run(a: BenchArgs) -> Result<()> {
             r.seconds,
             r.particle_steps_per_s,
             r.rebuilds,
+            r.contacts_per_particle,
+            r.candidates_per_particle,
             pct(p.tracers),
             pct(p.drift),
             pct(p.inflow),

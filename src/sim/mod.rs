@@ -24,7 +24,7 @@ use crate::config::{Initial, RunConfig};
 use crate::math::Vector;
 pub use any::{AnySim, Flow};
 use contact::{FixedForce, OVERLAP_SCALE};
-use neighbor::{CellGrid, VerletList};
+use neighbor::{BlockList, CellGrid};
 use rayon::prelude::*;
 pub use setup::Setup;
 pub use state::{Counters, Particles, State};
@@ -58,9 +58,17 @@ pub enum SimError {
 #[derive(Debug)]
 struct Work<const D: usize> {
     grid: CellGrid<D>,
-    list: VerletList,
+    list: BlockList,
     /// Whether `grid`/`list`/`ref_pos` describe the current particles.
     valid: bool,
+    /// Whether the particles are stored in cell order (re-sorted at each
+    /// rebuild) rather than in id order. Storage order never changes a
+    /// result (fixed-point force sums, integer counters, random streams
+    /// keyed by id); everything that is order-dependent (the state, its
+    /// hash, the kinetic energy) is taken in id order.
+    permuted: bool,
+    /// Scratch arrays for re-sorting the particles.
+    scratch: Particles<D>,
     /// Particles in `grid` (indices below; later ones were inserted since).
     n_grid: usize,
     /// Reference positions in the co-moving frame of the last rebuild.
@@ -112,8 +120,10 @@ impl<const D: usize> Default for Work<D> {
     fn default() -> Self {
         Work {
             grid: CellGrid::default(),
-            list: VerletList::default(),
+            list: BlockList::default(),
             valid: false,
+            permuted: false,
+            scratch: Particles::default(),
             n_grid: 0,
             ref_pos: Vec::new(),
             ref_time: 0,
@@ -247,7 +257,12 @@ impl<const D: usize> DriftCtx<'_, D> {
         if self.track {
             let mut dx = *x - self.ref_pos[i];
             dx[0] -= self.shift;
-            o.disp2 = o.disp2.max(dx.dot(&dx));
+            // (A plain comparison, not f64::max: the value is finite here,
+            // and max's NaN handling lengthens the loop's dependency chain.)
+            let d2 = dx.dot(&dx);
+            if d2 > o.disp2 {
+                o.disp2 = d2;
+            }
         }
     }
 }
@@ -317,6 +332,50 @@ pub struct Simulation<const D: usize> {
 
 /// Particles per rayon task.
 const CHUNK: usize = 2048;
+
+/// A force task's fixed-point accumulators, one per particle of its block,
+/// all zero (and untouched) between uses: a task clears what it used.
+#[derive(Default)]
+struct Scratch {
+    sums2: Vec<FixedForce<2>>,
+    sums3: Vec<FixedForce<3>>,
+    touched: Vec<bool>,
+}
+
+impl Scratch {
+    /// At least `len` zeroed accumulators and cleared flags.
+    fn get<const D: usize>(&mut self, len: usize) -> (&mut [FixedForce<D>], &mut [bool]) {
+        if self.touched.len() < len {
+            self.touched.resize(len, false);
+        }
+        let touched = &mut self.touched[..len];
+        fn fit<T: Clone + Default>(v: &mut Vec<T>, len: usize) -> &mut [T] {
+            if v.len() < len {
+                v.resize(len, T::default());
+            }
+            &mut v[..len]
+        }
+        // D is 2 or 3 (the only dimensions a configuration accepts).
+        let any: &mut dyn std::any::Any = if D == 2 {
+            &mut self.sums2
+        } else {
+            &mut self.sums3
+        };
+        let sums = fit(
+            any.downcast_mut::<Vec<FixedForce<D>>>()
+                .expect("dimension is 2 or 3"),
+            len,
+        );
+        (sums, touched)
+    }
+}
+
+thread_local! {
+    /// Each worker thread's force scratch, kept across steps (a block's
+    /// worth is a few hundred kB: allocating it per task would cost page
+    /// faults every step).
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::default());
+}
 
 /// Particles inserted since the last neighbour-list rebuild beyond which the
 /// list is rebuilt: each insertion is added to the list by a brute-force
@@ -415,6 +474,17 @@ impl<const D: usize> Simulation<D> {
         self.work.rebuilds
     }
 
+    /// The run's cumulative counters (valid at any step, without the
+    /// canonical form that `state` would make).
+    pub fn counters(&self) -> &Counters {
+        &self.state.counters
+    }
+
+    /// Candidate pairs in the neighbour list (a performance figure).
+    pub fn candidate_pairs(&self) -> usize {
+        self.work.list.len()
+    }
+
     /// The state hash of the current step (see `State::hash_hex`).
     pub fn state_hash(&mut self) -> String {
         self.state().hash_hex()
@@ -422,6 +492,17 @@ impl<const D: usize> Simulation<D> {
 
     fn canonical(&mut self) {
         self.compact();
+        if self.work.permuted {
+            // Back to id order (ids are unique); the grid, the list and the
+            // tracer-velocity copy then describe the old order.
+            let p = &self.state.particles;
+            let mut perm: Vec<u32> = (0..p.len() as u32).collect();
+            perm.par_sort_unstable_by_key(|&k| p.id[k as usize]);
+            self.state.particles.permute(&perm, &mut self.work.scratch);
+            self.work.permuted = false;
+            self.work.valid = false;
+            self.work.fluid_ok = false;
+        }
         if self.work.pending_kick {
             let h = 0.5 * self.setup.dt;
             let p = &mut self.state.particles;
@@ -452,9 +533,14 @@ impl<const D: usize> Simulation<D> {
         if self.work.grid.start.is_empty() {
             self.work.grid = CellGrid::new(s.lengths, cutoff);
         }
+        self.work.grid.fill(&self.state.particles.pos);
+        self.sort_by_cell();
         let pos = &self.state.particles.pos;
-        self.work.grid.fill(pos);
-        self.work.list.build(&self.work.grid, pos, cutoff);
+        // Blocks of about 32 x-columns of cells (see `BlockList`), within
+        // what a core's cache holds of fixed-point scratch.
+        let per_column = pos.len() / self.work.grid.n[0].max(1);
+        let block = (32 * per_column).next_power_of_two().clamp(1024, 8192);
+        self.work.list.build(&self.work.grid, pos, cutoff, block);
         self.work.ref_pos.clear();
         self.work.ref_pos.extend_from_slice(pos);
         self.work.ref_time = self.work.pos_time;
@@ -462,6 +548,36 @@ impl<const D: usize> Simulation<D> {
         self.work.max_disp2 = 0.0;
         self.work.valid = true;
         self.work.rebuilds += 1;
+    }
+
+    /// Re-sorts the (compacted) particles into the order of the freshly
+    /// filled grid: x-slabs of cells, so that the pairs of the list and the
+    /// chunks of a pass touch memory that is close together. Derived order
+    /// only (see `Work::permuted`).
+    fn sort_by_cell(&mut self) {
+        let w = &mut self.work;
+        if w.grid
+            .items
+            .iter()
+            .enumerate()
+            .all(|(k, &i)| k == i as usize)
+        {
+            return;
+        }
+        let perm = &w.grid.items;
+        self.state.particles.permute(perm, &mut w.scratch);
+        if w.fluid_ok {
+            let fl = &w.fluid;
+            w.scratch.pos.clear();
+            w.scratch
+                .pos
+                .par_extend(perm.par_iter().map(|&k| fl[k as usize]));
+            std::mem::swap(&mut w.fluid, &mut w.scratch.pos);
+        }
+        for (k, it) in w.grid.items.iter_mut().enumerate() {
+            *it = k as u32;
+        }
+        w.permuted = true;
     }
 
     /// The co-moving shift U (t - t_ref) along x of the reference frame.
@@ -630,60 +746,81 @@ impl<const D: usize> Simulation<D> {
             self.work.fluid_ok = true;
         }
         let fluid = &self.work.fluid;
+        let alive = &self.work.alive;
+        let list = &self.work.list;
+        let block = list.block.max(1);
         let drag = s.drag;
         let law = s.contact;
         let sigma2 = law.map_or(0.0, |l| l.sigma * l.sigma);
-        let alive = &self.work.alive;
-        let list = &self.work.list;
         let p = &mut self.state.particles;
         let (pos, vel, ids) = (&p.pos, &p.vel, &p.id);
+        let n = pos.len();
         let stats = p
             .acc
-            .par_chunks_mut(CHUNK)
+            .par_chunks_mut(block)
             .enumerate()
             .map(|(c, accs)| {
+                let base = c * block;
+                let len = accs.len();
                 let mut st = ContactStats::default();
-                let base = c * CHUNK;
-                for k in 0..accs.len() {
-                    let i = base + k;
-                    if !alive[i] {
-                        continue;
-                    }
-                    let (xi, vi) = (pos[i], vel[i]);
-                    let u = if use_tracer { mean + fluid[i] } else { mean };
-                    let mut a = drag.accel(&u, &vi);
+                SCRATCH.with_borrow_mut(|scratch| {
+                    let (sums, touched) = scratch.get::<D>(len);
                     if let Some(law) = law {
-                        let mut sum = FixedForce::<D>::default();
-                        let mut touched = false;
-                        for &j in list.row(i) {
-                            let j = j as usize;
-                            // Dead particles sit at x = +inf: never touching.
+                        for &[a, b] in list.block_pairs(c) {
+                            let (i, j) = (a as usize, b as usize);
                             // SAFETY: the list holds indices < n (built from
                             // and extended with this particle set; compaction
-                            // invalidates it), checked in debug builds.
-                            debug_assert!(j < pos.len());
-                            let xj = unsafe { *pos.get_unchecked(j) };
+                            // and re-sorting invalidate it), checked here in
+                            // debug builds.
+                            debug_assert!(i < n && j < n);
+                            let (xi, xj) =
+                                unsafe { (*pos.get_unchecked(i), *pos.get_unchecked(j)) };
                             let dx = xi - xj;
-                            if dx.dot(&dx) >= sigma2 {
+                            // Dead particles sit at x = +inf: never touching
+                            // (two of them give NaN, which fails this too).
+                            let r2 = dx.dot(&dx);
+                            if r2 >= sigma2 || r2.is_nan() {
                                 continue;
                             }
                             let sign = if ids[i] < ids[j] { 1.0 } else { -1.0 };
-                            if let Some(pf) = law.pair(&xi, &xj, &vi, &vel[j], sign) {
-                                sum.add(&pf.f);
-                                touched = true;
-                                if i < j {
-                                    st.pairs += 1;
-                                    st.overlap_sum += ((pf.overlap * OVERLAP_SCALE) as u64) as u128;
-                                    st.overlap_max = st.overlap_max.max(pf.overlap);
-                                }
+                            let Some(pf) = law.pair(&xi, &xj, &vel[i], &vel[j], sign) else {
+                                continue;
+                            };
+                            let li = i - base;
+                            sums[li].add(&pf.f);
+                            touched[li] = true;
+                            let lj = j.wrapping_sub(base);
+                            let inside = lj < len;
+                            if inside {
+                                sums[lj].add(&-pf.f);
+                                touched[lj] = true;
+                            }
+                            // Each pair once: a pair across blocks is listed
+                            // in both, and counted from its lower index.
+                            if inside || i < j {
+                                st.pairs += 1;
+                                st.overlap_sum += ((pf.overlap * OVERLAP_SCALE) as u64) as u128;
+                                st.overlap_max = st.overlap_max.max(pf.overlap);
                             }
                         }
-                        if touched {
-                            a += sum.value() * inv_m;
-                        }
                     }
-                    accs[k] = a;
-                }
+                    for k in 0..len {
+                        let i = base + k;
+                        let contact = touched[k].then(|| {
+                            touched[k] = false;
+                            std::mem::take(&mut sums[k]).value()
+                        });
+                        if !alive[i] {
+                            continue;
+                        }
+                        let u = if use_tracer { mean + fluid[i] } else { mean };
+                        let mut a = drag.accel(&u, &vel[i]);
+                        if let Some(f) = contact {
+                            a += f * inv_m;
+                        }
+                        accs[k] = a;
+                    }
+                });
                 st
             })
             .reduce(ContactStats::default, ContactStats::merge);
@@ -719,7 +856,6 @@ impl<const D: usize> Simulation<D> {
         let c2 = cutoff * cutoff;
         let w = &mut self.work;
         w.ref_pos.push(probe);
-        w.list.push_row();
         let mut partners: Vec<u32> = Vec::new();
         let ref_pos = &w.ref_pos;
         w.grid.for_each_near(&probe, |j| {
@@ -735,10 +871,7 @@ impl<const D: usize> Simulation<D> {
             }
         }
         for j in partners {
-            if !(w.list.add(i, j) && w.list.add(j as usize, i as u32)) {
-                w.valid = false;
-                return;
-            }
+            w.list.push(j, i as u32);
         }
     }
 
@@ -753,13 +886,22 @@ impl<const D: usize> Simulation<D> {
         let st = &self.state;
         let alive = Some(self.work.alive.as_slice());
         let kick = self.work.pending_kick.then_some(0.5 * dt);
+        // Particles stored in cell order are hashed and summed in id order.
+        let order = self.work.permuted.then(|| {
+            let a = &self.work.alive;
+            let id = &st.particles.id;
+            let mut o: Vec<u32> = (0..a.len() as u32).filter(|&k| a[k as usize]).collect();
+            o.par_sort_unstable_by_key(|&k| id[k as usize]);
+            o
+        });
+        let order = order.as_deref();
         Diagnostics {
             step: st.step,
             time: st.step as f64 * dt,
             species: st.species_counts_view(alive),
             counters: st.counters.clone(),
-            kinetic_energy: st.kinetic_energy_view(mass, alive, kick),
-            state_hash: st.hash_view(alive, kick),
+            kinetic_energy: st.kinetic_energy_view(mass, alive, order, kick),
+            state_hash: st.hash_view(alive, order, kick),
         }
     }
 

@@ -1,11 +1,13 @@
-//! Neighbour search: a linked-cell grid (counting sort) and a Verlet list
-//! with a skin, so that the cost per particle-step stays flat as N grows.
+//! Neighbour search: a linked-cell grid (counting sort) and a half Verlet
+//! list of candidate pairs with a skin, so that the cost per particle-step
+//! stays flat as N grows.
 //!
 //! Why this cannot change results: contact forces are summed in fixed point
 //! (see `contact`), so a particle's total force does not depend on which
-//! extra non-touching candidates its list holds nor on their order. The list
-//! must only be a superset of the touching pairs, which the skin criterion
-//! guarantees: it is rebuilt once some particle has moved more than skin/2
+//! extra non-touching candidates the list holds nor on their order, nor on
+//! which side of a pair computes its force (the two sides' forces are exact
+//! negations). The list must only be a superset of the touching pairs,
+//! which the skin criterion guarantees: it is rebuilt once some particle has moved more than skin/2
 //! (measured in the frame moving with the mean flow U, which is valid since
 //! a pair's separation changes by at most the sum of the two displacements
 //! relative to any common frame).
@@ -81,11 +83,14 @@ impl<const D: usize> CellGrid<D> {
         c
     }
 
-    /// Linear index of cell coordinates.
+    /// Linear index of cell coordinates: y fastest, then z, x slowest.
+    /// With x slowest, particles sorted by cell form x-slabs, so a range of
+    /// indices is a slab of the channel (what a thread works on) and a
+    /// particle's neighbours lie a few hundred indices away at most.
     #[inline]
     pub fn linear(&self, c: &[usize; D]) -> usize {
-        let mut k = 0;
-        for d in (0..D).rev() {
+        let mut k = c[0];
+        for d in (1..D).rev() {
             k = k * self.n[d] + c[d];
         }
         k
@@ -126,126 +131,132 @@ impl<const D: usize> CellGrid<D> {
     }
 
     /// Calls `f(j)` for every particle index in the 3^D block of cells
-    /// around the cell of `x` (cells clamped, never repeated). x is the
-    /// fastest index, so each row of 3 cells is one contiguous run of
-    /// `items`: 3 runs in 2D, 9 in 3D.
+    /// around the cell of `x` (cells clamped, never repeated). y is the
+    /// fastest index, so each row of 3 cells along y is one contiguous run
+    /// of `items`: 3 runs in 2D, 9 in 3D.
     #[inline]
     pub fn for_each_near(&self, x: &Vector<D>, mut f: impl FnMut(u32)) {
         let c = self.coords(x);
-        let n0 = self.n[0];
-        let x0 = c[0].saturating_sub(1);
-        let x1 = (c[0] + 1).min(n0 - 1);
+        let n1 = self.n[1];
+        let y0 = c[1].saturating_sub(1);
+        let y1 = (c[1] + 1).min(n1 - 1);
         let mut run = |row: usize| {
-            let a = self.start[row + x0] as usize;
-            let b = self.start[row + x1 + 1] as usize;
+            let a = self.start[row + y0] as usize;
+            let b = self.start[row + y1 + 1] as usize;
             for &j in &self.items[a..b] {
                 f(j);
             }
         };
-        let y0 = c[1].saturating_sub(1);
-        let y1 = (c[1] + 1).min(self.n[1] - 1);
+        let x0 = c[0].saturating_sub(1);
+        let x1 = (c[0] + 1).min(self.n[0] - 1);
         if D == 2 {
-            for iy in y0..=y1 {
-                run(iy * n0);
+            for ix in x0..=x1 {
+                run(ix * n1);
             }
         } else {
-            let n1 = self.n[1];
+            let n2 = self.n[2];
             let z0 = c[2].saturating_sub(1);
-            let z1 = (c[2] + 1).min(self.n[2] - 1);
-            for iz in z0..=z1 {
-                for iy in y0..=y1 {
-                    run((iz * n1 + iy) * n0);
+            let z1 = (c[2] + 1).min(n2 - 1);
+            for ix in x0..=x1 {
+                for iz in z0..=z1 {
+                    run((ix * n2 + iz) * n1);
                 }
             }
         }
     }
 }
 
-/// A full Verlet list in padded rows: row i holds `count[i]` neighbour
-/// indices (both directions of every pair are listed, so forces can be
-/// gathered per particle without write conflicts between threads).
+/// A Verlet list of candidate pairs (closer than the list cutoff) split
+/// by blocks of consecutive particles, so that each block's contact forces
+/// can be computed by one task without writing outside the block.
+///
+/// Block k lists the pairs (i, j) with i in the block: once (j > i) when j
+/// is in the block too, and from each side when j is in another block (each
+/// block then computes only its own particle's force; the two sides' forces
+/// are exact negations, so the results are those of a single evaluation).
+///
+/// Why pairs and blocks rather than per-particle rows: in the paper's dilute
+/// suspensions a particle has about one candidate and rarely touches it, so
+/// a pass over per-particle rows spends its time on loop exits that the
+/// branch predictor cannot guess; a pass over a block's pairs has one
+/// predictable loop, tests most pairs once instead of from both sides, and
+/// accumulates into a block-sized scratch that stays in the core's cache.
+/// Particles sorted by cell (x slowest) make most pairs block-internal.
 #[derive(Clone, Debug, Default)]
-pub struct VerletList {
-    /// Row width.
-    pub width: usize,
-    /// Neighbours per particle.
-    pub count: Vec<u32>,
-    /// Neighbour indices, `width` per particle.
-    pub idx: Vec<u32>,
+pub struct BlockList {
+    /// Particles per block (fixed from one build to the next).
+    pub block: usize,
+    /// Per block, its candidate pairs (first index in the block).
+    pub pairs: Vec<Vec<[u32; 2]>>,
 }
 
-impl VerletList {
+impl BlockList {
     /// Builds the list of all pairs closer than `cutoff` using `grid`
-    /// (already filled from `pos`). Grows the row width until every row fits.
-    pub fn build<const D: usize>(&mut self, grid: &CellGrid<D>, pos: &[Vector<D>], cutoff: f64) {
+    /// (already filled from `pos`), in blocks of `block` particles.
+    pub fn build<const D: usize>(
+        &mut self,
+        grid: &CellGrid<D>,
+        pos: &[Vector<D>],
+        cutoff: f64,
+        block: usize,
+    ) {
         let n = pos.len();
         let c2 = cutoff * cutoff;
-        // Rows start narrow (most pairs at rho_v ~ 0.2 have 0-2 candidates,
-        // and a narrow row keeps the force pass cache-friendly); they widen
-        // when a build or an insertion overflows them.
-        if self.width == 0 {
-            self.width = if D == 2 { 6 } else { 10 };
-        }
-        loop {
-            let w = self.width;
-            self.count.clear();
-            self.count.resize(n, 0);
-            self.idx.clear();
-            self.idx.resize(n * w, 0);
-            let overflow = self
-                .idx
-                .par_chunks_mut(w)
-                .zip(self.count.par_iter_mut())
-                .enumerate()
-                .with_min_len(512)
-                .map(|(i, (row, cnt))| {
-                    let xi = pos[i];
-                    let mut k = 0usize;
-                    let mut need = 0usize;
-                    grid.for_each_near(&xi, |j| {
-                        if j as usize != i {
-                            let d = xi - pos[j as usize];
-                            if d.dot(&d) < c2 {
-                                if k < w {
-                                    row[k] = j;
-                                    k += 1;
-                                }
-                                need += 1;
-                            }
+        self.block = block.max(1);
+        let b = self.block;
+        let mut lists = std::mem::take(&mut self.pairs);
+        lists.resize_with(n.div_ceil(b), Vec::new);
+        lists.truncate(n.div_ceil(b));
+        lists.par_iter_mut().enumerate().for_each(|(k, out)| {
+            out.clear();
+            let lo = k * b;
+            let hi = (lo + b).min(n);
+            for i in lo..hi {
+                let xi = pos[i];
+                grid.for_each_near(&xi, |j| {
+                    let ju = j as usize;
+                    let inside = ju >= lo && ju < hi;
+                    if (inside && ju > i) || (!inside && ju != i) {
+                        let d = xi - pos[ju];
+                        if d.dot(&d) < c2 {
+                            out.push([i as u32, j]);
                         }
-                    });
-                    *cnt = k as u32;
-                    need
-                })
-                .max()
-                .unwrap_or(0);
-            if overflow <= w {
-                return;
+                    }
+                });
             }
-            self.width = (overflow + 2).max(w * 2);
+        });
+        self.pairs = lists;
+    }
+
+    /// Adds the candidate pair of particles i and j (i != j), e.g. for a
+    /// particle inserted since the build.
+    pub fn push(&mut self, i: u32, j: u32) {
+        let b = self.block.max(1);
+        let (bi, bj) = (i as usize / b, j as usize / b);
+        if self.pairs.len() <= bi.max(bj) {
+            self.pairs.resize_with(bi.max(bj) + 1, Vec::new);
+        }
+        if bi == bj {
+            self.pairs[bi].push([i.min(j), i.max(j)]);
+        } else {
+            self.pairs[bi].push([i, j]);
+            self.pairs[bj].push([j, i]);
         }
     }
 
-    /// Appends an empty row (for a particle inserted since the build).
-    pub fn push_row(&mut self) {
-        self.count.push(0);
-        self.idx.resize(self.idx.len() + self.width, 0);
+    /// Entries over all blocks (a pair across two blocks counts twice).
+    pub fn len(&self) -> usize {
+        self.pairs.iter().map(Vec::len).sum()
     }
 
-    /// Adds j to row i; false if the row is full (the list must be rebuilt).
-    pub fn add(&mut self, i: usize, j: u32) -> bool {
-        let c = self.count[i] as usize;
-        if c >= self.width {
-            return false;
-        }
-        self.idx[i * self.width + c] = j;
-        self.count[i] += 1;
-        true
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
     }
 
-    /// Neighbours of particle i.
+    /// The pairs of block k (empty beyond the last).
     #[inline]
-    pub fn row(&self, i: usize) -> &[u32] {
-        &self.idx[i * self.width..i * self.width + self.count[i] as usize]
+    pub fn block_pairs(&self, k: usize) -> &[[u32; 2]] {
+        self.pairs.get(k).map_or(&[], Vec::as_slice)
     }
 }

@@ -48,6 +48,25 @@ impl<const D: usize> Particles<D> {
         self.acc.push(Vector::<D>::zeros());
     }
 
+    /// Reorders the particles so that new index k holds old index
+    /// `perm[k]` (`perm` a permutation), gathering into `scratch`'s arrays
+    /// and swapping them in (no allocation once the scratch has grown).
+    pub(crate) fn permute(&mut self, perm: &[u32], scratch: &mut Particles<D>) {
+        fn g<T: Copy + Send + Sync>(v: &mut Vec<T>, perm: &[u32], tmp: &mut Vec<T>) {
+            use rayon::prelude::*;
+            tmp.clear();
+            tmp.par_extend(perm.par_iter().with_min_len(4096).map(|&k| v[k as usize]));
+            std::mem::swap(v, tmp);
+        }
+        debug_assert_eq!(perm.len(), self.len());
+        g(&mut self.id, perm, &mut scratch.id);
+        g(&mut self.species, perm, &mut scratch.species);
+        g(&mut self.tracer, perm, &mut scratch.tracer);
+        g(&mut self.pos, perm, &mut scratch.pos);
+        g(&mut self.vel, perm, &mut scratch.vel);
+        g(&mut self.acc, perm, &mut scratch.acc);
+    }
+
     /// Keeps the particles whose flag is true, preserving order.
     pub fn retain(&mut self, keep: &[bool]) {
         fn r<T: Copy>(v: &mut Vec<T>, keep: &[bool]) {
@@ -175,7 +194,7 @@ impl<const D: usize> State<D> {
     /// pool (step count, then per tracer chi, acc, vel), every number as its
     /// little-endian bits. Printed as the first 16 bytes in hex.
     pub fn hash_hex(&self) -> String {
-        self.hash_view(None, None)
+        self.hash_view(None, None, None)
     }
 
     /// The hash of the canonical state that this raw one stands for: only
@@ -183,7 +202,16 @@ impl<const D: usize> State<D> {
     /// (if `kick` = h: the owed half kick, computed exactly as
     /// `Simulation` applies it). Lets diagnostics hash without compacting,
     /// which would force a neighbour-list rebuild.
-    pub(crate) fn hash_view(&self, alive: Option<&[bool]>, kick: Option<f64>) -> String {
+    ///
+    /// `order`, if given, lists the storage indices of the canonical view in
+    /// id order (for particles stored in another order); `alive` is then
+    /// ignored.
+    pub(crate) fn hash_view(
+        &self,
+        alive: Option<&[bool]>,
+        order: Option<&[u32]>,
+        kick: Option<f64>,
+    ) -> String {
         let mut h = BitHasher::new();
         h.tag("chanmix-state");
         h.u64(STATE_FORMAT_VERSION as u64);
@@ -206,8 +234,8 @@ impl<const D: usize> State<D> {
         h.u64(c.overlap_max_bits);
         h.tag("particles");
         let p = &self.particles;
-        h.u64(self.kept(alive).count() as u64);
-        for i in self.kept(alive) {
+        h.u64(self.kept(alive, order).count() as u64);
+        for i in self.kept(alive, order) {
             h.u64(p.id[i]);
             h.u64(p.species[i] as u64);
             h.u64(p.tracer[i] as u64);
@@ -238,10 +266,20 @@ impl<const D: usize> State<D> {
             .collect()
     }
 
-    /// Indices of the particles of the canonical view: all, or those
-    /// flagged alive.
-    fn kept<'a>(&'a self, alive: Option<&'a [bool]>) -> impl Iterator<Item = usize> + 'a {
-        (0..self.particles.len()).filter(move |&i| alive.is_none_or(|a| a[i]))
+    /// Indices of the particles of the canonical view in id order: `order`
+    /// if given, else all particles or those flagged alive.
+    fn kept<'a>(
+        &'a self,
+        alive: Option<&'a [bool]>,
+        order: Option<&'a [u32]>,
+    ) -> impl Iterator<Item = usize> + 'a {
+        let n = if order.is_some() {
+            0
+        } else {
+            self.particles.len()
+        };
+        let listed = order.unwrap_or(&[]).iter().map(|&k| k as usize);
+        listed.chain((0..n).filter(move |&i| alive.is_none_or(|a| a[i])))
     }
 
     /// Velocity of particle i in the canonical view: v + a h with the owed
@@ -256,7 +294,7 @@ impl<const D: usize> State<D> {
 
     /// Kinetic energy sum (1/2) m v^2 in id order [J].
     pub fn kinetic_energy(&self, mass: f64) -> f64 {
-        self.kinetic_energy_view(mass, None, None)
+        self.kinetic_energy_view(mass, None, None, None)
     }
 
     /// Kinetic energy of the canonical view (see `hash_view`).
@@ -264,10 +302,11 @@ impl<const D: usize> State<D> {
         &self,
         mass: f64,
         alive: Option<&[bool]>,
+        order: Option<&[u32]>,
         kick: Option<f64>,
     ) -> f64 {
         let mut e = 0.0;
-        for i in self.kept(alive) {
+        for i in self.kept(alive, order) {
             let v = self.kicked_vel(i, kick);
             e += v.dot(&v);
         }
@@ -282,7 +321,7 @@ impl<const D: usize> State<D> {
     /// Particles per species of the canonical view (see `hash_view`).
     pub(crate) fn species_counts_view(&self, alive: Option<&[bool]>) -> [u64; 2] {
         let mut c = [0u64; 2];
-        for i in self.kept(alive) {
+        for i in self.kept(alive, None) {
             c[(self.particles.species[i] as usize).clamp(1, 2) - 1] += 1;
         }
         c
