@@ -209,10 +209,19 @@ struct ParticleSlot<'a, const D: usize> {
 }
 
 impl<const D: usize> DriftCtx<'_, D> {
-    /// Kick and drift particle `i`, reflect it at the side walls (a new
-    /// tracer), remove it past the outlet, and track its displacement.
+    /// Kick and drift a particle, reflect it at the side walls (a new
+    /// tracer), remove it past the outlet, and track its displacement from
+    /// its reference position `r` (if the list is valid). The id is passed
+    /// by reference: it is read only at a wall hit or a blow-up.
     #[inline(always)]
-    fn particle(&self, i: usize, id: u64, a: &Vector<D>, p: ParticleSlot<'_, D>, o: &mut DriftOut) {
+    fn particle(
+        &self,
+        id: &u64,
+        a: &Vector<D>,
+        r: Option<&Vector<D>>,
+        p: ParticleSlot<'_, D>,
+        o: &mut DriftOut,
+    ) {
         let ParticleSlot {
             x,
             v,
@@ -227,8 +236,8 @@ impl<const D: usize> DriftCtx<'_, D> {
         *x += *v * self.dt;
         let hit = reflect(x, v, &self.lengths);
         if let Some(kind) = escaped(x, v, &self.lengths) {
-            if o.bad.is_none_or(|(b, _)| id < b) {
-                o.bad = Some((id, kind));
+            if o.bad.is_none_or(|(b, _)| *id < b) {
+                o.bad = Some((*id, kind));
             }
             return;
         }
@@ -238,7 +247,7 @@ impl<const D: usize> DriftCtx<'_, D> {
                 let mut r = crate::rng::Stream::new(
                     self.seed,
                     crate::rng::Purpose::WallTracer,
-                    id,
+                    *id,
                     self.step,
                 );
                 *tracer = r.below(self.pool) as u32;
@@ -254,8 +263,8 @@ impl<const D: usize> DriftCtx<'_, D> {
             o.removed += 1;
             return;
         }
-        if self.track {
-            let mut dx = *x - self.ref_pos[i];
+        if let Some(r) = r {
+            let mut dx = *x - *r;
             dx[0] -= self.shift;
             // (A plain comparison, not f64::max: the value is finite here,
             // and max's NaN handling lengthens the loop's dependency chain.)
@@ -527,13 +536,15 @@ impl<const D: usize> Simulation<D> {
     }
 
     fn rebuild(&mut self) {
-        self.compact();
         let s = &self.setup;
         let cutoff = 2.0 * s.radius + s.skin;
         if self.work.grid.start.is_empty() {
             self.work.grid = CellGrid::new(s.lengths, cutoff);
         }
-        self.work.grid.fill(&self.state.particles.pos);
+        // The grid leaves the removed particles out, and the re-sort into
+        // its order drops them: compaction in the same pass.
+        let alive = (self.work.dead > 0).then_some(self.work.alive.as_slice());
+        self.work.grid.fill(&self.state.particles.pos, alive);
         self.sort_by_cell();
         let pos = &self.state.particles.pos;
         // Blocks of about 32 x-columns of cells (see `BlockList`), within
@@ -550,17 +561,18 @@ impl<const D: usize> Simulation<D> {
         self.work.rebuilds += 1;
     }
 
-    /// Re-sorts the (compacted) particles into the order of the freshly
-    /// filled grid: x-slabs of cells, so that the pairs of the list and the
-    /// chunks of a pass touch memory that is close together. Derived order
-    /// only (see `Work::permuted`).
+    /// Re-sorts the alive particles into the order of the freshly filled
+    /// grid, dropping the removed ones: x-slabs of cells, so that the pairs
+    /// of the list and the chunks of a pass touch memory that is close
+    /// together. Derived order only (see `Work::permuted`).
     fn sort_by_cell(&mut self) {
         let w = &mut self.work;
-        if w.grid
-            .items
-            .iter()
-            .enumerate()
-            .all(|(k, &i)| k == i as usize)
+        if w.dead == 0
+            && w.grid
+                .items
+                .iter()
+                .enumerate()
+                .all(|(k, &i)| k == i as usize)
         {
             return;
         }
@@ -577,6 +589,10 @@ impl<const D: usize> Simulation<D> {
         for (k, it) in w.grid.items.iter_mut().enumerate() {
             *it = k as u32;
         }
+        let m = w.grid.items.len();
+        w.alive.clear();
+        w.alive.resize(m, true);
+        w.dead = 0;
         w.permuted = true;
     }
 
@@ -686,10 +702,18 @@ impl<const D: usize> Simulation<D> {
             .enumerate()
             .map(|(c, ((((xs, vs), trs), alives), fls))| {
                 let base = c * CHUNK;
+                let n = xs.len();
+                let (accs, idc) = (&acc[base..base + n], &ids[base..base + n]);
+                let refs = if ctx.track {
+                    &ctx.ref_pos[base..base + n]
+                } else {
+                    &[]
+                };
+                // (Equal lengths, stated so that the loop needs no bounds checks.)
+                assert!(vs.len() == n && trs.len() == n && alives.len() == n && fls.len() == n);
                 let mut o = DriftOut::default();
-                for k in 0..xs.len() {
+                for k in 0..n {
                     if alives[k] {
-                        let i = base + k;
                         let slot = ParticleSlot {
                             x: &mut xs[k],
                             v: &mut vs[k],
@@ -697,7 +721,8 @@ impl<const D: usize> Simulation<D> {
                             fluid: &mut fls[k],
                             alive: &mut alives[k],
                         };
-                        ctx.particle(i, ids[i], &acc[i], slot, &mut o);
+                        let r = ctx.track.then(|| &refs[k]);
+                        ctx.particle(&idc[k], &accs[k], r, slot, &mut o);
                     }
                 }
                 o

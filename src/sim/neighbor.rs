@@ -102,16 +102,30 @@ impl<const D: usize> CellGrid<D> {
     }
 
     /// Rebuilds the grid from positions (counting sort; stable, so cells
-    /// list their particles in index order).
-    pub fn fill(&mut self, pos: &[Vector<D>]) {
+    /// list their particles in index order), leaving out the particles
+    /// whose `alive` flag is false (if given): `items` then holds the alive
+    /// ones only.
+    pub fn fill(&mut self, pos: &[Vector<D>], alive: Option<&[bool]>) {
+        const DEAD: u32 = u32::MAX;
         let cells = self.cells();
         self.start.clear();
         self.start.resize(cells + 1, 0);
         let mut keys = std::mem::take(&mut self.keys);
         keys.clear();
-        keys.extend(pos.iter().map(|x| self.linear(&self.coords(x)) as u32));
+        let this = &*self;
+        keys.par_extend(pos.par_iter().enumerate().with_min_len(4096).map(|(i, x)| {
+            if alive.is_none_or(|a| a[i]) {
+                this.linear(&this.coords(x)) as u32
+            } else {
+                DEAD
+            }
+        }));
+        let mut kept = 0;
         for &k in &keys {
-            self.start[k as usize + 1] += 1;
+            if k != DEAD {
+                self.start[k as usize + 1] += 1;
+                kept += 1;
+            }
         }
         for c in 0..cells {
             self.start[c + 1] += self.start[c];
@@ -120,11 +134,13 @@ impl<const D: usize> CellGrid<D> {
         next.clear();
         next.extend_from_slice(&self.start);
         self.items.clear();
-        self.items.resize(pos.len(), 0);
+        self.items.resize(kept, 0);
         for (i, &k) in keys.iter().enumerate() {
-            let slot = &mut next[k as usize];
-            self.items[*slot as usize] = i as u32;
-            *slot += 1;
+            if k != DEAD {
+                let slot = &mut next[k as usize];
+                self.items[*slot as usize] = i as u32;
+                *slot += 1;
+            }
         }
         self.keys = keys;
         self.next = next;

@@ -49,8 +49,9 @@ impl<const D: usize> Particles<D> {
     }
 
     /// Reorders the particles so that new index k holds old index
-    /// `perm[k]` (`perm` a permutation), gathering into `scratch`'s arrays
-    /// and swapping them in (no allocation once the scratch has grown).
+    /// `perm[k]` (distinct indices: a permutation, or a subset, which drops
+    /// the particles it leaves out), gathering into `scratch`'s arrays and
+    /// swapping them in (no allocation once the scratch has grown).
     pub(crate) fn permute(&mut self, perm: &[u32], scratch: &mut Particles<D>) {
         fn g<T: Copy + Send + Sync>(v: &mut Vec<T>, perm: &[u32], tmp: &mut Vec<T>) {
             use rayon::prelude::*;
@@ -58,7 +59,7 @@ impl<const D: usize> Particles<D> {
             tmp.par_extend(perm.par_iter().with_min_len(4096).map(|&k| v[k as usize]));
             std::mem::swap(v, tmp);
         }
-        debug_assert_eq!(perm.len(), self.len());
+        debug_assert!(perm.len() <= self.len());
         g(&mut self.id, perm, &mut scratch.id);
         g(&mut self.species, perm, &mut scratch.species);
         g(&mut self.tracer, perm, &mut scratch.tracer);
