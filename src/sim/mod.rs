@@ -1011,3 +1011,137 @@ pub struct Diagnostics {
     /// State hash.
     pub state_hash: String,
 }
+
+#[cfg(test)]
+mod tests {
+    //! The blocked half list against brute force: the accelerations of the
+    //! force pass must equal, bit for bit, the fixed-point sum over all
+    //! touching pairs found by testing every pair, with particles re-sorted,
+    //! removed, inserted and spread over many blocks.
+    use super::*;
+    use crate::rng::{Purpose, Stream};
+
+    /// Contact accelerations by testing all pairs (no drag: the cases below
+    /// switch it off), in storage order, for the alive particles.
+    fn brute_force<const D: usize>(sim: &Simulation<D>) -> Vec<Option<Vector<D>>> {
+        let law = sim.setup.contact.expect("contacts on");
+        let p = &sim.state.particles;
+        let alive = &sim.work.alive;
+        let inv_m = 1.0 / sim.setup.mass;
+        (0..p.len())
+            .map(|i| {
+                if !alive[i] {
+                    return None;
+                }
+                let mut sum = FixedForce::<D>::default();
+                let mut touched = false;
+                for j in 0..p.len() {
+                    if j == i || !alive[j] {
+                        continue;
+                    }
+                    let sign = if p.id[i] < p.id[j] { 1.0 } else { -1.0 };
+                    if let Some(pf) = law.pair(&p.pos[i], &p.pos[j], &p.vel[i], &p.vel[j], sign) {
+                        sum.add(&pf.f);
+                        touched = true;
+                    }
+                }
+                let mut a = Vector::<D>::zeros();
+                if touched {
+                    a += sum.value() * inv_m;
+                }
+                Some(a)
+            })
+            .collect()
+    }
+
+    fn check<const D: usize>(preset: &str, set: &[&str], steps: u64) {
+        let mut set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+        set.extend([
+            "particles.initial=\"filled\"".to_string(),
+            "turbulence.enabled=false".to_string(),
+            "physics.drag=\"none\"".to_string(),
+        ]);
+        let cfg = RunConfig::preset(preset, &set).unwrap();
+        let mut sim = Simulation::<D>::new(&cfg).unwrap();
+        // A granular gas: random velocities, so that particles collide.
+        let su = 0.3 * sim.setup.mean_velocity;
+        for (k, v) in sim.state.particles.vel.iter_mut().enumerate() {
+            let mut r = Stream::new(1, Purpose::BenchVelocity, k as u64, 0);
+            for d in 0..D {
+                v[d] += su * r.normal();
+            }
+        }
+        sim.initialize_forces();
+        let filled = sim.state.counters.inserted;
+        let mut touching = 0;
+        for s in 0..steps {
+            sim.step().unwrap();
+            if s % 37 == 0 {
+                let want = brute_force(&sim);
+                let got = &sim.state.particles.acc;
+                for (i, w) in want.iter().enumerate() {
+                    if let Some(w) = w {
+                        assert_eq!(
+                            w.map(f64::to_bits),
+                            got[i].map(f64::to_bits),
+                            "step {s}, particle {i}"
+                        );
+                        touching += usize::from(w.iter().any(|&c| c != 0.0));
+                    }
+                }
+            }
+        }
+        assert!(sim.work.permuted, "the particles were never re-sorted");
+        let list = &sim.work.list;
+        let crossing: usize = (0..list.pairs.len())
+            .map(|k| {
+                let pairs = list.block_pairs(k);
+                pairs
+                    .iter()
+                    .filter(|p| p[1] as usize / list.block != k)
+                    .count()
+            })
+            .sum();
+        assert!(
+            list.pairs.len() >= 2 && crossing > 0,
+            "no pairs across blocks to test ({} blocks)",
+            list.pairs.len()
+        );
+        assert!(
+            touching > 100,
+            "too few contacts to test anything ({touching})"
+        );
+        let c = &sim.state.counters;
+        assert!(
+            c.removed > 0 && c.inserted > filled,
+            "no particle was removed or inserted: {c:?}"
+        );
+    }
+
+    #[test]
+    fn blocked_half_list_forces_equal_brute_force_2d() {
+        check::<2>(
+            "quick-2d",
+            &[
+                "particles.volume_fraction=0.35",
+                "domain.lx=0.003",
+                "domain.ly=0.001",
+            ],
+            1500,
+        );
+    }
+
+    #[test]
+    fn blocked_half_list_forces_equal_brute_force_3d() {
+        check::<3>(
+            "paper-3d",
+            &[
+                "particles.volume_fraction=0.3",
+                "domain.lx=0.0024",
+                "domain.ly=0.00015",
+                "domain.lz=0.00015",
+            ],
+            1500,
+        );
+    }
+}
