@@ -41,10 +41,12 @@ impl Drag {
     /// Acceleration of a particle with velocity `v` in fluid velocity `u`.
     #[inline]
     pub fn accel<const D: usize>(&self, u: &Vector<D>, v: &Vector<D>) -> Vector<D> {
-        let w = u - v;
         match *self {
-            Drag::Quadratic { beta } => w * (beta * w.dot(&w).sqrt()),
-            Drag::Stokes { inv_tau } => w * inv_tau,
+            Drag::Quadratic { beta } => {
+                let w = u - v;
+                w * (beta * w.dot(&w).sqrt())
+            }
+            Drag::Stokes { inv_tau } => (u - v) * inv_tau,
             Drag::None => Vector::<D>::zeros(),
         }
     }

@@ -349,11 +349,18 @@ struct Scratch {
     sums2: Vec<FixedForce<2>>,
     sums3: Vec<FixedForce<3>>,
     touched: Vec<bool>,
+    /// The touched entries, in the order they were first touched.
+    list: Vec<u32>,
 }
 
 impl Scratch {
-    /// At least `len` zeroed accumulators and cleared flags.
-    fn get<const D: usize>(&mut self, len: usize) -> (&mut [FixedForce<D>], &mut [bool]) {
+    /// At least `len` zeroed accumulators, cleared flags and an empty list
+    /// of touched entries.
+    #[allow(clippy::type_complexity)]
+    fn get<const D: usize>(
+        &mut self,
+        len: usize,
+    ) -> (&mut [FixedForce<D>], &mut [bool], &mut Vec<u32>) {
         if self.touched.len() < len {
             self.touched.resize(len, false);
         }
@@ -375,7 +382,7 @@ impl Scratch {
                 .expect("dimension is 2 or 3"),
             len,
         );
-        (sums, touched)
+        (sums, touched, &mut self.list)
     }
 }
 
@@ -789,7 +796,7 @@ impl<const D: usize> Simulation<D> {
                 let len = accs.len();
                 let mut st = ContactStats::default();
                 SCRATCH.with_borrow_mut(|scratch| {
-                    let (sums, touched) = scratch.get::<D>(len);
+                    let (sums, touched, list_t) = scratch.get::<D>(len);
                     if let Some(law) = law {
                         for &[a, b] in list.block_pairs(c) {
                             let (i, j) = (a as usize, b as usize);
@@ -813,12 +820,18 @@ impl<const D: usize> Simulation<D> {
                             };
                             let li = i - base;
                             sums[li].add(&pf.f);
-                            touched[li] = true;
+                            if !touched[li] {
+                                touched[li] = true;
+                                list_t.push(li as u32);
+                            }
                             let lj = j.wrapping_sub(base);
                             let inside = lj < len;
                             if inside {
                                 sums[lj].add(&-pf.f);
-                                touched[lj] = true;
+                                if !touched[lj] {
+                                    touched[lj] = true;
+                                    list_t.push(lj as u32);
+                                }
                             }
                             // Each pair once: a pair across blocks is listed
                             // in both, and counted from its lower index.
@@ -831,20 +844,20 @@ impl<const D: usize> Simulation<D> {
                     }
                     for k in 0..len {
                         let i = base + k;
-                        let contact = touched[k].then(|| {
-                            touched[k] = false;
-                            std::mem::take(&mut sums[k]).value()
-                        });
-                        if !alive[i] {
-                            continue;
+                        if alive[i] {
+                            let u = if use_tracer { mean + fluid[i] } else { mean };
+                            accs[k] = drag.accel(&u, &vel[i]);
                         }
-                        let u = if use_tracer { mean + fluid[i] } else { mean };
-                        let mut a = drag.accel(&u, &vel[i]);
-                        if let Some(f) = contact {
-                            a += f * inv_m;
-                        }
-                        accs[k] = a;
                     }
+                    // The touching particles (alive: a removed particle
+                    // touches nothing), their scratch cleared for the next
+                    // block. a = drag + F/m, as one expression would give.
+                    for &k in list_t.iter() {
+                        let k = k as usize;
+                        touched[k] = false;
+                        accs[k] += std::mem::take(&mut sums[k]).value() * inv_m;
+                    }
+                    list_t.clear();
                 });
                 st
             })
