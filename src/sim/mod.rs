@@ -235,11 +235,16 @@ impl<const D: usize> DriftCtx<'_, D> {
         *v += *a * self.half;
         *x += *v * self.dt;
         let hit = reflect(x, v, &self.lengths);
-        if let Some(kind) = escaped(x, v, &self.lengths) {
-            if o.bad.is_none_or(|(b, _)| *id < b) {
-                o.bad = Some((*id, kind));
+        // A particle that hit no wall was inside in y (and z) already, so it
+        // can only have escaped by turning non-finite, which the sum of its
+        // coordinates shows: the full check only for the few others.
+        if hit || !x.iter().sum::<f64>().is_finite() {
+            if let Some(kind) = escaped(x, v, &self.lengths) {
+                if o.bad.is_none_or(|(b, _)| *id < b) {
+                    o.bad = Some((*id, kind));
+                }
+                return;
             }
-            return;
         }
         if hit {
             o.walls += 1;
@@ -560,7 +565,9 @@ impl<const D: usize> Simulation<D> {
         let block = (32 * per_column).next_power_of_two().clamp(1024, 8192);
         self.work.list.build(&self.work.grid, pos, cutoff, block);
         self.work.ref_pos.clear();
-        self.work.ref_pos.extend_from_slice(pos);
+        self.work
+            .ref_pos
+            .par_extend(pos.par_iter().with_min_len(4096).copied());
         self.work.ref_time = self.work.pos_time;
         self.work.n_grid = pos.len();
         self.work.max_disp2 = 0.0;
@@ -593,9 +600,12 @@ impl<const D: usize> Simulation<D> {
                 .par_extend(perm.par_iter().map(|&k| fl[k as usize]));
             std::mem::swap(&mut w.fluid, &mut w.scratch.pos);
         }
-        for (k, it) in w.grid.items.iter_mut().enumerate() {
-            *it = k as u32;
-        }
+        w.grid
+            .items
+            .par_iter_mut()
+            .with_min_len(4096)
+            .enumerate()
+            .for_each(|(k, it)| *it = k as u32);
         let m = w.grid.items.len();
         w.alive.clear();
         w.alive.resize(m, true);
