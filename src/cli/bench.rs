@@ -87,8 +87,9 @@ pub struct BenchResult {
     /// Touching pairs per particle and step, times two (contacts per
     /// particle, the figure LAMMPS and the C peer print).
     pub contacts_per_particle: f64,
-    /// Candidate pairs of the neighbour list per particle (the half list:
-    /// each pair once), at the end of the timed steps.
+    /// Entries of the neighbour list per particle at the end of the timed
+    /// steps (each pair once, except the few across two blocks, listed in
+    /// both).
     pub candidates_per_particle: f64,
     /// Wall time per phase during the timed steps.
     pub phases: PhaseTimes,

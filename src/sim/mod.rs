@@ -593,12 +593,8 @@ impl<const D: usize> Simulation<D> {
         let perm = &w.grid.items;
         self.state.particles.permute(perm, &mut w.scratch);
         if w.fluid_ok {
-            let fl = &w.fluid;
-            w.scratch.pos.clear();
-            w.scratch
-                .pos
-                .par_extend(perm.par_iter().map(|&k| fl[k as usize]));
-            std::mem::swap(&mut w.fluid, &mut w.scratch.pos);
+            // (The scratch's position array is free once `permute` is done.)
+            state::gather(&mut w.fluid, perm, &mut w.scratch.pos);
         }
         w.grid
             .items

@@ -222,7 +222,6 @@ impl BlockList {
         let b = self.block;
         let mut lists = std::mem::take(&mut self.pairs);
         lists.resize_with(n.div_ceil(b), Vec::new);
-        lists.truncate(n.div_ceil(b));
         lists.par_iter_mut().enumerate().for_each(|(k, out)| {
             out.clear();
             let lo = k * b;

@@ -53,19 +53,13 @@ impl<const D: usize> Particles<D> {
     /// the particles it leaves out), gathering into `scratch`'s arrays and
     /// swapping them in (no allocation once the scratch has grown).
     pub(crate) fn permute(&mut self, perm: &[u32], scratch: &mut Particles<D>) {
-        fn g<T: Copy + Send + Sync>(v: &mut Vec<T>, perm: &[u32], tmp: &mut Vec<T>) {
-            use rayon::prelude::*;
-            tmp.clear();
-            tmp.par_extend(perm.par_iter().with_min_len(4096).map(|&k| v[k as usize]));
-            std::mem::swap(v, tmp);
-        }
         debug_assert!(perm.len() <= self.len());
-        g(&mut self.id, perm, &mut scratch.id);
-        g(&mut self.species, perm, &mut scratch.species);
-        g(&mut self.tracer, perm, &mut scratch.tracer);
-        g(&mut self.pos, perm, &mut scratch.pos);
-        g(&mut self.vel, perm, &mut scratch.vel);
-        g(&mut self.acc, perm, &mut scratch.acc);
+        gather(&mut self.id, perm, &mut scratch.id);
+        gather(&mut self.species, perm, &mut scratch.species);
+        gather(&mut self.tracer, perm, &mut scratch.tracer);
+        gather(&mut self.pos, perm, &mut scratch.pos);
+        gather(&mut self.vel, perm, &mut scratch.vel);
+        gather(&mut self.acc, perm, &mut scratch.acc);
     }
 
     /// Keeps the particles whose flag is true, preserving order.
@@ -87,6 +81,15 @@ impl<const D: usize> Particles<D> {
         r(&mut self.vel, keep);
         r(&mut self.acc, keep);
     }
+}
+
+/// Replaces `v` by `v[perm[0]], v[perm[1]], ...`, gathered in parallel into
+/// `tmp`, which is swapped in (the old array becomes the next scratch).
+pub(crate) fn gather<T: Copy + Send + Sync>(v: &mut Vec<T>, perm: &[u32], tmp: &mut Vec<T>) {
+    use rayon::prelude::*;
+    tmp.clear();
+    tmp.par_extend(perm.par_iter().with_min_len(4096).map(|&k| v[k as usize]));
+    std::mem::swap(v, tmp);
 }
 
 /// Cumulative counters since the start of the run.
