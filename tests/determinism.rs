@@ -192,7 +192,7 @@ fn state_hash_survives_serialisation() {
 /// physics on every machine: an INTENDED change of the physics, the random
 /// streams, the step order or the state layout must update this literal
 /// (and say so in the change); anything else that changes it is a bug.
-const GOLDEN_QUICK_2D_SEED1_2000: &str = "cd2652241ce5a44f8fac29a6269ee076";
+const GOLDEN_QUICK_2D_SEED1_2000: &str = "228e513ae094cb764aca2d825e7ddbec";
 
 #[test]
 fn golden_hash_quick_2d() {

@@ -530,7 +530,7 @@ fn checkpoint_of_another_format_version_or_damaged_state() {
         |m| {
             if m.topic == Topic::Checkpoint.name() {
                 let mut c: CheckpointMsg = decode(&m.data).unwrap();
-                c.format_version = 2;
+                c.format_version = chanmix::record::wire::FORMAT_VERSION + 1;
                 m.data = encode(&c);
             }
             true
@@ -540,7 +540,14 @@ fn checkpoint_of_another_format_version_or_damaged_state() {
     let out = dir.join("out.mcap");
     chanmix([os("resume"), fv.as_os_str(), os("-o"), out.as_os_str()]).fails(
         2,
-        &["format_version: checkpoint 2 vs this chanmix 1", "--force"],
+        &[
+            &*format!(
+                "format_version: checkpoint {} vs this chanmix {}",
+                chanmix::record::wire::FORMAT_VERSION + 1,
+                chanmix::record::wire::FORMAT_VERSION
+            ),
+            "--force",
+        ],
     );
     assert!(!out.exists());
     let o = chanmix([

@@ -177,3 +177,104 @@ fn species_cross_the_midline_with_turbulence_and_contacts() {
         "only {crossed} particles crossed the midline"
     );
 }
+
+#[test]
+fn inlet_spans_the_whole_width_and_each_particle_keeps_its_exact_entry() {
+    // physics-notes §4: the side boundaries act on centres, so the inlet
+    // draws centres over the whole width. Without turbulence and contacts
+    // every particle moves at (<u_s>, 0) from its entry, which gives
+    // exact expectations for the entry records.
+    let c = cfg(
+        "quick-2d",
+        &["turbulence.enabled=false", "physics.contacts=false"],
+    );
+    let t = transit_steps(&c);
+    let (ly, r, dt) = (c.domain.ly, c.material.radius, c.numerics.dt);
+    let u = c.derived().mean_velocity;
+    let mut sim = Simulation::<2>::new(&c).unwrap();
+    sim.run(t + t / 20).unwrap();
+    let mut in_band = 0usize;
+    let mut n = 0usize;
+    for _ in 0..5 {
+        sim.run(t / 5).unwrap();
+        let s = sim.state();
+        let p = &s.particles;
+        for i in 0..p.len() {
+            let (e, x0, x) = (p.entry_step[i], p.entry_pos[i], p.pos[i]);
+            assert!(e >= 1 && e <= s.step, "entry step {e} at step {}", s.step);
+            // Placed at x in [r, r + <u_s> dt) during step e - 1.
+            assert!(
+                x0[0] >= r && x0[0] < r + u * dt * (1.0 + 1e-12),
+                "entry x {}",
+                x0[0]
+            );
+            assert_eq!(
+                x[1].to_bits(),
+                x0[1].to_bits(),
+                "y moved without turbulence"
+            );
+            let travelled = u * dt * (s.step - e) as f64;
+            assert!(
+                (x[0] - x0[0] - travelled).abs() <= 1e-9 * (travelled + r),
+                "id {}: x - x0 = {}, {} steps at <u_s> give {travelled}",
+                p.id[i],
+                x[0] - x0[0],
+                s.step - e
+            );
+            assert_eq!(p.reflections[i], 0);
+        }
+        // Fresh entries only (each particle counted once over the samples).
+        let fresh: Vec<usize> = (0..p.len())
+            .filter(|&i| p.entry_step[i] + t / 5 > s.step)
+            .collect();
+        n += fresh.len();
+        in_band += fresh
+            .iter()
+            .filter(|&&i| p.entry_pos[i][1] < r || p.entry_pos[i][1] > ly - r)
+            .count();
+    }
+    // Uniform over [0, L_y): a fraction 2r/L_y lies within r of a boundary
+    // (0 with the old inlet, which kept centres r away). Binomial, 4 sigma.
+    let q = 2.0 * r / ly;
+    let want = q * n as f64;
+    let sd = (n as f64 * q * (1.0 - q)).sqrt();
+    println!("{in_band} of {n} entries within r of a side boundary, expected {want:.1} +- {sd:.1}");
+    assert!((in_band as f64 - want).abs() <= Z * sd);
+}
+
+#[test]
+fn reflections_are_counted_per_particle() {
+    // Step by step, the wall hits of a step are the reflection counts it
+    // added to the particles still in the box, plus at most the hits of the
+    // particles it removed.
+    let c = cfg("quick-2d", &["turbulence.reynolds=1000"]);
+    let mut sim = Simulation::<2>::new(&c).unwrap();
+    let mut before: std::collections::HashMap<u64, u32> = Default::default();
+    let (mut hits, mut removed) = (0u64, 0u64);
+    let mut reflected = 0usize;
+    for _ in 0..4000 {
+        sim.run(1).unwrap();
+        let s = sim.state();
+        let p = &s.particles;
+        let added: u64 = (0..p.len())
+            .map(|i| (p.reflections[i] - before.get(&p.id[i]).copied().unwrap_or(0)) as u64)
+            .sum();
+        let dh = s.counters.wall_hits - hits;
+        let dr = s.counters.removed - removed;
+        assert!(
+            added <= dh && dh <= added + dr,
+            "step {}: {added} added, {dh} hits, {dr} removed",
+            s.step
+        );
+        hits = s.counters.wall_hits;
+        removed = s.counters.removed;
+        before =
+            p.id.iter()
+                .copied()
+                .zip(p.reflections.iter().copied())
+                .collect();
+        reflected = p.reflections.iter().filter(|&&k| k > 0).count();
+    }
+    println!("{hits} wall hits in 4000 steps; {reflected} particles now carry a reflection");
+    assert!(hits > 0 && reflected > 0);
+}

@@ -403,7 +403,7 @@ fn edited_identity_records_are_refused_naming_the_fields() {
         ("dt", "2e-7"),
         ("dim", "3"),
         ("config_hash", "00000000000000000000000000000000"),
-        ("format_version", "2"),
+        ("format_version", "99"),
         ("target_steps", "18446744073709551615"),
     ] {
         cases.push((

@@ -47,7 +47,10 @@ fn info_reports_channels_counts_checkpoints_and_verify_passes() {
     assert_eq!(meta["tool"], "chanmix");
     assert_eq!(meta["seed"], "1");
     assert_eq!(meta["dim"], "2");
-    assert_eq!(meta["format_version"], "1");
+    assert_eq!(
+        meta["format_version"],
+        chanmix::record::wire::FORMAT_VERSION.to_string()
+    );
     assert_eq!(meta["target_steps"], STEPS.to_string());
     assert_eq!(meta["config_hash"].as_str().unwrap().len(), 32);
     assert!(v["config_toml"]
@@ -127,6 +130,9 @@ fn recorder_on_a_cursor_round_trips_byte_for_byte() {
                 tracer: (0..n as u32).collect(),
                 pos: odd_floats(2 * n, k),
                 vel: odd_floats(2 * n, k + 1000),
+                entry_step: (0..n as u64).map(|i| step.saturating_sub(i)).collect(),
+                entry_pos: odd_floats(2 * n, k + 2000),
+                reflections: (0..n as u32).map(|i| i % 3).collect(),
             })
         } else {
             // Arbitrary bytes, one larger than a chunk (8 MiB), which

@@ -136,7 +136,14 @@ fn sort_by_x<const D: usize>(st: &mut State<D>) {
     order.sort_by(|&a, &b| p.pos[a][0].total_cmp(&p.pos[b][0]));
     let mut q = crate::sim::Particles::<D>::default();
     for (new_id, &k) in order.iter().enumerate() {
-        q.push(new_id as u64, p.species[k], p.tracer[k], p.pos[k], p.vel[k]);
+        q.push(
+            new_id as u64,
+            p.species[k],
+            p.tracer[k],
+            p.pos[k],
+            p.vel[k],
+            p.entry_step[k],
+        );
     }
     st.particles = q;
 }

@@ -113,17 +113,40 @@ fn finite(name: &str, v: &[f64]) -> Option<String> {
         .map(|k| format!("{name}[{k}] = {} is not finite", v[k]))
 }
 
-/// Particle arrays: lengths, species, increasing ids, tracer indices.
-fn particles(
-    e: &Expect,
-    id: &[u64],
-    species: &[u8],
-    tracer: &[u32],
-    vectors: &[(&str, &[f64])],
-) -> Option<String> {
+/// The per-particle arrays of a frame or checkpoint.
+struct ParticleArrays<'a> {
+    step: u64,
+    id: &'a [u64],
+    species: &'a [u8],
+    tracer: &'a [u32],
+    entry_step: &'a [u64],
+    reflections: &'a [u32],
+}
+
+/// Particle arrays: lengths, species, increasing ids, tracer indices,
+/// entry steps not after the message's step.
+fn particles(e: &Expect, a: ParticleArrays<'_>, vectors: &[(&str, &[f64])]) -> Option<String> {
+    let ParticleArrays {
+        step,
+        id,
+        species,
+        tracer,
+        entry_step,
+        reflections,
+    } = a;
     let n = id.len();
     len_is("species", species.len(), n)
         .or_else(|| len_is("tracer", tracer.len(), n))
+        .or_else(|| len_is("entry_step", entry_step.len(), n))
+        .or_else(|| len_is("reflections", reflections.len(), n))
+        .or_else(|| {
+            entry_step.iter().position(|&s| s > step).map(|k| {
+                format!(
+                    "entry_step[{k}] = {} is after the message's step {step}",
+                    entry_step[k]
+                )
+            })
+        })
         .or_else(|| {
             vectors
                 .iter()
@@ -161,10 +184,19 @@ impl Invariants for ParticlesMsg {
     fn violation(&self, e: &Expect) -> Option<String> {
         particles(
             e,
-            &self.id,
-            &self.species,
-            &self.tracer,
-            &[("pos", &self.pos), ("vel", &self.vel)],
+            ParticleArrays {
+                step: self.step,
+                id: &self.id,
+                species: &self.species,
+                tracer: &self.tracer,
+                entry_step: &self.entry_step,
+                reflections: &self.reflections,
+            },
+            &[
+                ("pos", &self.pos),
+                ("vel", &self.vel),
+                ("entry_pos", &self.entry_pos),
+            ],
         )
     }
 }
@@ -246,10 +278,20 @@ impl Invariants for CheckpointMsg {
         }
         particles(
             e,
-            &self.id,
-            &self.species,
-            &self.tracer,
-            &[("pos", &self.pos), ("vel", &self.vel), ("acc", &self.acc)],
+            ParticleArrays {
+                step: self.step,
+                id: &self.id,
+                species: &self.species,
+                tracer: &self.tracer,
+                entry_step: &self.entry_step,
+                reflections: &self.reflections,
+            },
+            &[
+                ("pos", &self.pos),
+                ("vel", &self.vel),
+                ("acc", &self.acc),
+                ("entry_pos", &self.entry_pos),
+            ],
         )
         .or_else(|| len_is("tracer_chi", self.tracer_chi.len(), e.pool))
         .or_else(|| len_is("tracer_acc", self.tracer_acc.len(), e.pool * e.dim))

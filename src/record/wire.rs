@@ -10,7 +10,7 @@ use crate::sim::{AnySim, Counters, Diagnostics, Particles, Setup, Simulation, St
 use serde::{Deserialize, Serialize};
 
 /// Version of the recording format (messages, metadata, channels).
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 
 /// The channels of a recording.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -149,6 +149,12 @@ pub struct ParticlesMsg {
     pub pos: Vec<f64>,
     /// Velocities, n x D [m/s].
     pub vel: Vec<f64>,
+    /// First step whose state held the particle (0: the initial fill).
+    pub entry_step: Vec<u64>,
+    /// Entry positions, n x D [m].
+    pub entry_pos: Vec<f64>,
+    /// Side-boundary reflections since entry.
+    pub reflections: Vec<u32>,
 }
 
 impl ParticlesMsg {
@@ -163,6 +169,9 @@ impl ParticlesMsg {
             tracer: p.tracer.clone(),
             pos: flatten(&p.pos),
             vel: flatten(&p.vel),
+            entry_step: p.entry_step.clone(),
+            entry_pos: flatten(&p.entry_pos),
+            reflections: p.reflections.clone(),
         }
     }
 }
@@ -330,6 +339,12 @@ pub struct CheckpointMsg {
     pub vel: Vec<f64>,
     /// Accelerations n x D.
     pub acc: Vec<f64>,
+    /// Entry steps (see `Particles::entry_step`).
+    pub entry_step: Vec<u64>,
+    /// Entry positions n x D.
+    pub entry_pos: Vec<f64>,
+    /// Side-boundary reflections since entry.
+    pub reflections: Vec<u32>,
     /// Tracer steps taken.
     pub tracer_steps: u64,
     /// Tracer chi.
@@ -374,6 +389,9 @@ impl CheckpointMsg {
             pos: flatten(&p.pos),
             vel: flatten(&p.vel),
             acc: flatten(&p.acc),
+            entry_step: p.entry_step.clone(),
+            entry_pos: flatten(&p.entry_pos),
+            reflections: p.reflections.clone(),
             tracer_steps: st.tracers.steps,
             tracer_chi: st.tracers.chi.clone(),
             tracer_acc: flatten(&st.tracers.acc),
@@ -391,14 +409,20 @@ impl CheckpointMsg {
             ));
         }
         let n = self.id.len();
-        if self.species.len() != n || self.tracer.len() != n {
+        if self.species.len() != n
+            || self.tracer.len() != n
+            || self.entry_step.len() != n
+            || self.reflections.len() != n
+        {
             return Err(damaged(
                 step,
                 format!(
-                    "arrays disagree: {} ids, {} species, {} tracers",
+                    "arrays disagree: {} ids, {} species, {} tracers, {} entry steps, {} reflection counts",
                     n,
                     self.species.len(),
-                    self.tracer.len()
+                    self.tracer.len(),
+                    self.entry_step.len(),
+                    self.reflections.len()
                 ),
             ));
         }
@@ -419,6 +443,9 @@ impl CheckpointMsg {
                 pos: unflatten::<D>(&self.pos, n, "pos", step)?,
                 vel: unflatten::<D>(&self.vel, n, "vel", step)?,
                 acc: unflatten::<D>(&self.acc, n, "acc", step)?,
+                entry_step: self.entry_step.clone(),
+                entry_pos: unflatten::<D>(&self.entry_pos, n, "entry_pos", step)?,
+                reflections: self.reflections.clone(),
             },
             tracers: TracerPool {
                 chi: self.tracer_chi.clone(),

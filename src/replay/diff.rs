@@ -105,6 +105,13 @@ pub fn describe(t: Topic, recorded: &[u8], replayed: &[u8]) -> String {
                     .or_else(|| first_diff("tracer", &a.tracer, &b.tracer, Some(&a.id)))
                     .or_else(|| first_diff_f64("pos", &a.pos, &b.pos, d, Some(&a.id)))
                     .or_else(|| first_diff_f64("vel", &a.vel, &b.vel, d, Some(&a.id)))
+                    .or_else(|| first_diff("entry_step", &a.entry_step, &b.entry_step, Some(&a.id)))
+                    .or_else(|| {
+                        first_diff_f64("entry_pos", &a.entry_pos, &b.entry_pos, d, Some(&a.id))
+                    })
+                    .or_else(|| {
+                        first_diff("reflections", &a.reflections, &b.reflections, Some(&a.id))
+                    })
                     .unwrap_or_else(fallback)
             }
             _ => fallback(),
@@ -121,6 +128,13 @@ pub fn describe(t: Topic, recorded: &[u8], replayed: &[u8]) -> String {
                     .or_else(|| first_diff_f64("pos", &a.pos, &b.pos, d, Some(&a.id)))
                     .or_else(|| first_diff_f64("vel", &a.vel, &b.vel, d, Some(&a.id)))
                     .or_else(|| first_diff_f64("acc", &a.acc, &b.acc, d, Some(&a.id)))
+                    .or_else(|| first_diff("entry_step", &a.entry_step, &b.entry_step, Some(&a.id)))
+                    .or_else(|| {
+                        first_diff_f64("entry_pos", &a.entry_pos, &b.entry_pos, d, Some(&a.id))
+                    })
+                    .or_else(|| {
+                        first_diff("reflections", &a.reflections, &b.reflections, Some(&a.id))
+                    })
                     .or_else(|| first_diff_f64("tracer_chi", &a.tracer_chi, &b.tracer_chi, 1, None))
                     .or_else(|| first_diff_f64("tracer_vel", &a.tracer_vel, &b.tracer_vel, d, None))
                     .or_else(|| first_diff_f64("tracer_acc", &a.tracer_acc, &b.tracer_acc, d, None))

@@ -6,7 +6,10 @@
 //! Inflow: particles are owed at the rate rho_v A <u_s> / v_p (A the
 //! cross-section, v_p the particle area or volume), kept in a fractional
 //! accumulator. Each is placed at x in [r, r + <u_s> dt), y (and z) uniform
-//! with the centre at least r from the walls, species 1 if y < L_y/2, velocity
+//! over the whole width [0, L_y) (and [0, L_z)): the side boundaries are
+//! virtual and act on centres (physics-notes §4), so keeping centres r away
+//! from them would leave a depleted layer at the inlet. Species 1 if
+//! y < L_y/2, velocity
 //! (<u_s>, 0[, 0]), a tracer drawn uniformly from the pool, and no overlap
 //! with any particle. A spot that stays blocked after `INSERT_TRIES`
 //! attempts is retried at the next step (counted as an insertion failure).
@@ -67,7 +70,7 @@ pub fn inflow<const D: usize>(sim: &mut Simulation<D>) {
             let mut x = Vector::<D>::zeros();
             x[0] = r + u * dt * rs.uniform();
             for d in 1..D {
-                x[d] = rs.range(r, lengths[d] - r);
+                x[d] = rs.range(0.0, lengths[d]);
             }
             let blocked = contacts && {
                 let mut b = false;
@@ -97,6 +100,8 @@ pub fn inflow<const D: usize>(sim: &mut Simulation<D>) {
                     tracer_for(seed, id, pool),
                     x,
                     v,
+                    // (Placed during step `step`: first held by the state of step + 1.)
+                    step + 1,
                 );
                 st.next_id += 1;
                 st.counters.inserted += 1;
@@ -196,7 +201,9 @@ impl<const D: usize> FillGrid<D> {
 }
 
 /// Fills the empty box with `n` non-overlapping particles at random
-/// (random sequential placement, streams `(seed, Fill, k, 0)`).
+/// (random sequential placement, streams `(seed, Fill, k, 0)`): centres in
+/// x at least r inside the inlet and outlet, in y (and z) over the whole
+/// width, the side boundaries' convention (see the module doc).
 pub fn fill<const D: usize>(
     setup: &super::Setup<D>,
     st: &mut State<D>,
@@ -210,8 +217,9 @@ pub fn fill<const D: usize>(
         let mut rs = Stream::new(setup.seed, Purpose::Fill, k as u64, 0);
         let placed = (0..FILL_TRIES).find_map(|_| {
             let mut x = Vector::<D>::zeros();
-            for d in 0..D {
-                x[d] = rs.range(r, setup.lengths[d] - r);
+            x[0] = rs.range(r, setup.lengths[0] - r);
+            for d in 1..D {
+                x[d] = rs.range(0.0, setup.lengths[d]);
             }
             grid.fits(&x, &pos, side).then_some(x)
         });
@@ -238,6 +246,7 @@ pub fn fill<const D: usize>(
             tracer_for(setup.seed, id, pool),
             x,
             v,
+            0,
         );
         st.next_id += 1;
         st.counters.inserted += 1;

@@ -206,6 +206,7 @@ struct ParticleSlot<'a, const D: usize> {
     tracer: &'a mut u32,
     fluid: &'a mut Vector<D>,
     alive: &'a mut bool,
+    reflections: &'a mut u32,
 }
 
 impl<const D: usize> DriftCtx<'_, D> {
@@ -228,6 +229,7 @@ impl<const D: usize> DriftCtx<'_, D> {
             tracer,
             fluid,
             alive,
+            reflections,
         } = p;
         if self.owed {
             *v += *a * self.half;
@@ -248,6 +250,7 @@ impl<const D: usize> DriftCtx<'_, D> {
         }
         if hit {
             o.walls += 1;
+            *reflections = reflections.saturating_add(1);
             if self.pool > 0 {
                 let mut r = crate::rng::Stream::new(
                     self.seed,
@@ -712,8 +715,9 @@ impl<const D: usize> Simulation<D> {
             .zip(p.tracer.par_chunks_mut(CHUNK))
             .zip(self.work.alive.par_chunks_mut(CHUNK))
             .zip(self.work.fluid.par_chunks_mut(CHUNK))
+            .zip(p.reflections.par_chunks_mut(CHUNK))
             .enumerate()
-            .map(|(c, ((((xs, vs), trs), alives), fls))| {
+            .map(|(c, (((((xs, vs), trs), alives), fls), rfs))| {
                 let base = c * CHUNK;
                 let n = xs.len();
                 let (accs, idc) = (&acc[base..base + n], &ids[base..base + n]);
@@ -723,7 +727,13 @@ impl<const D: usize> Simulation<D> {
                     &[]
                 };
                 // (Equal lengths, stated so that the loop needs no bounds checks.)
-                assert!(vs.len() == n && trs.len() == n && alives.len() == n && fls.len() == n);
+                assert!(
+                    vs.len() == n
+                        && trs.len() == n
+                        && alives.len() == n
+                        && fls.len() == n
+                        && rfs.len() == n
+                );
                 let mut o = DriftOut::default();
                 for k in 0..n {
                     if alives[k] {
@@ -733,6 +743,7 @@ impl<const D: usize> Simulation<D> {
                             tracer: &mut trs[k],
                             fluid: &mut fls[k],
                             alive: &mut alives[k],
+                            reflections: &mut rfs[k],
                         };
                         let r = ctx.track.then(|| &refs[k]);
                         ctx.particle(&idc[k], &accs[k], r, slot, &mut o);

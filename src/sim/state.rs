@@ -7,7 +7,7 @@ use crate::math::Vector;
 use serde::{Deserialize, Serialize};
 
 /// Version of the state layout; part of the hash and of every checkpoint.
-pub const STATE_FORMAT_VERSION: u32 = 1;
+pub const STATE_FORMAT_VERSION: u32 = 2;
 
 /// The particles, in increasing `id` order (new particles are appended,
 /// removal preserves order), so storage order is canonical.
@@ -25,6 +25,17 @@ pub struct Particles<const D: usize> {
     pub vel: Vec<Vector<D>>,
     /// Accelerations [m/s^2] from the last force evaluation (velocity Verlet needs them).
     pub acc: Vec<Vector<D>>,
+    /// The first step whose state holds the particle: 0 for the initial
+    /// fill, s + 1 for a particle the inlet placed during step s. Kept so
+    /// that displacements since entry are exact (physics-notes §4), not
+    /// taken from the first frame that happens to show the particle.
+    pub entry_step: Vec<u64>,
+    /// Where the particle was placed [m] (see `entry_step`).
+    pub entry_pos: Vec<Vector<D>>,
+    /// Reflections at the side boundaries since entry (saturating): the
+    /// lateral MSD of reflected particles is folded back by the walls, so
+    /// the analysis reports them apart from the free ones.
+    pub reflections: Vec<u32>,
 }
 
 impl<const D: usize> Particles<D> {
@@ -38,14 +49,26 @@ impl<const D: usize> Particles<D> {
         self.id.is_empty()
     }
 
-    /// Appends one particle.
-    pub fn push(&mut self, id: u64, species: u8, tracer: u32, pos: Vector<D>, vel: Vector<D>) {
+    /// Appends one particle that enters at `pos` with the state of step
+    /// `entry_step` (zero acceleration, no reflections yet).
+    pub fn push(
+        &mut self,
+        id: u64,
+        species: u8,
+        tracer: u32,
+        pos: Vector<D>,
+        vel: Vector<D>,
+        entry_step: u64,
+    ) {
         self.id.push(id);
         self.species.push(species);
         self.tracer.push(tracer);
         self.pos.push(pos);
         self.vel.push(vel);
         self.acc.push(Vector::<D>::zeros());
+        self.entry_step.push(entry_step);
+        self.entry_pos.push(pos);
+        self.reflections.push(0);
     }
 
     /// Reorders the particles so that new index k holds old index
@@ -60,6 +83,9 @@ impl<const D: usize> Particles<D> {
         gather(&mut self.pos, perm, &mut scratch.pos);
         gather(&mut self.vel, perm, &mut scratch.vel);
         gather(&mut self.acc, perm, &mut scratch.acc);
+        gather(&mut self.entry_step, perm, &mut scratch.entry_step);
+        gather(&mut self.entry_pos, perm, &mut scratch.entry_pos);
+        gather(&mut self.reflections, perm, &mut scratch.reflections);
     }
 
     /// Keeps the particles whose flag is true, preserving order.
@@ -80,6 +106,9 @@ impl<const D: usize> Particles<D> {
         r(&mut self.pos, keep);
         r(&mut self.vel, keep);
         r(&mut self.acc, keep);
+        r(&mut self.entry_step, keep);
+        r(&mut self.entry_pos, keep);
+        r(&mut self.reflections, keep);
     }
 }
 
@@ -194,7 +223,8 @@ impl BitHasher {
 impl<const D: usize> State<D> {
     /// The documented state hash: BLAKE3 over, in order, the format
     /// version, D, the step, the inflow debt, next id, the counters, then per
-    /// particle (id order) id, species, tracer, pos, vel, acc, then the tracer
+    /// particle (id order) id, species, tracer, pos, vel, acc, entry step,
+    /// reflections, entry position, then the tracer
     /// pool (step count, then per tracer chi, acc, vel), every number as its
     /// little-endian bits. Printed as the first 16 bytes in hex.
     pub fn hash_hex(&self) -> String {
@@ -248,6 +278,11 @@ impl<const D: usize> State<D> {
                 for d in 0..D {
                     h.f64(w[d]);
                 }
+            }
+            h.u64(p.entry_step[i]);
+            h.u64(p.reflections[i] as u64);
+            for d in 0..D {
+                h.f64(p.entry_pos[i][d]);
             }
         }
         h.tag("tracers");

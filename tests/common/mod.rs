@@ -34,7 +34,14 @@ pub fn hand_state<const D: usize>(
 ) -> State<D> {
     let mut p = Particles::<D>::default();
     for (k, (x, v)) in pos.iter().zip(vel).enumerate() {
-        p.push(k as u64, if x[1] < 0.5 * ly { 1 } else { 2 }, 0, *x, *v);
+        p.push(
+            k as u64,
+            if x[1] < 0.5 * ly { 1 } else { 2 },
+            0,
+            *x,
+            *v,
+            step,
+        );
     }
     State {
         step,
