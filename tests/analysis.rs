@@ -229,48 +229,82 @@ fn steady_state_detection_on_a_synthetic_count() {
     assert!(detect_steady(&[], 0, 10).is_none());
 }
 
-#[test]
-fn msd_exponent_of_ballistic_and_diffusive_motion() {
-    // Ballistic: y = y0 + v t for particles entering at every frame.
-    let mut acc = MsdAccumulator::new();
-    let mut next = 0u64;
-    let mut alive: Vec<(u64, u64, f64)> = Vec::new(); // (id, entry step, v)
-    for f in 0..40u64 {
+/// Synthetic frames every 100 steps of particles entering at every step
+/// (ids in entry order) and moving laterally by `dy(id, lag)`, reflected
+/// after `reflect_after` steps if given. Transit: 10,000 steps, L_x = 1 m
+/// crossed at 1e-4 m per step.
+fn synthetic_msd(
+    dy: impl Fn(u64, u64) -> f64,
+    reflect_after: Option<u64>,
+) -> chanmix::analysis::msd::Msd {
+    use chanmix::analysis::msd::FrameView;
+    let transit = 10_000u64;
+    let mut acc = MsdAccumulator::new(transit, 1.0);
+    for f in 1..=300u64 {
         let step = f * 100;
-        for k in 0..20 {
-            alive.push((next, step, 1e-3 * (k as f64 - 9.5)));
-            next += 1;
+        // Particles that entered within the last transit (entry step >= 1).
+        let first = step.saturating_sub(transit).max(1);
+        let entries: Vec<u64> = (first..step).collect();
+        let n = entries.len();
+        let mut pos = Vec::with_capacity(2 * n);
+        let mut entry_pos = Vec::with_capacity(2 * n);
+        let mut refl = Vec::with_capacity(n);
+        for &e in &entries {
+            let lag = step - e;
+            entry_pos.extend([0.0, 0.5]);
+            pos.extend([1e-4 * lag as f64, 0.5 + dy(e, lag)]);
+            refl.push(u32::from(reflect_after.is_some_and(|r| lag > r)));
         }
-        let ids: Vec<u64> = alive.iter().map(|a| a.0).collect();
-        let ys: Vec<f64> = alive
-            .iter()
-            .map(|a| 2.5e-4 + a.2 * (step - a.1) as f64 * 1e-7)
-            .collect();
-        acc.frame(step, &ids, |i| ys[i]);
+        acc.frame(&FrameView {
+            step,
+            dim: 2,
+            id: &entries,
+            pos: &pos,
+            entry_step: &entries,
+            entry_pos: &entry_pos,
+            reflections: &refl,
+        });
     }
-    let m = msd_table(&acc, 1e-7, 1.0, "synthetic");
+    msd_table(&acc, 1e-7, 1.0, "synthetic")
+}
+
+#[test]
+fn msd_since_entry_of_ballistic_accelerated_and_diffusive_motion() {
+    // Ballistic, y = y0 + v t with v = +-1e-6 per step by parity of the
+    // entry step. Lags are uniform within each log bin, so the bin means
+    // of t^2 and t keep a fixed ratio and the log-log slope stays 2 up to
+    // the discreteness of the smallest lags.
+    let m = synthetic_msd(
+        |e, lag| if e.is_multiple_of(2) { 1e-6 } else { -1e-6 } * lag as f64,
+        None,
+    );
     let a = m.exponent.unwrap();
-    assert!((a - 2.0).abs() < 1e-9, "ballistic exponent {a}");
-    // The particles of the first frame are not followed.
-    assert_eq!(m.particles, 39 * 20);
-    // Diffusive: independent +-s steps per frame.
-    let mut acc = MsdAccumulator::new();
-    let mut y = vec![0.0f64; 4000];
-    let mut state = 12345u64;
-    let ids: Vec<u64> = (0..4000).collect();
-    acc.frame(0, &[], |_| 0.0);
-    for f in 1..30u64 {
-        for v in y.iter_mut() {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            *v += if state >> 63 == 0 { 1e-6 } else { -1e-6 };
-        }
-        acc.frame(f * 100, &ids, |i| y[i]);
+    assert!((a - 2.0).abs() < 0.01, "ballistic exponent {a}");
+    assert_eq!(m.reflected_particles, 0);
+    assert!(m.reflected_rows.is_empty());
+    // Exactly v^2 <t^2> in every bin: check one through the distance table
+    // (x = 1e-4 lag), where MSD / <dx>^2 = v^2/1e-8 * <t^2>/<t>^2 >= 1e-4.
+    for r in &m.distance_rows {
+        assert!(r.msd >= 1e-12 * r.lag_steps * r.lag_steps * (1.0 - 1e-12));
     }
-    let m = msd_table(&acc, 1e-7, 1.0, "synthetic");
+    // Accelerated from rest (y = a t^2 / 2): exponent 4.
+    let m = synthetic_msd(|_, lag| 1e-9 * (lag * lag) as f64, None);
     let a = m.exponent.unwrap();
-    assert!((a - 1.0).abs() < 0.05, "diffusive exponent {a}");
+    assert!((a - 4.0).abs() < 0.02, "accelerated exponent {a}");
+    // Diffusive scaling, y = +-s sqrt(t): MSD = s^2 t (the binning and the
+    // fit see only the second moment, so a random walk is not needed).
+    let walk =
+        |e: u64, lag: u64| if e.is_multiple_of(2) { 1e-6 } else { -1e-6 } * (lag as f64).sqrt();
+    let m = synthetic_msd(walk, None);
+    let a = m.exponent.unwrap();
+    assert!((a - 1.0).abs() < 0.01, "diffusive exponent {a}");
+    // Samples after a reflection go to their own table.
+    let m = synthetic_msd(|_, lag| 1e-6 * lag as f64, Some(2_000));
+    assert!(m.reflected_particles > 0);
+    assert!(m.reflected_rows.iter().all(|r| r.lag_steps > 2_000.0));
+    assert!(m.rows.iter().all(|r| r.lag_steps <= 2_000.0 + 1e-9));
+    // Fill particles (entry step 0) are not followed.
+    assert!(m.particles > 0);
 }
 
 // ---- recordings ----
@@ -370,7 +404,8 @@ fn resimulation_agrees_with_dense_frames_off_the_base_grid() {
     let g = resolve(&spec, &info.base).unwrap();
     assert!(chanmix::analysis::geometry::base_map(&g, &info.base).is_err());
     let (resim, _) = counts_by_resimulation(p, &info.cfg, &g, &info.base, 500, 4000, 50).unwrap();
-    let frames = frame_pass(p, &g, &info.base, 500, 4000, 50).unwrap();
+    let acc = MsdAccumulator::new(info.cfg.transit_steps(), info.cfg.domain.lx);
+    let frames = frame_pass(p, &g, &info.base, (500, 4000), 50, acc).unwrap();
     assert_eq!(frames.frames, 70);
     assert_same_counts(&resim, &frames.counts);
     assert_eq!(resim.sumsq, frames.counts.sumsq);

@@ -154,7 +154,8 @@ fn signac_opens_the_workspace_and_finds_every_point_by_its_values() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(v["count"], 40);
+    // 40 points of the sweep, 20 of the controls.
+    assert_eq!(v["count"], 60);
     // The same ids and values as chanmix's own listing.
     let dry = ok(
         &t,
@@ -169,7 +170,7 @@ fn signac_opens_the_workspace_and_finds_every_point_by_its_values() {
     );
     let d: serde_json::Value = serde_json::from_str(&dry.stdout).unwrap();
     let pts = d["points"].as_array().unwrap();
-    assert_eq!(pts.len(), 40);
+    assert_eq!(pts.len(), 60);
     for p in pts {
         let id = p["id"].as_str().unwrap();
         assert_eq!(v["jobs"][id], p["statepoint"], "point {id}");

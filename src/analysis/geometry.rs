@@ -4,7 +4,7 @@
 //! that both sources give identical counts where both apply).
 
 use crate::error::{num, OutOfRange};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Relative tolerance for "on a base-grid box edge" (in units of a box).
 pub const ALIGN_TOL: f64 = 1e-6;
@@ -16,7 +16,7 @@ pub fn m(v: f64) -> String {
 }
 
 /// The requested geometry, as given on the command line (all optional).
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct GeometrySpec {
     /// Slice centres x_s [m].
     pub slices_at: Option<Vec<f64>>,
@@ -31,7 +31,7 @@ pub struct GeometrySpec {
 }
 
 /// The recorded base grid: boxes along x, y[, z] over the whole box.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BaseGrid {
     /// Boxes per axis (2 or 3 entries).
     pub n: Vec<usize>,
@@ -51,7 +51,7 @@ impl BaseGrid {
 }
 
 /// One slice: the x range [x_lo, x_hi).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Slice {
     /// Lower edge [m].
     pub x_lo: f64,
@@ -68,7 +68,7 @@ impl Slice {
 
 /// A resolved geometry: slices (sorted by x, all of one width) and the
 /// lateral intervals (ny across y, nz across z; nz = 1 in 2D).
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Geometry {
     /// Dimension of the recording.
     pub dim: usize,

@@ -11,10 +11,10 @@
 use super::geometry::Geometry;
 use super::source::Counts;
 use super::stats::{erfinv, finite, fit_line, fit_origin, LineFit};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// One lateral interval of one slice.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct IntervalRow {
     /// Slice index.
     pub slice: usize,
@@ -41,7 +41,7 @@ pub struct IntervalRow {
 }
 
 /// One slice: Lambda.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct LambdaRow {
     /// Slice index.
     pub slice: usize,
@@ -66,7 +66,7 @@ pub struct LambdaRow {
 }
 
 /// One slice: the lateral dispersion coefficient.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct DispersionRow {
     /// Slice index.
     pub slice: usize,
@@ -89,7 +89,7 @@ pub struct DispersionRow {
 }
 
 /// The clustering measure: variance of box counts against Poisson's.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Clustering {
     /// Where the per-sample counts come from.
     pub source: String,
@@ -103,7 +103,7 @@ pub struct Clustering {
 }
 
 /// All tables of one geometry.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Measures {
     /// Per slice and interval.
     pub intervals: Vec<IntervalRow>,

@@ -21,7 +21,7 @@ use crate::error::{OutOfRange, Result};
 use geometry::{base_map, resolve, Geometry, GeometrySpec, OffGrid};
 use measures::{clustering, measure, Clustering, Measures};
 use msd::{msd_table, Msd};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use source::{
     counts_by_resimulation, counts_from_base, detect_steady, frame_pass, scan_recording, Counts,
     FramePass, RecordingInfo, ResimInfo, Snapshot, Steady,
@@ -100,7 +100,7 @@ pub struct Options {
 }
 
 /// The result of an analysis.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Report {
     /// The recording.
     pub file: String,
@@ -144,6 +144,9 @@ pub struct Report {
     pub clustering: Option<Clustering>,
     /// The lateral MSD.
     pub msd: Option<Msd>,
+    /// dLambda/dx and D(x_ref) in time blocks of the range (base grid only).
+    #[serde(default)]
+    pub blocks: Option<Blocks>,
     /// Remarks on the result (what was skipped and why).
     pub notes: Vec<String>,
     /// The last frame in range, for the snapshot figure.
@@ -155,6 +158,94 @@ pub struct Report {
 pub fn analyze(path: &Path, opt: &Options) -> Result<Report> {
     let info = scan_recording(path)?;
     analyze_with(path, &info, opt)
+}
+
+/// Time blocks of the analysed range into which `blocks` splits it.
+pub const BLOCKS: usize = 4;
+
+/// The within-run error bars: the analysed range cut into `BLOCKS` time
+/// blocks of whole `/slices` windows, the measures taken in each, and their
+/// spread. A lower bound on the error: each particle keeps its tracer until
+/// it is reflected, tracers are drawn again from one pool, and the pool's
+/// velocities stay correlated over T_L (about three transits), longer than
+/// a block, so neighbouring blocks are not independent.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Blocks {
+    /// Block edges (first block is (edges[0], edges[1]]) [steps].
+    pub edges: Vec<u64>,
+    /// dLambda/dx per block [1/m] (none where the fit is undefined).
+    pub slopes: Vec<Option<f64>>,
+    /// D(x_ref) per block [m^2/s].
+    pub d_refs: Vec<Option<f64>>,
+    /// Mean of the block slopes.
+    pub slope_mean: Option<f64>,
+    /// Standard error of that mean: sd / sqrt(blocks).
+    pub slope_se: Option<f64>,
+    /// Mean of the block D(x_ref).
+    pub d_ref_mean: Option<f64>,
+    /// Its standard error.
+    pub d_ref_se: Option<f64>,
+}
+
+/// Mean and standard error of the mean of the defined values (both need
+/// at least two).
+pub fn mean_se(v: &[Option<f64>]) -> (Option<f64>, Option<f64>) {
+    let x: Vec<f64> = v
+        .iter()
+        .flatten()
+        .copied()
+        .filter(|x| x.is_finite())
+        .collect();
+    if x.len() < 2 {
+        return (x.first().copied(), None);
+    }
+    let n = x.len() as f64;
+    let m = x.iter().sum::<f64>() / n;
+    let var = x.iter().map(|a| (a - m) * (a - m)).sum::<f64>() / (n - 1.0);
+    (Some(m), Some((var / n).sqrt()))
+}
+
+/// Block averages of (from, until] over whole `/slices` windows.
+fn blocks_of(
+    path: &Path,
+    info: &RecordingInfo,
+    g: &Geometry,
+    (from, until): (u64, u64),
+    mean_velocity: f64,
+    x_ref: f64,
+) -> Result<Option<Blocks>> {
+    let ends: Vec<u64> = info
+        .windows
+        .iter()
+        .filter(|w| w.0 > from && w.1 <= until && w.2 > 0)
+        .map(|w| w.1)
+        .collect();
+    if ends.len() < BLOCKS {
+        return Ok(None);
+    }
+    let mut edges = vec![from];
+    for b in 1..=BLOCKS {
+        edges.push(ends[b * ends.len() / BLOCKS - 1]);
+    }
+    let mut slopes = Vec::new();
+    let mut d_refs = Vec::new();
+    for w in edges.windows(2) {
+        let c = counts_from_base(path, g, &info.base, w[0], w[1])?;
+        let m = measure(g, &c, None, mean_velocity, x_ref);
+        slopes.push(m.lambda_fit.map(|f| f.slope));
+        d_refs.push(m.d_ref);
+    }
+    let (slope_mean, slope_se) = mean_se(&slopes);
+    let (d_ref_mean, d_ref_se) = mean_se(&d_refs);
+    Ok(Some(Blocks {
+        edges,
+        slopes,
+        d_refs,
+        slope_mean,
+        slope_se,
+        d_ref_mean,
+        d_ref_se,
+    }))
 }
 
 /// The analysis range (from, until] and how it was chosen.
@@ -404,7 +495,8 @@ pub fn analyze_with(path: &Path, info: &RecordingInfo, opt: &Options) -> Result<
         return Err(AnalysisError::NoSamples { from, until }.into());
     }
     // Frames: per-frame counts (clustering from the base grid), MSD, snapshot.
-    let fp = frame_pass(path, &g, &info.base, from, until, 1)?;
+    let acc = msd::MsdAccumulator::new(cfg.transit_steps(), cfg.domain.lx);
+    let fp = frame_pass(path, &g, &info.base, (from, until), 1, acc)?;
     let (clust, from_resim) = clustering_of(&src, &fp, cad.frame_every, &mut notes);
     let clust_counts = match (&clust, from_resim) {
         (None, _) => None,
@@ -419,13 +511,25 @@ pub fn analyze_with(path: &Path, info: &RecordingInfo, opt: &Options) -> Result<
             cfg.numerics.dt,
             cfg.domain.ly,
             &format!(
-                "/particles frames every {} steps; y(0) at first appearance",
+                "/particles frames every {} steps; displacements since each particle's exact entry",
                 cad.frame_every
             ),
         )
     });
     if msd.is_none() {
-        notes.push("MSD: no particle entered during the frames in range".into());
+        notes.push(
+            "MSD: no particle that entered through the inlet is in the frames in range".into(),
+        );
+    }
+    let blocks = if src.resim.is_none() {
+        blocks_of(path, info, &g, (from, until), d.mean_velocity, x_ref)?
+    } else {
+        None
+    };
+    if blocks.is_none() {
+        notes.push(format!(
+            "no block error bars: they need the base grid and at least {BLOCKS} /slices windows in range"
+        ));
     }
     measure_notes(&m, g.dim, &mut notes);
     Ok(Report {
@@ -450,6 +554,7 @@ pub fn analyze_with(path: &Path, info: &RecordingInfo, opt: &Options) -> Result<
         measures: m,
         clustering: clust,
         msd,
+        blocks,
         notes,
         snapshot: fp.snapshot,
     })

@@ -101,17 +101,27 @@ pub fn tables(r: &Report) -> Vec<(&'static str, String)> {
             num(r.taylor_diffusivity)
         );
     }
-    let mut msd = String::from("lag_steps,lag_s,msd_m2,particles\n");
+    let mut msd =
+        String::from("particles,binned_by,lag_steps,lag_s,distance_m,msd_m2,msd_se_m2,samples\n");
     if let Some(ms) = &r.msd {
-        for row in &ms.rows {
-            let _ = writeln!(
-                msd,
-                "{},{},{},{}",
-                row.lag_steps,
-                num(row.lag),
-                num(row.msd),
-                row.particles
-            );
+        for (class, by, rows) in [
+            ("free", "time", &ms.rows),
+            ("reflected", "time", &ms.reflected_rows),
+            ("free", "distance", &ms.distance_rows),
+            ("reflected", "distance", &ms.reflected_distance_rows),
+        ] {
+            for row in rows {
+                let _ = writeln!(
+                    msd,
+                    "{class},{by},{},{},{},{},{},{}",
+                    num(row.lag_steps),
+                    num(row.lag),
+                    num(row.distance),
+                    num(row.msd),
+                    opt(row.msd_se),
+                    row.particles
+                );
+            }
         }
     }
     vec![
@@ -266,8 +276,9 @@ pub fn summary(r: &Report) -> String {
     if let Some(ms) = &r.msd {
         let _ = writeln!(
             s,
-            "  lateral MSD: {} particles followed ({}); exponent alpha = {} +- {} (2 ballistic, 1 diffusive) over lags {}; walls reflect y, saturation L_y^2/6 = {} m^2",
+            "  lateral MSD since entry: {} particles followed, {} of them reflected at a side boundary ({}); free particles: exponent alpha = {} +- {} (4: accelerated from rest by the drag, 2 ballistic, 1 diffusive) over lags {}; saturation L_y^2/6 = {} m^2",
             ms.particles,
+            ms.reflected_particles,
             ms.source,
             osig(ms.exponent, 3),
             osig(ms.exponent_se, 2),

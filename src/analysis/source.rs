@@ -12,11 +12,11 @@ use crate::record::wire::{DiagnosticsMsg, ParticlesMsg, SlicesMsg, Topic};
 use crate::record::{for_each_raw, MessageStream};
 use crate::replay::{run_parallel, Job, SegmentOptions, Segments};
 use crate::sim::Flow;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// Counts per box of a geometry, summed over samples.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Counts {
     /// Summed counts of species 1 per box (index `Geometry::index`).
     pub n1: Vec<u64>,
@@ -199,7 +199,7 @@ pub fn scan_recording(path: &Path) -> Result<RecordingInfo> {
 }
 
 /// Steady state as detected from `/diagnostics`.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Steady {
     /// Where the analysis starts by default [step].
     pub step: u64,
@@ -321,7 +321,7 @@ pub fn counts_from_base(
 }
 
 /// A frame kept for the snapshot figure (positions projected on x-y).
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Snapshot {
     /// Step of the frame.
     pub step: u64,
@@ -348,19 +348,18 @@ pub struct FramePass {
 }
 
 /// Streams the `/particles` frames: per-frame counts at the geometry (for
-/// the clustering measure and as an independent check), the lateral MSD by
-/// particle id, and the snapshot.
+/// the clustering measure and as an independent check), the lateral MSD
+/// since entry (into `msd`), and the snapshot.
 pub fn frame_pass(
     path: &Path,
     g: &Geometry,
     base: &BaseGrid,
-    from: u64,
-    until: u64,
+    (from, until): (u64, u64),
     every: u64,
+    mut msd: MsdAccumulator,
 ) -> Result<FramePass> {
     let dim = g.dim;
     let mut sampler = Sampler::new(g, base);
-    let mut msd = MsdAccumulator::new();
     let mut frames = 0u64;
     let mut last: Option<crate::record::Recorded> = None;
     let mut expect = None;
@@ -386,7 +385,15 @@ pub fn frame_pass(
             sampler.end_sample();
             frames += 1;
         }
-        msd.frame(step, &m.id, |i| m.pos[i * dim + 1]);
+        msd.frame(&super::msd::FrameView {
+            step,
+            dim,
+            id: &m.id,
+            pos: &m.pos,
+            entry_step: &m.entry_step,
+            entry_pos: &m.entry_pos,
+            reflections: &m.reflections,
+        });
         last = Some(msg);
         Ok(true)
     })?;
@@ -413,7 +420,7 @@ pub fn frame_pass(
 }
 
 /// What re-simulation did.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct ResimInfo {
     /// Segments re-simulated (each verified bit for bit at its end).
     pub segments: usize,

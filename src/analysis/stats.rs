@@ -1,7 +1,7 @@
 //! Small statistics: the inverse error function and least-squares lines
 //! (with and without intercept). Undefined results are `None`, never NaN.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The inverse error function on (-1, 1): Giles' single-precision
 /// approximation ("Approximating the erfinv function", 2010) refined by
@@ -75,7 +75,7 @@ pub fn erfinv(y: f64) -> Option<f64> {
 }
 
 /// A least-squares line y = intercept + slope x.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct LineFit {
     /// Slope.
     pub slope: f64,
@@ -145,7 +145,7 @@ pub fn fit_line(x: &[f64], y: &[f64]) -> Option<LineFit> {
 }
 
 /// A least-squares line through the origin, y = slope x.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct OriginFit {
     /// Slope.
     pub slope: f64,

@@ -33,6 +33,19 @@ pub enum StudyCommand {
     RunPoint(RunPointArgs),
     /// Where every point stands: complete, running, stopped, failed, not started.
     Status(StatusArgs),
+    /// The reproduction report: each claim of the paper checked against
+    /// the study's analysed points (report.html, report.md, CSV, JSON, SVG).
+    Report(ReportArgs),
+}
+
+/// Options of `chanmix study report`.
+#[derive(Args, Debug)]
+pub struct ReportArgs {
+    /// The workspace (finished or not: unfinished points are listed and left out).
+    pub workspace: PathBuf,
+    /// The output directory (created; files in it are replaced).
+    #[arg(short = 'o', long = "out", value_name = "DIR")]
+    pub out: PathBuf,
 }
 
 /// Options of `chanmix study init`.
@@ -124,7 +137,56 @@ pub fn run(a: StudyArgs) -> Result<()> {
         StudyCommand::Run(a) => run_all(a),
         StudyCommand::RunPoint(a) => run_points(a),
         StudyCommand::Status(a) => status(a),
+        StudyCommand::Report(a) => report(a),
     }
+}
+
+fn report(a: ReportArgs) -> Result<()> {
+    let ws = Workspace::open(&a.workspace)?;
+    let r = crate::study::report::build(&ws)?;
+    let toml = std::fs::read_to_string(a.workspace.join(crate::study::workspace::STUDY_FILE))
+        .unwrap_or_default();
+    let files = crate::study::report_out::write(&r, &toml, &a.out)?;
+    println!(
+        "study {}: {} points ({}); claims: {}",
+        r.study,
+        r.points.len(),
+        r.states
+            .iter()
+            .map(|(k, v)| format!("{v} {k}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        crate::study::report::Verdict::tally(&r.claims)
+    );
+    for c in &r.claims {
+        println!(
+            "  {}. {} — {}: {}",
+            c.number,
+            c.title,
+            c.verdict.word(),
+            c.why
+        );
+    }
+    let excluded: Vec<&crate::study::report::PointRow> =
+        r.points.iter().filter(|p| p.excluded.is_some()).collect();
+    if !excluded.is_empty() {
+        println!("{} point(s) left out:", excluded.len());
+        for p in excluded {
+            println!(
+                "  {} {}: {}",
+                &p.id[..8.min(p.id.len())],
+                p.label,
+                p.excluded.as_deref().unwrap_or("")
+            );
+        }
+    }
+    println!(
+        "wrote {} files into {} (open {})",
+        files.len(),
+        a.out.display(),
+        a.out.join("report.html").display()
+    );
+    Ok(())
 }
 
 fn init(a: InitArgs) -> Result<()> {

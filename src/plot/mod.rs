@@ -1,10 +1,13 @@
 //! Figures like the paper's, as SVG and PNG (plotters): a snapshot of the
 //! particles coloured by species (Fig. 1), mu_i across two slices with the
 //! relative densities beside them (Fig. 2), Lambda(x) with its fit (Fig. 3),
-//! D(x)/D(x_ref) (Fig. 5), and the lateral MSD (beyond the paper).
+//! D(x)/D(x_ref) (Fig. 5), and the lateral MSD since entry against time and
+//! distance (beyond the paper).
 //!
 //! Text is drawn with DejaVu Sans, shipped beside this file and registered
 //! through plotters' `ab_glyph` feature, so no system font library is needed.
+
+pub mod chart;
 
 use crate::analysis::output::sig;
 use crate::analysis::Report;
@@ -171,6 +174,14 @@ pub fn write_figures(r: &Report, dir: &Path) -> Result<Vec<PathBuf>, PlotError> 
         .is_some_and(|m| m.rows.iter().filter(|x| x.msd > 0.0).count() >= 2)
     {
         render!(out, dir, "fig_msd", (900, 600), fig_msd, r);
+        render!(
+            out,
+            dir,
+            "fig_msd_distance",
+            (900, 600),
+            fig_msd_distance,
+            r
+        );
     }
     Ok(out)
 }
@@ -570,66 +581,126 @@ fn fig_dispersion<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report)
     Ok(())
 }
 
-fn fig_msd<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res {
+/// Points (x, MSD) of a table with a positive MSD, x scaled by `sx`.
+fn msd_points(
+    rows: &[crate::analysis::msd::MsdRow],
+    x: fn(&crate::analysis::msd::MsdRow) -> f64,
+    sx: f64,
+) -> Vec<(f64, f64)> {
+    rows.iter()
+        .filter(|r| r.msd > 0.0 && x(r) > 0.0)
+        .map(|r| (x(r) * sx, r.msd))
+        .collect()
+}
+
+/// A log-log MSD chart: free particles (filled circles), reflected ones
+/// (open triangles), the wall saturation, and a fit line if given.
+fn msd_chart<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    caption: &str,
+    xdesc: &str,
+    free: &[(f64, f64)],
+    reflected: &[(f64, f64)],
+    saturation: f64,
+    fit: Option<(Vec<(f64, f64)>, String)>,
+) -> Res {
     root.fill(&WHITE).map_err(e)?;
-    let Some(ms) = &r.msd else { return Ok(()) };
-    let pts: Vec<(f64, f64)> = ms
-        .rows
-        .iter()
-        .filter(|x| x.msd > 0.0 && x.lag > 0.0)
-        .map(|x| (x.lag * 1e3, x.msd))
-        .collect();
-    let (t0, t1) = pts.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| {
+    let all = free.iter().chain(reflected);
+    let (t0, t1) = all.clone().fold((f64::INFINITY, 0.0f64), |(a, b), p| {
         (a.min(p.0), b.max(p.0))
     });
-    let (m0, m1) = pts.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| {
+    let (m0, m1) = all.fold((f64::INFINITY, 0.0f64), |(a, b), p| {
         (a.min(p.1), b.max(p.1))
     });
-    let m1 = m1.max(ms.saturation) * 4.0;
+    if !(t0.is_finite() && m0.is_finite()) {
+        return Ok(());
+    }
+    let m1 = m1.max(saturation) * 4.0;
     let m0 = m0 / 3.0;
-    let mut chart = frame(
-        root,
-        "Lateral mean-squared displacement of single particles",
-        80,
-    )
-    .build_cartesian_2d((t0 / 1.5..t1 * 1.5).log_scale(), (m0..m1).log_scale())
-    .map_err(e)?;
+    let mut chart = frame(root, caption, 80)
+        .build_cartesian_2d((t0 / 1.5..t1 * 1.5).log_scale(), (m0..m1).log_scale())
+        .map_err(e)?;
     axes(
         chart
             .configure_mesh()
             .x_label_formatter(&|v| sig(*v, 2))
             .y_label_formatter(&|v| sig(*v, 2)),
-        "time since first appearance t [ms]",
-        "\u{27e8}(y(t) \u{2212} y(0))\u{b2}\u{27e9} [m\u{b2}]",
+        xdesc,
+        "\u{27e8}(y \u{2212} y_entry)\u{b2}\u{27e9} [m\u{b2}]",
     )?;
     chart
-        .draw_series(pts.iter().map(|&p| Circle::new(p, 4, C1.filled())))
+        .draw_series(free.iter().map(|&p| Circle::new(p, 4, C1.filled())))
         .map_err(e)?
-        .label("MSD (walls reflect y)")
+        .label("free (not reflected yet)")
         .legend(|(a, b)| Circle::new((a + 10, b), 4, C1.filled()));
+    if !reflected.is_empty() {
+        chart
+            .draw_series(
+                reflected
+                    .iter()
+                    .map(|&p| TriangleMarker::new(p, 5, C2.stroke_width(2))),
+            )
+            .map_err(e)?
+            .label("reflected at a side boundary")
+            .legend(|(a, b)| TriangleMarker::new((a + 10, b), 5, C2.stroke_width(2)));
+    }
     chart
         .draw_series(std::iter::once(PathElement::new(
-            vec![(t0 / 1.5, ms.saturation), (t1 * 1.5, ms.saturation)],
+            vec![(t0 / 1.5, saturation), (t1 * 1.5, saturation)],
             GREY.stroke_width(1),
         )))
         .map_err(e)?
         .label(format!(
             "wall saturation Ly\u{b2}/6 = {} m\u{b2}",
-            sig(ms.saturation, 3)
+            sig(saturation, 3)
         ))
         .legend(line_mark(GREY.stroke_width(1)));
-    if let (Some(f), Some((a, b))) = (&ms.fit, ms.fit_range) {
-        let line: Vec<(f64, f64)> = [a, b]
-            .iter()
-            .map(|&t| (t * 1e3, libm::exp(f.intercept + f.slope * libm::log(t))))
-            .collect();
-        let se = plus_minus(f.slope_se);
-        let label = format!(
-            "fit: MSD \u{221d} t^\u{3b1}, \u{3b1} = {}{se} (2 ballistic, 1 diffusive)",
-            sig(f.slope, 3)
-        );
-        draw_line(&mut chart, line, C2.stroke_width(3), label)?;
+    if let Some((line, label)) = fit {
+        draw_line(&mut chart, line, C3.stroke_width(3), label)?;
     }
     legend(&mut chart, SeriesLabelPosition::LowerRight, 15)?;
     Ok(())
+}
+
+fn fig_msd<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res {
+    let Some(ms) = &r.msd else { return Ok(()) };
+    let fit = match (&ms.fit, ms.fit_range) {
+        (Some(f), Some((a, b))) => Some((
+            [a, b]
+                .iter()
+                .map(|&t| (t * 1e3, libm::exp(f.intercept + f.slope * libm::log(t))))
+                .collect(),
+            format!(
+                "fit: MSD \u{221d} t^\u{3b1}, \u{3b1} = {}{}",
+                sig(f.slope, 3),
+                plus_minus(f.slope_se)
+            ),
+        )),
+        _ => None,
+    };
+    msd_chart(
+        root,
+        "Lateral MSD of single particles since entry",
+        &format!(
+            "time since entry t [ms] (one transit = {} ms)",
+            sig(ms.transit_time * 1e3, 3)
+        ),
+        &msd_points(&ms.rows, |x| x.lag, 1e3),
+        &msd_points(&ms.reflected_rows, |x| x.lag, 1e3),
+        ms.saturation,
+        fit,
+    )
+}
+
+fn fig_msd_distance<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> Res {
+    let Some(ms) = &r.msd else { return Ok(()) };
+    msd_chart(
+        root,
+        "Lateral MSD against the distance travelled since entry",
+        "distance travelled x \u{2212} x_entry [mm]",
+        &msd_points(&ms.distance_rows, |x| x.distance, 1e3),
+        &msd_points(&ms.reflected_distance_rows, |x| x.distance, 1e3),
+        ms.saturation,
+        None,
+    )
 }

@@ -47,6 +47,17 @@ impl Rate {
             .then_some(r)
     }
 
+    /// A nominal rate for when nothing is cached and nothing may be
+    /// measured (a report must not start a benchmark): the one-thread
+    /// full-model rates of BENCHMARKS.md, issue 10, on a 2-vCPU VM.
+    pub fn nominal() -> Rate {
+        Rate {
+            rate_2d: 5.0e7,
+            rate_3d: 1.6e7,
+            source: "nominal rate of BENCHMARKS.md (5.0e7 / 1.6e7 particle-steps/s per core, 2D / 3D); no measurement cached on this machine".into(),
+        }
+    }
+
     /// Saves the measurement into the cache (best effort: a read-only home
     /// only costs a new measurement next time).
     pub fn save(&self) -> Option<PathBuf> {

@@ -450,6 +450,21 @@ impl StudyFile {
         Ok(out)
     }
 
+    /// The state point of the study's base for dimension `dim` (every
+    /// other axis key at the base configuration's value): what a control
+    /// is compared against. `dir` as for [`StudyFile::points`].
+    pub fn base_statepoint(&self, dir: &Path, dim: i64) -> Option<StatePoint> {
+        let other_keys: Vec<String> = self
+            .axis_keys()
+            .into_iter()
+            .filter(|k| !NAMED.iter().any(|(_, sp, _)| sp == k))
+            .collect();
+        let d = toml::Value::Integer(dim);
+        self.point(dir, &[("dim", &d)], &other_keys)
+            .ok()
+            .map(|p| p.statepoint)
+    }
+
     /// A point's run length and the step its analysis starts after, from
     /// its configuration's transit time.
     pub fn lengths(&self, cfg: &RunConfig) -> (u64, u64) {

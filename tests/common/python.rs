@@ -7,10 +7,12 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// The packages, pinned.
-pub const PACKAGES: [&str; 4] = [
+pub const PACKAGES: [&str; 6] = [
     "mcap==1.6.0",
     "msgpack==1.2.4",
+    "pillow==12.1.1",
     "pymcap-cli==0.34.0",
+    "selenium==4.38.0",
     "signac==2.4.1",
 ];
 

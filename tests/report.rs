@@ -1,0 +1,313 @@
+//! The reproduction report end to end: a tiny study is run, reported, and
+//! the page is opened in a real browser (Debian chromium, headless, driven
+//! by selenium from PyPI; both installed by the test): every figure
+//! renders, no console error, one claims row per claim, a non-blank
+//! screenshot. Then the bad inputs: a single-R study, a failed analysis, a
+//! study still running, an empty workspace.
+
+#[path = "common/python.rs"]
+mod python;
+#[path = "common/rec.rs"]
+mod rec;
+
+use rec::{bin, TmpDir};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+struct Out {
+    code: Option<i32>,
+    stdout: String,
+    stderr: String,
+}
+
+fn cm(t: &TmpDir, args: &[&str]) -> Out {
+    let rate = t.join("rate.json");
+    std::fs::write(
+        &rate,
+        r#"{"rate_2d": 1.0e7, "rate_3d": 5.0e6, "source": "test rates"}"#,
+    )
+    .unwrap();
+    let o = Command::new(bin())
+        .args(args)
+        .env("CHANMIX_RATE_FILE", &rate)
+        .output()
+        .expect("chanmix runs");
+    let r = Out {
+        code: o.status.code(),
+        stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
+    };
+    assert!(
+        !r.stderr.contains("panicked"),
+        "chanmix {args:?} panicked:\n{}",
+        r.stderr
+    );
+    r
+}
+
+fn ok(t: &TmpDir, args: &[&str]) -> Out {
+    let r = cm(t, args);
+    assert_eq!(
+        r.code,
+        Some(0),
+        "chanmix {args:?} failed:\n{}{}",
+        r.stdout,
+        r.stderr
+    );
+    r
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn repo() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A 2 x 0.5 mm channel of the paper's model (about 320 particles): R = 300,
+/// 500, 1000 and the contacts-off control at 1000, one seed; `reynolds`
+/// replaces the R list.
+fn tiny(t: &TmpDir, name: &str, reynolds: &str) -> PathBuf {
+    let p = t.join(&format!("{name}.toml"));
+    std::fs::write(
+        &p,
+        format!(
+            r#"name = "{name}"
+[base]
+preset = "paper-2d"
+set = ["domain.lx=0.002", "domain.ly=0.0005", "record.grid=[20, 10]"]
+[run]
+transits = 3
+steady_after = 1
+[record]
+frame_every = "0.1 transit"
+tracer_every = "0.5 transit"
+checkpoint_every = "0.5 transit"
+[analysis]
+ny = 10
+[[axes]]
+reynolds = {reynolds}
+volume_fraction = [0.2]
+seeds = [1]
+[[axes]]
+reynolds = [1000.0]
+volume_fraction = [0.2]
+"physics.contacts" = [false]
+seeds = [1]
+"#
+        ),
+    )
+    .unwrap();
+    p
+}
+
+fn run_study(t: &TmpDir, name: &str, reynolds: &str) -> PathBuf {
+    let ws = t.join(name);
+    ok(
+        t,
+        &["study", "init", s(&tiny(t, name, reynolds)), "-w", s(&ws)],
+    );
+    ok(t, &["study", "run", s(&ws), "--quiet"]);
+    ws
+}
+
+fn report_json(out: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap()
+}
+
+fn verdicts(v: &serde_json::Value) -> Vec<String> {
+    v["claims"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["verdict"].as_str().unwrap().to_string())
+        .collect()
+}
+
+/// Installs Debian's chromium and its driver if missing (apt, as root).
+fn chromium() -> Result<(), String> {
+    let has = |c: &str| Path::new(c).exists();
+    if has("/usr/bin/chromium") && has("/usr/bin/chromedriver") {
+        return Ok(());
+    }
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        return Err("not root: cannot apt-get install chromium".into());
+    }
+    let st = Command::new("sh")
+        .args([
+            "-c",
+            "apt-get update -q >/dev/null 2>&1; DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium chromium-driver >/dev/null",
+        ])
+        .status()
+        .map_err(|e| e.to_string())?;
+    if st.success() && has("/usr/bin/chromium") && has("/usr/bin/chromedriver") {
+        Ok(())
+    } else {
+        Err("apt-get install chromium chromium-driver failed".into())
+    }
+}
+
+#[test]
+fn report_of_a_tiny_study_in_a_real_browser() {
+    let t = TmpDir::new("report-browser");
+    let ws = run_study(&t, "tiny", "[300.0, 500.0, 1000.0]");
+    let out = t.join("out");
+    let r = ok(&t, &["study", "report", s(&ws), "-o", s(&out)]);
+    println!("{}", r.stdout);
+    for f in [
+        "report.html",
+        "report.md",
+        "report.json",
+        "claims.csv",
+        "groups.csv",
+        "points.csv",
+        "controls.csv",
+        "missing.csv",
+        "fig3a_lambda.svg",
+        "fig4_slope.svg",
+        "fig5_dispersion.svg",
+        "fig6_msd.svg",
+        "fig7_controls.svg",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let v = report_json(&out);
+    assert_eq!(v["claims"].as_array().unwrap().len(), 7);
+    assert_eq!(v["points"].as_array().unwrap().len(), 4);
+    assert!(v["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|p| p["excluded"].is_null()));
+    // Every analysed point has its slope with a block error bar, and the
+    // control is compared with its base.
+    for p in v["points"].as_array().unwrap() {
+        assert!(p["slope"].as_f64().unwrap() > 0.0, "{p}");
+        assert!(p["slope_blocks"][1].as_f64().unwrap() > 0.0, "{p}");
+    }
+    assert_eq!(v["controls"].as_array().unwrap().len(), 1);
+    // Only 2D at one density: claims 3 and 4 cannot be decided.
+    let vd = verdicts(&v);
+    assert_eq!(vd[2], "inconclusive");
+    assert_eq!(vd[3], "inconclusive");
+    // The paper's other R values are listed with their cost.
+    let missing = v["missing"].as_array().unwrap();
+    assert!(missing
+        .iter()
+        .any(|m| m["reynolds"] == 50.0 && m["core_hours"].as_f64().unwrap() > 0.0));
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        md.contains("| 1 |")
+            && md.contains("| 7 |")
+            && md.contains("![fig4_slope](fig4_slope.svg)")
+    );
+
+    // The browser.
+    if let Err(why) = chromium() {
+        let msg = format!("\n\n*** BROWSER CHECK NOT RUN: {why} ***\n\n");
+        eprintln!("{msg}");
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "{msg}(CI=true: refusing to pass without running)"
+        );
+        return;
+    }
+    let py = python::venv().join("bin/python");
+    let shot = t.join("shot.png");
+    let o = Command::new(py)
+        .arg(repo().join("tests/python/check_report_browser.py"))
+        .arg(out.join("report.html"))
+        .arg(&shot)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "browser check failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let b: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    println!("browser: {b}");
+    assert_eq!(b["claim_rows"], 7);
+    assert!(b["console_errors"].as_array().unwrap().is_empty(), "{b}");
+    let figs = b["figures"].as_array().unwrap();
+    let svgs = std::fs::read_dir(&out)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "svg")
+        })
+        .count();
+    assert_eq!(figs.len(), svgs, "every figure is on the page");
+    for f in figs {
+        assert!(
+            f["width"].as_f64().unwrap() > 300.0 && f["height"].as_f64().unwrap() > 200.0,
+            "{f}"
+        );
+        assert!(
+            f["elements"].as_u64().unwrap() > 50,
+            "figure {f} looks empty"
+        );
+    }
+    assert!(b["screenshot_non_white"].as_f64().unwrap() > 0.02, "{b}");
+    assert!(b["screenshot_colours"].as_u64().unwrap() > 20, "{b}");
+}
+
+#[test]
+fn bad_inputs_give_inconclusive_claims_listed_points_and_clear_errors() {
+    let t = TmpDir::new("report-bad");
+    // A single R: the trends over R cannot be decided, which is not an error.
+    let ws = run_study(&t, "one", "[1000.0]");
+    let out = t.join("one-out");
+    ok(&t, &["study", "report", s(&ws), "-o", s(&out)]);
+    let vd = verdicts(&report_json(&out));
+    for k in [1, 3, 4] {
+        assert_eq!(vd[k], "inconclusive", "claim {}", k + 1);
+    }
+    // A point whose analysis.json is damaged is listed and left out.
+    let points: Vec<PathBuf> = std::fs::read_dir(ws.join("workspace"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    std::fs::write(points[0].join("analysis.json"), "{ not json").unwrap();
+    // And one that has not run yet: its recording gone (moved aside).
+    std::fs::rename(points[1].join("run.mcap"), t.join("aside.mcap")).unwrap();
+    let r = ok(&t, &["study", "report", s(&ws), "-o", s(&out)]);
+    assert!(r.stdout.contains("2 point(s) left out"), "{}", r.stdout);
+    let v = report_json(&out);
+    let ex: Vec<String> = v["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|p| p["excluded"].as_str().map(String::from))
+        .collect();
+    assert_eq!(ex.len(), 2, "{ex:?}");
+    assert!(
+        ex.iter()
+            .any(|e| e.contains("analysis.json cannot be used")),
+        "{ex:?}"
+    );
+    assert!(ex.iter().any(|e| e.contains("not finished")), "{ex:?}");
+    assert!(v["core_hours_left"].as_f64().unwrap() > 0.0);
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(html.contains("analysis.json cannot be used"));
+    // An empty workspace: a clear error naming it.
+    for p in &points {
+        std::fs::remove_dir_all(p).unwrap();
+    }
+    let r = cm(&t, &["study", "report", s(&ws), "-o", s(&out)]);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(r.stderr.contains("holds no points"), "{}", r.stderr);
+    // Not a workspace at all.
+    let r = cm(
+        &t,
+        &["study", "report", s(&t.join("nowhere")), "-o", s(&out)],
+    );
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(r.stderr.contains("not a study workspace"), "{}", r.stderr);
+}
