@@ -125,11 +125,11 @@ impl Chart {
         let legend = self.series.iter().any(|s| !s.label.is_empty())
             || self.lines.iter().any(|l| l.label.is_some());
         if legend {
-            let k = 0.12 * (self.series.len() + self.lines.len()) as f64;
+            let k = (0.07 * (self.series.len() + self.lines.len()) as f64).min(0.6);
             hi = if self.logy {
-                hi * (hi / lo).powf(k.min(0.8))
+                hi * (hi / lo).powf(0.6 * k)
             } else {
-                hi + (hi - lo) * k.min(0.8)
+                hi + (hi - lo) * k
             };
         }
         Some((xr, (lo, hi)))

@@ -69,7 +69,7 @@ fn claim1(r: &StudyReport) -> Claim {
                     .map(|v| format!("{:.3}", v * 1e3))
                     .unwrap_or("-".into()),
                 p.residual_runs
-                    .map(|(n, e)| format!("{n} (random: {e:.1})"))
+                    .map(|(n, e, sd)| format!("{n} (random: {e:.1} ± {sd:.1})"))
                     .unwrap_or("-".into()),
             ]);
         }
@@ -101,9 +101,13 @@ fn claim1(r: &StudyReport) -> Claim {
             )
         }
     };
-    let few_runs = rows
+    let runs: Vec<(usize, f64, f64)> = base
         .iter()
-        .filter(|row| row[7].starts_with(|c: char| c.is_ascii_digit()))
+        .flat_map(|g| g.points.iter().filter_map(|&i| r.points[i].residual_runs))
+        .collect();
+    let curved = runs
+        .iter()
+        .filter(|(n, e, sd)| (*n as f64) < e - Z * sd)
         .count();
     Claim {
         number: 1,
@@ -114,8 +118,9 @@ fn claim1(r: &StudyReport) -> Claim {
         verdict,
         why,
         evidence: vec![format!(
-            "{} points; residual sign runs given for {few_runs} of them",
-            rows.len()
+            "{} points; at {curved} of the {} with residual runs, the residuals change sign fewer times than at random by more than {Z} standard deviations: a systematic curvature, which R² does not show",
+            rows.len(),
+            runs.len()
         )],
         table: Some((
             ["dim", "R_λ", "ρ_v", "seed", "R²", "dΛ/dx [1/m]", "Λ = 0 at x [mm]", "residual sign runs"]
@@ -278,6 +283,9 @@ fn rise_and_plateau(r: &StudyReport, dim: usize) -> (Verdict, String, Vec<String
         ));
     }
     let missing = missing_r(r, dim, rho, "", |_| true);
+    if !missing.is_empty() {
+        ev.push(missing.clone());
+    }
     match (rise, flat) {
         (Some((b, s)), _) if b < -Z * s => (
             Verdict::Contradicted,
@@ -305,10 +313,9 @@ fn rise_and_plateau(r: &StudyReport, dim: usize) -> (Verdict, String, Vec<String
         _ => (
             Verdict::Inconclusive,
             format!(
-                "{dim}D: needs at least 2 R values with error bars on each side of R_c = {PAPER_RC} (has {} at R <= {PAPER_RC}, {} at R >= {PAPER_RC}){}",
+                "{dim}D: needs at least 2 R values with error bars on each side of R_c = {PAPER_RC} (has {} at R <= {PAPER_RC}, {} at R >= {PAPER_RC}; the missing points and their cost are listed below)",
                 below.len(),
                 above.len(),
-                if missing.is_empty() { String::new() } else { format!("; {missing}") }
             ),
             ev,
         ),
@@ -921,7 +928,7 @@ fn claim6(r: &StudyReport) -> Claim {
                 .to_vec(),
             rows,
         )),
-        figures: vec!["fig6_msd".into()],
+        figures: vec!["fig6_msd".into(), "fig6b_msd_distance".into()],
     }
 }
 

@@ -125,8 +125,9 @@ pub struct PointRow {
     pub r2: Option<f64>,
     /// Where the fitted line crosses Lambda = 0 [m].
     pub entrance_length: Option<f64>,
-    /// Sign runs of the fit residuals, and the number expected at random.
-    pub residual_runs: Option<(usize, f64)>,
+    /// Sign runs of the fit residuals, the number expected at random and
+    /// its standard deviation (Wald-Wolfowitz).
+    pub residual_runs: Option<(usize, f64, f64)>,
     /// D(x_ref) [m^2/s].
     pub d_ref: Option<f64>,
     /// Its block standard error.
@@ -459,6 +460,9 @@ pub fn build(ws: &Workspace) -> Result<StudyReport, StudyError> {
         notes,
     };
     r.controls = controls(&r);
+    if let Some(n) = dt_note(&r.controls) {
+        r.notes.push(n);
+    }
     r.claims = super::claims::all(&r);
     Ok(r)
 }
@@ -487,12 +491,15 @@ fn fill(row: &mut PointRow, a: Analysis) {
             .collect();
         let pos = res.iter().filter(|r| **r > 0.0).count() as f64;
         let neg = res.iter().filter(|r| **r < 0.0).count() as f64;
-        if pos + neg >= 2.0 {
+        let n = pos + neg;
+        if n >= 3.0 && pos > 0.0 && neg > 0.0 {
             let runs = 1 + res
                 .windows(2)
                 .filter(|w| (w[0] > 0.0) != (w[1] > 0.0))
                 .count();
-            row.residual_runs = Some((runs, 1.0 + 2.0 * pos * neg / (pos + neg)));
+            let pn = 2.0 * pos * neg;
+            let var = pn * (pn - n) / (n * n * (n - 1.0));
+            row.residual_runs = Some((runs, 1.0 + pn / n, var.max(0.0).sqrt()));
         }
     }
     if let Some(b) = &a.blocks {
@@ -682,6 +689,34 @@ fn controls(r: &StudyReport) -> Vec<ControlRow> {
         });
     }
     out
+}
+
+/// What the time-step controls say about convergence: whether the larger
+/// dt changes dLambda/dx anywhere it was tried.
+fn dt_note(controls: &[ControlRow]) -> Option<String> {
+    let larger: Vec<&ControlRow> = controls
+        .iter()
+        .filter(|c| c.condition.starts_with("numerics.dt="))
+        .collect();
+    if larger.is_empty() {
+        return None;
+    }
+    let tested: Vec<(&ControlRow, f64)> = larger
+        .iter()
+        .filter_map(|c| c.slope_z.map(|z| (*c, z)))
+        .collect();
+    let list = tested
+        .iter()
+        .map(|(c, z)| format!("{} at R = {}: {z:+.1} SE", c.condition, c.reynolds))
+        .collect::<Vec<_>>()
+        .join(", ");
+    Some(if tested.is_empty() {
+        "time-step controls: no error bars, so convergence in dt cannot be judged".into()
+    } else if tested.iter().all(|(_, z)| z.abs() <= Z) {
+        format!("time-step controls: dLambda/dx does not change beyond the errors at any dt tried ({list}); a study may use the largest of them (it halves the cost per doubling)")
+    } else {
+        format!("time-step controls: dLambda/dx changes with dt beyond the errors ({list}); keep the base dt")
+    })
 }
 
 /// The paper's R values missing from each (dim, rho, condition) the study

@@ -432,6 +432,57 @@ fn fig6(r: &StudyReport) -> Option<Figure> {
     })
 }
 
+fn fig6b(r: &StudyReport) -> Option<Figure> {
+    let mut c = Chart {
+        title: "Lateral MSD against the distance travelled since entry (base condition)".into(),
+        xlabel: "distance travelled x − x_entry [mm]".into(),
+        ylabel: "⟨(y − y_entry)²⟩ [m²]".into(),
+        logx: true,
+        logy: true,
+        legend_upper_left: true,
+        ..Default::default()
+    };
+    let mut k = 0;
+    for dim in [2, 3] {
+        let Some(&rho) = r.densities(dim).first() else { continue };
+        for g in r.base_series(dim, rho) {
+            let Some(ms) = r.points[g.points[0]].analysis.as_ref().and_then(|a| a.msd.as_ref()) else {
+                continue;
+            };
+            for (rows, refl) in [(&ms.distance_rows, false), (&ms.reflected_distance_rows, true)] {
+                let pts: Vec<(f64, f64, Option<f64>)> = rows
+                    .iter()
+                    .filter(|x| x.msd > 0.0 && x.distance > 0.0 && x.particles >= 10)
+                    .map(|x| (x.distance * 1e3, x.msd, None))
+                    .collect();
+                if pts.is_empty() {
+                    continue;
+                }
+                c.series.push(Series {
+                    label: format!(
+                        "{dim}D R_λ = {}{}",
+                        g.reynolds,
+                        if refl { ", reflected" } else { "" }
+                    ),
+                    points: pts,
+                    filled: !refl,
+                    joined: !refl,
+                    colour: k,
+                });
+            }
+            k += 1;
+        }
+    }
+    if c.series.is_empty() {
+        return None;
+    }
+    Some(Figure {
+        name: "fig6b_msd_distance".into(),
+        caption: "The same MSD against the distance travelled since entry: free particles filled and joined, particles reflected at a side boundary open (their displacement is folded back by the boundary).".into(),
+        svg: svg(&c, size_of(&c)).ok()?,
+    })
+}
+
 fn fig7(r: &StudyReport) -> Option<Figure> {
     let conds = r.conditions();
     if conds.is_empty() {
@@ -493,6 +544,7 @@ pub fn figures(r: &StudyReport) -> Vec<Figure> {
         fig4(r, true),
         fig5(r),
         fig6(r),
+        fig6b(r),
         fig7(r),
     ]
     .into_iter()
