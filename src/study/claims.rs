@@ -240,16 +240,13 @@ fn points_of(gs: &[&Group], f: impl Fn(&Group) -> Option<Est>) -> (Vec<(f64, f64
 }
 
 /// Evaluates claim 2 for one dimension: (verdict, why, evidence, hinge).
-fn rise_and_plateau(r: &StudyReport, dim: usize) -> (Verdict, String, Vec<String>) {
-    let Some(&rho) = r.densities(dim).first() else {
-        return (Verdict::Inconclusive, format!("no {dim}D points"), vec![]);
-    };
+fn rise_and_plateau(r: &StudyReport, dim: usize, rho: f64) -> (Verdict, String, Vec<String>) {
     let gs = r.base_series(dim, rho);
     let (pts, no_err) = points_of(&gs, |g| g.slope.clone());
     let mut ev = vec![];
     if no_err > 0 {
         ev.push(format!(
-            "{dim}D: {no_err} R value(s) without an error bar left out"
+            "{dim}D ρ_v = {rho}: {no_err} R value(s) without an error bar left out"
         ));
     }
     let below: Vec<(f64, f64, f64)> = pts.iter().copied().filter(|p| p.0 <= PAPER_RC).collect();
@@ -268,7 +265,7 @@ fn rise_and_plateau(r: &StudyReport, dim: usize) -> (Verdict, String, Vec<String
     let flat = trend(&above);
     if let Some((b, s)) = rise {
         ev.push(format!(
-            "{dim}D: slope of dΛ/dx against R for R <= {PAPER_RC}: {} ± {} per unit R ({:+.1} SE)",
+            "{dim}D ρ_v = {rho}: slope of dΛ/dx against R for R <= {PAPER_RC}: {} ± {} per unit R ({:+.1} SE)",
             fmt(b),
             fmt(s),
             b / s
@@ -276,7 +273,7 @@ fn rise_and_plateau(r: &StudyReport, dim: usize) -> (Verdict, String, Vec<String
     }
     if let Some((b, s)) = flat {
         ev.push(format!(
-            "{dim}D: slope of dΛ/dx against R for R >= {PAPER_RC}: {} ± {} per unit R ({:+.1} SE)",
+            "{dim}D ρ_v = {rho}: slope of dΛ/dx against R for R >= {PAPER_RC}: {} ± {} per unit R ({:+.1} SE)",
             fmt(b),
             fmt(s),
             b / s
@@ -289,31 +286,31 @@ fn rise_and_plateau(r: &StudyReport, dim: usize) -> (Verdict, String, Vec<String
     match (rise, flat) {
         (Some((b, s)), _) if b < -Z * s => (
             Verdict::Contradicted,
-            format!("{dim}D: dΛ/dx falls with R below R_c ({:+.1} SE)", b / s),
+            format!("{dim}D ρ_v = {rho}: dΛ/dx falls with R below R_c ({:+.1} SE)", b / s),
             ev,
         ),
         (_, Some((b, s))) if b.abs() > Z * s => (
             Verdict::Contradicted,
             format!(
-                "{dim}D: dΛ/dx is not constant above R_c = {PAPER_RC}: it changes by {:+.1} SE over the R range",
+                "{dim}D ρ_v = {rho}: dΛ/dx is not constant above R_c = {PAPER_RC}: it changes by {:+.1} SE over the R range",
                 b / s
             ),
             ev,
         ),
         (Some((b, s)), Some(_)) if b > Z * s => (
             Verdict::Reproduced,
-            format!("{dim}D: rises below R_c ({:+.1} SE) and is constant above within {Z} SE", b / s),
+            format!("{dim}D ρ_v = {rho}: rises below R_c ({:+.1} SE) and is constant above within {Z} SE", b / s),
             ev,
         ),
         (Some((b, s)), Some(_)) => (
             Verdict::Inconclusive,
-            format!("{dim}D: the rise below R_c is within the errors ({:+.1} SE)", b / s),
+            format!("{dim}D ρ_v = {rho}: the rise below R_c is within the errors ({:+.1} SE)", b / s),
             ev,
         ),
         _ => (
             Verdict::Inconclusive,
             format!(
-                "{dim}D: needs at least 2 R values with error bars on each side of R_c = {PAPER_RC} (has {} at R <= {PAPER_RC}, {} at R >= {PAPER_RC}; the missing points and their cost are listed below)",
+                "{dim}D ρ_v = {rho}: needs at least 2 R values with error bars on each side of R_c = {PAPER_RC} (has {} at R <= {PAPER_RC}, {} at R >= {PAPER_RC}; the missing points and their cost are listed below)",
                 below.len(),
                 above.len(),
             ),
@@ -388,9 +385,11 @@ fn claim2(r: &StudyReport) -> Claim {
             ));
             continue;
         }
-        let (v, w, ev) = rise_and_plateau(r, dim);
-        parts.push((v, w));
-        evidence.extend(ev);
+        for rho in r.densities(dim) {
+            let (v, w, ev) = rise_and_plateau(r, dim, rho);
+            parts.push((v, w));
+            evidence.extend(ev);
+        }
     }
     let (verdict, why) = combine_verdicts(&parts);
     Claim {
@@ -961,15 +960,15 @@ fn claim7(r: &StudyReport) -> Claim {
         ]);
         if let Some(z) = c.slope_z {
             if c.reynolds < CONTACT_R {
-                below.push((c.reynolds, z));
+                below.push((c.reynolds, c.volume_fraction, z));
             } else {
-                above.push((c.reynolds, z));
+                above.push((c.reynolds, c.volume_fraction, z));
             }
         }
     }
-    let list = |v: &[(f64, f64)]| {
+    let list = |v: &[(f64, f64, f64)]| {
         v.iter()
-            .map(|(re, z)| format!("R = {re}: {z:+.1} SE"))
+            .map(|(re, rho, z)| format!("R = {re}, ρ_v = {rho}: {z:+.1} SE"))
             .collect::<Vec<_>>()
             .join(", ")
     };
@@ -978,7 +977,7 @@ fn claim7(r: &StudyReport) -> Claim {
             Verdict::Inconclusive,
             format!("no contacts-off control below R = {CONTACT_R}"),
         )
-    } else if below.iter().all(|b| b.1.abs() <= Z) {
+    } else if below.iter().all(|b| b.2.abs() <= Z) {
         (
             Verdict::Reproduced,
             format!(
@@ -1000,7 +999,7 @@ fn claim7(r: &StudyReport) -> Claim {
             Verdict::Inconclusive,
             format!("no contacts-off control at R >= {CONTACT_R}"),
         )
-    } else if above.iter().all(|b| b.1.abs() > Z) {
+    } else if above.iter().all(|b| b.2.abs() > Z) {
         (
             Verdict::Reproduced,
             format!(

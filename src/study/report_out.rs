@@ -444,12 +444,21 @@ fn fig6b(r: &StudyReport) -> Option<Figure> {
     };
     let mut k = 0;
     for dim in [2, 3] {
-        let Some(&rho) = r.densities(dim).first() else { continue };
+        let Some(&rho) = r.densities(dim).first() else {
+            continue;
+        };
         for g in r.base_series(dim, rho) {
-            let Some(ms) = r.points[g.points[0]].analysis.as_ref().and_then(|a| a.msd.as_ref()) else {
+            let Some(ms) = r.points[g.points[0]]
+                .analysis
+                .as_ref()
+                .and_then(|a| a.msd.as_ref())
+            else {
                 continue;
             };
-            for (rows, refl) in [(&ms.distance_rows, false), (&ms.reflected_distance_rows, true)] {
+            for (rows, refl) in [
+                (&ms.distance_rows, false),
+                (&ms.reflected_distance_rows, true),
+            ] {
                 let pts: Vec<(f64, f64, Option<f64>)> = rows
                     .iter()
                     .filter(|x| x.msd > 0.0 && x.distance > 0.0 && x.particles >= 10)
@@ -484,53 +493,69 @@ fn fig6b(r: &StudyReport) -> Option<Figure> {
 }
 
 fn fig7(r: &StudyReport) -> Option<Figure> {
-    let conds = r.conditions();
-    if conds.is_empty() {
+    if r.controls.is_empty() {
         return None;
     }
     let mut c = Chart {
         title: "Controls: dΛ/dx of the control over the base".into(),
         xlabel: "R_λ".into(),
-        ylabel: "dΛ/dx control / base".into(),
+        ylabel: "dΛ/dx control / base (log)".into(),
+        logy: true,
         legend_upper_left: true,
         ..Default::default()
     };
-    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
-    for (k, cond) in conds.iter().enumerate() {
-        let mut pts: Vec<(f64, f64, Option<f64>)> = Vec::new();
-        for row in r.controls.iter().filter(|x| &x.condition == cond) {
-            if let Some(q) = &row.slope_ratio {
-                pts.push((row.reynolds, q.value, q.se));
-                lo = lo.min(row.reynolds);
-                hi = hi.max(row.reynolds);
-            }
+    // One series per control, dimension and density.
+    let mut keys: Vec<(String, usize, u64)> = Vec::new();
+    for row in &r.controls {
+        let k = (
+            row.condition.clone(),
+            row.dim,
+            row.volume_fraction.to_bits(),
+        );
+        if !keys.contains(&k) {
+            keys.push(k);
         }
-        let dims: Vec<usize> = r
+    }
+    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+    for (n, (cond, dim, rho)) in keys.iter().enumerate() {
+        let mut pts: Vec<(f64, f64, Option<f64>)> = r
             .controls
             .iter()
-            .filter(|x| &x.condition == cond)
-            .map(|x| x.dim)
+            .filter(|x| {
+                &x.condition == cond && x.dim == *dim && x.volume_fraction.to_bits() == *rho
+            })
+            .filter_map(|x| {
+                x.slope_ratio
+                    .as_ref()
+                    .filter(|q| q.value > 0.0)
+                    .map(|q| (x.reynolds, q.value, q.se))
+            })
             .collect();
         pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for p in &pts {
+            lo = lo.min(p.0);
+            hi = hi.max(p.0);
+        }
         c.series.push(Series {
-            label: cond.clone(),
+            label: format!("{cond} ({dim}D, ρ_v = {})", f64::from_bits(*rho)),
             points: pts,
-            filled: dims.contains(&3),
+            filled: *dim == 3,
             joined: true,
-            colour: k,
+            colour: n,
         });
     }
-    if lo.is_finite() {
-        c.lines.push(Line {
-            label: Some("no change".into()),
-            points: vec![(lo, 1.0), (hi, 1.0)],
-            colour: None,
-            dashed: true,
-        });
+    if !lo.is_finite() {
+        return None;
     }
+    c.lines.push(Line {
+        label: Some("no change".into()),
+        points: vec![(lo, 1.0), (hi, 1.0)],
+        colour: None,
+        dashed: true,
+    });
     Some(Figure {
         name: "fig7_controls".into(),
-        caption: "Each control's dΛ/dx over the base's at the same dimension, R_λ and density (error bars propagated from both).".into(),
+        caption: "Each control's dΛ/dx over the base's at the same dimension, R_λ and density, on a log scale (error bars propagated from both).".into(),
         svg: svg(&c, size_of(&c)).ok()?,
     })
 }
