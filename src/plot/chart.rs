@@ -127,7 +127,7 @@ impl Chart {
         if legend {
             let k = (0.07 * (self.series.len() + self.lines.len()) as f64).min(0.6);
             hi = if self.logy {
-                hi * (hi / lo).powf(0.6 * k)
+                hi * (hi / lo).powf(k)
             } else {
                 hi + (hi - lo) * k
             };
