@@ -515,12 +515,17 @@ fn claim4(r: &StudyReport) -> Claim {
                 continue;
             };
             let z = a.z_diff(b);
+            let raw = match (&g3.slope, &g2.slope) {
+                (Some(x), Some(y)) => x.ratio(y).map(|q| q.show()).unwrap_or("-".into()),
+                _ => "-".into(),
+            };
             rows.push(vec![
                 fmt(g3.reynolds),
                 a.show(),
                 b.show(),
                 a.ratio(b).map(|q| q.show()).unwrap_or("-".into()),
                 z.map(|z| format!("{z:+.1}")).unwrap_or("-".into()),
+                raw,
             ]);
             if let Some(z) = z {
                 if g3.reynolds < PAPER_RC {
@@ -598,7 +603,7 @@ fn claim4(r: &StudyReport) -> Claim {
         )),
     }
     let (verdict, why) = combine_verdicts(&parts);
-    evidence.push("compared as (L_y/n_s) dΛ/dx, the growth in interval widths per unit length, because the 2D and 3D boxes differ in L_y; the raw dΛ/dx are in claim 2's table".into());
+    evidence.push("compared as (L_y/n_s) dΛ/dx, the growth in interval widths per unit length, because the 2D and 3D boxes differ in L_y (2 mm and 1 mm in the paper); the raw ratio of dΛ/dx is in the last column: with the same n_s in both boxes it favours the narrower box by L_y(2D)/L_y(3D), and the verdict can differ from it".into());
     if let Some(&rho) = common.first() {
         let m = missing_r(r, 3, rho, "", |_| true);
         if !m.is_empty() {
@@ -615,7 +620,7 @@ fn claim4(r: &StudyReport) -> Claim {
         why,
         evidence,
         table: Some((
-            ["R_λ", "3D rate", "2D rate", "3D / 2D", "3D − 2D [SE]"].map(String::from).to_vec(),
+            ["R_λ", "3D rate", "2D rate", "3D / 2D", "3D − 2D [SE]", "raw dΛ/dx 3D / 2D"].map(String::from).to_vec(),
             rows,
         )),
         figures: vec!["fig4b_rate".into()],
