@@ -547,6 +547,20 @@ fn fig7(r: &StudyReport) -> Option<Figure> {
     if !lo.is_finite() {
         return None;
     }
+    // Log scale only where the ratios span more than a factor 3 (a narrow
+    // log axis gets almost no tick labels).
+    let ys: Vec<f64> = c
+        .series
+        .iter()
+        .flat_map(|s| s.points.iter().map(|p| p.1))
+        .collect();
+    let (ymin, ymax) = ys
+        .iter()
+        .fold((1.0f64, 1.0f64), |(a, b), &y| (a.min(y), b.max(y)));
+    c.logy = ymax / ymin > 3.0;
+    if !c.logy {
+        c.ylabel = "dΛ/dx control / base".into();
+    }
     c.lines.push(Line {
         label: Some("no change".into()),
         points: vec![(lo, 1.0), (hi, 1.0)],
@@ -555,7 +569,7 @@ fn fig7(r: &StudyReport) -> Option<Figure> {
     });
     Some(Figure {
         name: "fig7_controls".into(),
-        caption: "Each control's dΛ/dx over the base's at the same dimension, R_λ and density, on a log scale (error bars propagated from both).".into(),
+        caption: "Each control's dΛ/dx over the base's at the same dimension, R_λ and density (log scale where the ratios span more than a factor 3; error bars propagated from both).".into(),
         svg: svg(&c, size_of(&c)).ok()?,
     })
 }
