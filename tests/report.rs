@@ -5,65 +5,17 @@
 //! screenshot. Then the bad inputs: a single-R study, a failed analysis, a
 //! study still running, an empty workspace.
 
+#[path = "common/cli.rs"]
+mod cli;
 #[path = "common/python.rs"]
 mod python;
 #[path = "common/rec.rs"]
 mod rec;
 
-use rec::{bin, TmpDir};
+use cli::{cm, ok, repo, s};
+use rec::TmpDir;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-struct Out {
-    code: Option<i32>,
-    stdout: String,
-    stderr: String,
-}
-
-fn cm(t: &TmpDir, args: &[&str]) -> Out {
-    let rate = t.join("rate.json");
-    std::fs::write(
-        &rate,
-        r#"{"rate_2d": 1.0e7, "rate_3d": 5.0e6, "source": "test rates"}"#,
-    )
-    .unwrap();
-    let o = Command::new(bin())
-        .args(args)
-        .env("CHANMIX_RATE_FILE", &rate)
-        .output()
-        .expect("chanmix runs");
-    let r = Out {
-        code: o.status.code(),
-        stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
-    };
-    assert!(
-        !r.stderr.contains("panicked"),
-        "chanmix {args:?} panicked:\n{}",
-        r.stderr
-    );
-    r
-}
-
-fn ok(t: &TmpDir, args: &[&str]) -> Out {
-    let r = cm(t, args);
-    assert_eq!(
-        r.code,
-        Some(0),
-        "chanmix {args:?} failed:\n{}{}",
-        r.stdout,
-        r.stderr
-    );
-    r
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-fn repo() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
 
 /// A 2 x 0.5 mm channel of the paper's model (about 320 particles): R = 300,
 /// 500, 1000 and the contacts-off control at 1000, one seed; `reynolds`

@@ -5,65 +5,18 @@
 //! number of times, by a wall-time limit or a signal, with two runners or a
 //! damaged recording, end byte-identical to an uninterrupted recording.
 
+#[path = "common/cli.rs"]
+mod cli;
 #[path = "common/python.rs"]
 mod python;
 #[path = "common/rec.rs"]
 mod rec;
 
+use cli::{cm, ok, rate_file, repo, s};
 use rec::{bin, TmpDir};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-/// A rate file with round numbers, so that no test measures the machine.
-fn rate_file(t: &TmpDir) -> PathBuf {
-    let p = t.join("rate.json");
-    std::fs::write(
-        &p,
-        r#"{"rate_2d": 1.0e7, "rate_3d": 5.0e6, "source": "test rates"}"#,
-    )
-    .unwrap();
-    p
-}
-
-struct Out {
-    code: Option<i32>,
-    stdout: String,
-    stderr: String,
-}
-
-fn cm(t: &TmpDir, args: &[&str]) -> Out {
-    let o = Command::new(bin())
-        .args(args)
-        .env("CHANMIX_RATE_FILE", rate_file(t))
-        .output()
-        .expect("chanmix runs");
-    let r = Out {
-        code: o.status.code(),
-        stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
-    };
-    assert!(
-        !r.stderr.contains("panicked"),
-        "chanmix {args:?} panicked:\n{}",
-        r.stderr
-    );
-    r
-}
-
-fn ok(t: &TmpDir, args: &[&str]) -> Out {
-    let r = cm(t, args);
-    assert_eq!(r.code, Some(0), "chanmix {args:?} failed:\n{}", r.stderr);
-    r
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-fn repo() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
 
 /// A small study on quick-2d (318 particles, pre-filled).
 fn tiny_study(t: &TmpDir, name: &str, body: &str) -> PathBuf {

@@ -179,19 +179,38 @@ fn particles(e: &Expect, a: ParticleArrays<'_>, vectors: &[(&str, &[f64])]) -> O
         })
 }
 
+/// Borrows the particle arrays of a message that names them as
+/// `ParticlesMsg` and `CheckpointMsg` both do, so the two checks cannot
+/// pass different arrays to [`particles`].
+macro_rules! particle_arrays {
+    ($m:expr) => {
+        ParticleArrays {
+            step: $m.step,
+            id: &$m.id,
+            species: &$m.species,
+            tracer: &$m.tracer,
+            entry_step: &$m.entry_step,
+            reflections: &$m.reflections,
+        }
+    };
+}
+
+/// The tracer pool's chi (one per tracer), acceleration and velocity (dim
+/// per tracer): lengths first, then finiteness, in that order, so a
+/// `/tracers` frame and a checkpoint report the same fault the same way.
+fn tracer_pool(e: &Expect, names: [&str; 3], arrays: [&[f64]; 3]) -> Option<String> {
+    let per = [1, e.dim, e.dim];
+    (0..3)
+        .find_map(|k| len_is(names[k], arrays[k].len(), e.pool * per[k]))
+        .or_else(|| (0..3).find_map(|k| finite(names[k], arrays[k])))
+}
+
 impl Invariants for ParticlesMsg {
     head!(Topic::Particles);
     fn violation(&self, e: &Expect) -> Option<String> {
         particles(
             e,
-            ParticleArrays {
-                step: self.step,
-                id: &self.id,
-                species: &self.species,
-                tracer: &self.tracer,
-                entry_step: &self.entry_step,
-                reflections: &self.reflections,
-            },
+            particle_arrays!(self),
             &[
                 ("pos", &self.pos),
                 ("vel", &self.vel),
@@ -204,12 +223,7 @@ impl Invariants for ParticlesMsg {
 impl Invariants for TracersMsg {
     head!(Topic::Tracers);
     fn violation(&self, e: &Expect) -> Option<String> {
-        len_is("chi", self.chi.len(), e.pool)
-            .or_else(|| len_is("acc", self.acc.len(), e.pool * e.dim))
-            .or_else(|| len_is("vel", self.vel.len(), e.pool * e.dim))
-            .or_else(|| finite("chi", &self.chi))
-            .or_else(|| finite("acc", &self.acc))
-            .or_else(|| finite("vel", &self.vel))
+        tracer_pool(e, ["chi", "acc", "vel"], [&self.chi, &self.acc, &self.vel])
     }
 }
 
@@ -278,14 +292,7 @@ impl Invariants for CheckpointMsg {
         }
         particles(
             e,
-            ParticleArrays {
-                step: self.step,
-                id: &self.id,
-                species: &self.species,
-                tracer: &self.tracer,
-                entry_step: &self.entry_step,
-                reflections: &self.reflections,
-            },
+            particle_arrays!(self),
             &[
                 ("pos", &self.pos),
                 ("vel", &self.vel),
@@ -293,12 +300,13 @@ impl Invariants for CheckpointMsg {
                 ("entry_pos", &self.entry_pos),
             ],
         )
-        .or_else(|| len_is("tracer_chi", self.tracer_chi.len(), e.pool))
-        .or_else(|| len_is("tracer_acc", self.tracer_acc.len(), e.pool * e.dim))
-        .or_else(|| len_is("tracer_vel", self.tracer_vel.len(), e.pool * e.dim))
-        .or_else(|| finite("tracer_chi", &self.tracer_chi))
-        .or_else(|| finite("tracer_acc", &self.tracer_acc))
-        .or_else(|| finite("tracer_vel", &self.tracer_vel))
+        .or_else(|| {
+            tracer_pool(
+                e,
+                ["tracer_chi", "tracer_acc", "tracer_vel"],
+                [&self.tracer_chi, &self.tracer_acc, &self.tracer_vel],
+            )
+        })
         .or_else(|| finite("inflow_debt", &[self.inflow_debt]))
         .or_else(|| {
             self.id

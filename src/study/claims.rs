@@ -2,7 +2,9 @@
 //! in the code, independent of any result: the report applies it to
 //! whatever the study holds and gives the verdict it yields.
 
-use super::report::{Claim, Est, Group, StudyReport, Verdict, CONTACT_R, PAPER_RC, Z};
+use super::report::{
+    condition_label, Claim, Est, Group, StudyReport, Verdict, CONTACT_R, PAPER_RC, Z,
+};
 
 fn fmt(v: f64) -> String {
     crate::analysis::output::sig(v, 3)
@@ -335,18 +337,22 @@ fn combine_verdicts(parts: &[(Verdict, String)]) -> (Verdict, String) {
     (v, why)
 }
 
+/// The first four cells of a row about a group (dimension, R_lambda,
+/// rho_v, condition), the same in every claim's table.
+fn group_cells(g: &Group) -> Vec<String> {
+    vec![
+        format!("{}D", g.dim),
+        fmt(g.reynolds),
+        fmt(g.volume_fraction),
+        condition_label(&g.condition),
+    ]
+}
+
 fn slope_table(r: &StudyReport) -> (Vec<String>, Vec<Vec<String>>) {
     let mut rows = Vec::new();
     for g in &r.groups {
-        rows.push(vec![
-            format!("{}D", g.dim),
-            fmt(g.reynolds),
-            fmt(g.volume_fraction),
-            if g.condition.is_empty() {
-                "base".into()
-            } else {
-                g.condition.clone()
-            },
+        let mut row = group_cells(g);
+        row.extend([
             g.seeds.len().to_string(),
             est_or_dash(&g.slope),
             g.slope
@@ -355,6 +361,7 @@ fn slope_table(r: &StudyReport) -> (Vec<String>, Vec<Vec<String>>) {
                 .unwrap_or_default(),
             est_or_dash(&g.rate),
         ]);
+        rows.push(row);
     }
     (
         [
@@ -841,15 +848,8 @@ fn claim6(r: &StudyReport) -> Claim {
         let stokes = p.label.contains("stokes") || g.condition.contains("stokes");
         let (pred, why) = predicted_exponent(&p.scales, stokes);
         let (pa, refl) = p.msd_particles.unwrap_or((0, 0));
-        rows.push(vec![
-            format!("{}D", g.dim),
-            fmt(g.reynolds),
-            fmt(g.volume_fraction),
-            if g.condition.is_empty() {
-                "base".into()
-            } else {
-                g.condition.clone()
-            },
+        let mut row = group_cells(g);
+        row.extend([
             est_or_dash(&g.msd_exponent),
             fmt(pred),
             format!("{pa} ({refl} reflected)"),
@@ -858,6 +858,7 @@ fn claim6(r: &StudyReport) -> Claim {
             fmt(p.scales.t_lagrangian * 1e3),
             fmt(p.scales.t_eta * 1e3),
         ]);
+        rows.push(row);
         if let Some(e) = &g.msd_exponent {
             let tol = e.se.map(|s| (Z * s).max(0.3)).unwrap_or(0.3);
             let near = [4.0, 2.0, 1.0]

@@ -181,6 +181,16 @@ fn scales_of(cfg: &crate::config::RunConfig) -> Scales {
     }
 }
 
+/// How a table names a condition: "base" for the study's base (the empty
+/// condition string), else the condition itself (e.g. "contacts=false").
+pub fn condition_label(condition: &str) -> String {
+    if condition.is_empty() {
+        "base".into()
+    } else {
+        condition.to_string()
+    }
+}
+
 /// The points of one (dim, R, rho, condition), over seeds.
 #[derive(Clone, Debug, Serialize)]
 pub struct Group {

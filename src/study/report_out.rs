@@ -3,7 +3,7 @@
 //! `report.md` (the same for a repository, figures as files beside it) and
 //! every number as CSV and JSON.
 
-use super::report::{Group, StudyReport, Verdict};
+use super::report::{condition_label, Group, StudyReport, Verdict};
 use super::StudyError;
 use crate::analysis::output::sig;
 use crate::plot::chart::{svg, Chart, Line, Series};
@@ -363,6 +363,29 @@ fn fig5(r: &StudyReport) -> Option<Figure> {
     })
 }
 
+/// The base condition's MSD tables that the two MSD figures draw: for each
+/// dimension its first density, then every R_lambda in order, each with the
+/// first seed's table. One walk for both figures, so that their series
+/// (and colours) stay in the same order.
+fn base_msds(r: &StudyReport) -> Vec<(usize, f64, &crate::analysis::msd::Msd)> {
+    let mut out = Vec::new();
+    for dim in [2, 3] {
+        let Some(&rho) = r.densities(dim).first() else {
+            continue;
+        };
+        for g in r.base_series(dim, rho) {
+            if let Some(ms) = r.points[g.points[0]]
+                .analysis
+                .as_ref()
+                .and_then(|a| a.msd.as_ref())
+            {
+                out.push((dim, g.reynolds, ms));
+            }
+        }
+    }
+    out
+}
+
 fn fig6(r: &StudyReport) -> Option<Figure> {
     let mut c = Chart {
         title: "Lateral MSD since entry, free particles (base condition)".into(),
@@ -375,37 +398,25 @@ fn fig6(r: &StudyReport) -> Option<Figure> {
     };
     let mut k = 0;
     let mut anchor: Option<(f64, f64)> = None;
-    for dim in [2, 3] {
-        let Some(&rho) = r.densities(dim).first() else {
+    for (dim, reynolds, ms) in base_msds(r) {
+        let pts: Vec<(f64, f64, Option<f64>)> = ms
+            .rows
+            .iter()
+            .filter(|x| x.msd > 0.0 && x.particles >= 10)
+            .map(|x| (x.lag * 1e3, x.msd, None))
+            .collect();
+        if pts.is_empty() {
             continue;
-        };
-        for g in r.base_series(dim, rho) {
-            let Some(ms) = r.points[g.points[0]]
-                .analysis
-                .as_ref()
-                .and_then(|a| a.msd.as_ref())
-            else {
-                continue;
-            };
-            let pts: Vec<(f64, f64, Option<f64>)> = ms
-                .rows
-                .iter()
-                .filter(|x| x.msd > 0.0 && x.particles >= 10)
-                .map(|x| (x.lag * 1e3, x.msd, None))
-                .collect();
-            if pts.is_empty() {
-                continue;
-            }
-            anchor = anchor.or(Some((pts[0].0, pts[0].1)));
-            c.series.push(Series {
-                label: format!("{dim}D R_λ = {}", g.reynolds),
-                points: pts,
-                filled: dim == 3,
-                joined: true,
-                colour: k,
-            });
-            k += 1;
         }
+        anchor = anchor.or(Some((pts[0].0, pts[0].1)));
+        c.series.push(Series {
+            label: format!("{dim}D R_λ = {reynolds}"),
+            points: pts,
+            filled: dim == 3,
+            joined: true,
+            colour: k,
+        });
+        k += 1;
     }
     let (t0, m0) = anchor?;
     let t1 = c
@@ -442,44 +453,29 @@ fn fig6b(r: &StudyReport) -> Option<Figure> {
         legend_upper_left: true,
         ..Default::default()
     };
-    let mut k = 0;
-    for dim in [2, 3] {
-        let Some(&rho) = r.densities(dim).first() else {
-            continue;
-        };
-        for g in r.base_series(dim, rho) {
-            let Some(ms) = r.points[g.points[0]]
-                .analysis
-                .as_ref()
-                .and_then(|a| a.msd.as_ref())
-            else {
+    for (k, (dim, reynolds, ms)) in base_msds(r).into_iter().enumerate() {
+        for (rows, refl) in [
+            (&ms.distance_rows, false),
+            (&ms.reflected_distance_rows, true),
+        ] {
+            let pts: Vec<(f64, f64, Option<f64>)> = rows
+                .iter()
+                .filter(|x| x.msd > 0.0 && x.distance > 0.0 && x.particles >= 10)
+                .map(|x| (x.distance * 1e3, x.msd, None))
+                .collect();
+            if pts.is_empty() {
                 continue;
-            };
-            for (rows, refl) in [
-                (&ms.distance_rows, false),
-                (&ms.reflected_distance_rows, true),
-            ] {
-                let pts: Vec<(f64, f64, Option<f64>)> = rows
-                    .iter()
-                    .filter(|x| x.msd > 0.0 && x.distance > 0.0 && x.particles >= 10)
-                    .map(|x| (x.distance * 1e3, x.msd, None))
-                    .collect();
-                if pts.is_empty() {
-                    continue;
-                }
-                c.series.push(Series {
-                    label: format!(
-                        "{dim}D R_λ = {}{}",
-                        g.reynolds,
-                        if refl { ", reflected" } else { "" }
-                    ),
-                    points: pts,
-                    filled: !refl,
-                    joined: !refl,
-                    colour: k,
-                });
             }
-            k += 1;
+            c.series.push(Series {
+                label: format!(
+                    "{dim}D R_λ = {reynolds}{}",
+                    if refl { ", reflected" } else { "" }
+                ),
+                points: pts,
+                filled: !refl,
+                joined: !refl,
+                colour: k,
+            });
         }
     }
     if c.series.is_empty() {
@@ -819,11 +815,7 @@ fn blocks(r: &StudyReport, study_toml: &str) -> Vec<Block> {
                     format!("{}D", m.dim),
                     m.reynolds.to_string(),
                     m.volume_fraction.to_string(),
-                    if m.condition.is_empty() {
-                        "base".into()
-                    } else {
-                        m.condition.clone()
-                    },
+                    condition_label(&m.condition),
                     s3(m.core_hours),
                 ]
             })
