@@ -34,6 +34,7 @@ pub mod analysis;
 pub mod cli;
 pub mod config;
 pub mod error;
+pub mod export;
 pub mod math;
 pub mod params;
 pub mod plot;

@@ -25,18 +25,61 @@ pub fn run(a: InfoArgs) -> Result<()> {
         .and_then(|d| d.parse().ok())
         .unwrap_or(f64::NAN);
     if a.format == "json" {
-        return print_json(&s, dt);
+        return print_json(&a.file, &s, dt);
     }
     print_identity(&a.file, &s);
     print_config(&s);
     print_contents(&s, dt);
+    println!("viewers");
+    for (channel, how) in viewers(&a.file, &s) {
+        println!("  {channel:<20} {how}");
+    }
     Ok(())
 }
 
+/// The channels a viewer can show and how, one line each: what a
+/// physicist arriving with a recording wants to know first.
+fn viewers(file: &Path, s: &Scan) -> Vec<(String, String)> {
+    let f = file.display();
+    let n = |t: &str| s.counts.get(t).copied().unwrap_or(0);
+    let mut v = Vec::new();
+    if n(crate::export::foxglove::PARTICLES_TOPIC) > 0 {
+        v.push((
+            crate::export::foxglove::PARTICLES_TOPIC.to_string(),
+            format!(
+                "Foxglove: open {f} (3D panel, frame {}; points colour by species or speed)",
+                crate::export::foxglove::FRAME_ID
+            ),
+        ));
+    }
+    if n(Topic::Particles.name()) > 0 {
+        v.push((
+            Topic::Particles.name().to_string(),
+            format!("OVITO/ASE: chanmix export {f} --format xyz -o DIR; ParaView: --format vtu -o DIR (open DIR/*.pvd); Foxglove: --format foxglove -o view.mcap"),
+        ));
+    } else if !s.checkpoints.is_empty() {
+        v.push((
+            Topic::Particles.name().to_string(),
+            format!("no frames recorded: chanmix export {f} --format xyz|vtu|foxglove -o OUT --resimulate --every K"),
+        ));
+    }
+    if n(Topic::Slices.name()) > 0 {
+        v.push((
+            format!("{} {}", Topic::Slices.name(), Topic::Diagnostics.name()),
+            format!("figures (Lambda(x), D(x), snapshot): chanmix plot {f} --out DIR; numbers: chanmix analyze {f}"),
+        ));
+    }
+    v
+}
+
 /// The scan as JSON, with dt and the time covered.
-fn print_json(s: &Scan, dt: f64) -> Result<()> {
+fn print_json(file: &Path, s: &Scan, dt: f64) -> Result<()> {
     let mut v = serde_json::to_value(s)?;
     v["dt"] = serde_json::json!(dt);
+    v["viewers"] = viewers(file, s)
+        .into_iter()
+        .map(|(channel, how)| serde_json::json!({"channel": channel, "how": how}))
+        .collect();
     if let Some(l) = s.last_step {
         v["time_covered"] =
             serde_json::json!([s.first_step.unwrap_or(0) as f64 * dt, l as f64 * dt]);

@@ -6,6 +6,7 @@
 pub mod analyze;
 pub mod bench;
 pub mod demo;
+pub mod export;
 pub mod info;
 pub mod params;
 pub mod plot;
@@ -55,6 +56,8 @@ pub enum Command {
     Replay(replay::ReplayArgs),
     /// Show what a recording holds.
     Info(info::InfoArgs),
+    /// Particle frames for viewers: extended XYZ (OVITO), VTU/PVD (ParaView), Foxglove MCAP.
+    Export(export::ExportArgs),
     /// Rewrite a truncated recording as a valid one.
     Recover(recover::RecoverArgs),
     /// Measure particle-steps per second on the paper's systems.
@@ -79,6 +82,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Command::Resume(a) => resume::run(a),
         Command::Replay(a) => replay::run(a),
         Command::Info(a) => info::run(a),
+        Command::Export(a) => export::run(a),
         Command::Recover(a) => recover::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Demo(a) => demo::run(a),

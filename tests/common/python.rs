@@ -7,9 +7,13 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// The packages, pinned.
-pub const PACKAGES: [&str; 6] = [
+pub const PACKAGES: [&str; 10] = [
+    "ase==3.30.0",
+    "jsonschema==4.26.0",
     "mcap==1.6.0",
+    "meshio==5.3.5",
     "msgpack==1.2.4",
+    "ovito==3.17.2",
     "pillow==12.1.1",
     "pymcap-cli==0.34.0",
     "selenium==4.38.0",
