@@ -133,23 +133,20 @@ fn resimulated_frames_fill_the_gaps_and_equal_the_recorded_ones() {
     let out = t.join("view");
     // Steps 1500..=4500 every 500: the recorded frames 2000, 3000, 4000 and
     // four that were never recorded.
-    let r = chanmix([
-        "export",
-        s(&run),
-        "--format",
-        "xyz",
-        "-o",
-        s(&out),
-        "--resimulate",
+    let range = [
         "--every",
         "500",
         "--from-step",
         "1500",
         "--until-step",
         "4500",
-        "--quiet",
-        "--json",
-    ])
+    ];
+    let r = export(
+        &run,
+        "xyz",
+        &out,
+        &[&range[..], &["--resimulate", "--quiet", "--json"]].concat(),
+    )
     .ok();
     let j: serde_json::Value = serde_json::from_str(&r.stdout).unwrap();
     assert_eq!(j["frames"], 7, "{j}");
@@ -161,21 +158,12 @@ fn resimulated_frames_fill_the_gaps_and_equal_the_recorded_ones() {
     );
     assert!(x.contains("7 frames read by ase, 3 equal"), "{x}");
     // Without --resimulate the same range has only the recorded frames.
-    let r = chanmix([
-        "export",
-        s(&run),
-        "--format",
+    let r = export(
+        &run,
         "xyz",
-        "-o",
-        s(&t.join("rec")),
-        "--every",
-        "500",
-        "--from-step",
-        "1500",
-        "--until-step",
-        "4500",
-        "--quiet",
-    ])
+        &t.join("rec"),
+        &[&range[..], &["--quiet"]].concat(),
+    )
     .ok();
     assert!(
         r.stdout.contains("exported 3 recorded frames"),
@@ -260,6 +248,15 @@ fn bad_input_fails_cleanly_and_leaves_nothing() {
     let r = export(&run, "xyz", &file_in_the_way.join("sub"), &[]);
     assert!(matches!(r.code, Some(1) | Some(2)), "{r:#?}");
     assert!(r.stderr.contains("afile"), "{}", r.stderr);
+    // Re-simulation past the last checkpoint of a recovered (cut) run is
+    // refused, naming the step its checkpoints reach.
+    let bytes = std::fs::read(&run).unwrap();
+    let cut = t.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 3 / 4]).unwrap();
+    let rec = t.join("recovered.mcap");
+    chanmix(["recover", s(&cut), "-o", s(&rec)]).ok();
+    export(&rec, "xyz", &t.join("r"), &["--resimulate"])
+        .fails(2, &["--until-step", "6000", "checkpoints reach step"]);
     // Not a recording.
     export(&file_in_the_way, "xyz", &out, &[]).fails(2, &["afile", "not an MCAP file"]);
 }

@@ -185,7 +185,11 @@ pub fn export(
             "recorded"
         }
         Source::Resimulate => {
-            resimulated_frames(path, &id.cfg, opt.from, opt.until, every, &mut emit)?;
+            // The run's end, unless asked for less: a recording whose
+            // checkpoints stop short of it (recovered, or still open) is
+            // refused rather than exported short.
+            let until = opt.until.min(id.target);
+            resimulated_frames(path, &id.cfg, opt.from, until, every, &mut emit)?;
             "re-simulated"
         }
     };
@@ -267,7 +271,8 @@ pub fn recorded_frames(
 /// of every step in range that is a multiple of `every`, built as the
 /// recorder builds `/particles` (so a re-simulated frame at a recorded step
 /// is the recorded frame, bit for bit). Each segment's end state must hash
-/// as the recorded checkpoint, or the export fails with a mismatch.
+/// as the recorded checkpoint, or the export fails with a mismatch; steps
+/// past the last checkpoint (up to `until`) fail as out of range.
 pub fn resimulated_frames(
     path: &Path,
     cfg: &RunConfig,
@@ -331,6 +336,17 @@ pub fn resimulated_frames(
         if seg.end_step() >= until {
             break;
         }
+    }
+    if segments.reached() < until {
+        return Err(OutOfRange::new(
+            "--until-step",
+            until,
+            format!(
+                "re-simulation needs a closing checkpoint, and the recording's checkpoints reach step {}",
+                segments.reached()
+            ),
+        )
+        .into());
     }
     Ok(())
 }
