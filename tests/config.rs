@@ -381,3 +381,69 @@ fn crossing_the_box_in_one_step_is_a_blow_up() {
         assert!(what.contains("side wall"), "{what}");
     }
 }
+
+/// The Foxglove channel is off unless asked for, and off leaves no trace:
+/// the canonical TOML, and so every config hash, is what it was before the
+/// channel existed (the reference recordings' hashes are checked against
+/// their configs on every open; tests/reference.rs re-records one byte for
+/// byte). On, it changes the hash and resolves its own cadence.
+#[test]
+fn foxglove_channel_is_off_by_default_and_off_leaves_the_hash_alone() {
+    for (name, _) in PRESETS {
+        let c = preset(name, &[]);
+        assert!(!c.record.foxglove && c.record.foxglove_every.is_none());
+        assert!(
+            !c.to_toml().contains("foxglove"),
+            "{name}:\n{}",
+            c.to_toml()
+        );
+        let off = preset(name, &["record.foxglove=false"]);
+        assert_eq!(off.hash_hex(), c.hash_hex(), "{name}");
+        assert_eq!(off.cadences().unwrap().foxglove_every, None);
+        // Off, the resolved cadences serialise as before (the metadata's
+        // `cadence_steps` of older recordings still compare equal).
+        let k = serde_json::to_string(&off.cadences().unwrap()).unwrap();
+        assert!(!k.contains("foxglove"), "{k}");
+        let on = preset(name, &["record.foxglove=true"]);
+        assert_ne!(on.hash_hex(), c.hash_hex(), "{name}");
+        let k = on.cadences().unwrap();
+        assert_eq!(
+            k.foxglove_every,
+            Some(k.frame_every),
+            "defaults to frame_every"
+        );
+        let back = RunConfig::from_toml_with(&on.to_toml(), &[]).unwrap();
+        assert_eq!(back, on);
+    }
+    let c = preset(
+        "quick-2d",
+        &[
+            "record.foxglove=true",
+            "record.foxglove_every=\"0.01 transit\"",
+        ],
+    );
+    let k = c.cadences().unwrap();
+    let want = (0.01 * c.transit_time() / c.numerics.dt).round() as u64;
+    assert_eq!(k.foxglove_every, Some(want));
+    assert!(!c.record.all_in_steps());
+    // A cadence without the channel is a mistake worth naming, not ignoring.
+    match preset("quick-2d", &["record.foxglove_every=500"]).cadences() {
+        Err(ConfigError::Parse(m)) => {
+            for part in ["record.foxglove_every = 500", "record.foxglove = true"] {
+                assert!(m.contains(part), "'{m}' should contain '{part}'");
+            }
+        }
+        other => panic!("expected an error, got {other:?}"),
+    }
+    out_of_range(
+        preset(
+            "quick-2d",
+            &["record.foxglove=true", "record.foxglove_every=0"],
+        )
+        .cadences()
+        .map(drop),
+        "record.foxglove_every",
+        "0",
+        ">= 1",
+    );
+}

@@ -1,5 +1,6 @@
 //! Third-party readers read our files: the Python `mcap` and `msgpack`
-//! packages decode every channel (tests/python/check_mcap.py), and
+//! packages decode every channel (tests/python/check_mcap.py; the optional
+//! Foxglove channel is validated with `jsonschema`), and
 //! `pymcap-cli doctor` reports no error. The virtual environment is made
 //! here (target/tmp/pyenv), from PyPI, with pinned versions: no manual step.
 
@@ -62,6 +63,20 @@ fn python_readers_decode_every_channel_and_doctor_is_clean() {
                 "4000",
             ],
         ),
+        record(
+            &dir,
+            "q2-foxglove.mcap",
+            &[
+                "--preset",
+                "quick-2d",
+                "--steps",
+                "6000",
+                "--set",
+                "record.foxglove=true",
+                "--set",
+                "record.foxglove_every=1500",
+            ],
+        ),
     ];
     let schemas = Path::new(env!("CARGO_MANIFEST_DIR")).join("schemas");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_mcap.py");
@@ -80,6 +95,12 @@ fn python_readers_decode_every_channel_and_doctor_is_clean() {
             text,
             String::from_utf8_lossy(&out.stderr)
         );
+        if f.ends_with("q2-foxglove.mcap") {
+            assert!(
+                text.contains("/foxglove/particles 5 valid against Foxglove's schema"),
+                "{text}"
+            );
+        }
         let out = Command::new(env.join("bin/pymcap-cli"))
             .arg("doctor")
             .arg(f)

@@ -55,3 +55,29 @@ fn quick_2d_reference_replays_bit_for_bit() {
 fn tiny_3d_reference_replays_bit_for_bit() {
     check("tiny-3d");
 }
+
+/// Recording quick-2d again, as recordings/regenerate.sh does, gives the
+/// committed file byte for byte: whatever the recorder gained since (the
+/// optional Foxglove channel, off by default), a run that does not ask for
+/// it writes exactly what it wrote before.
+#[test]
+fn quick_2d_reference_is_recorded_again_byte_for_byte() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings");
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("reference-again");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("quick-2d.mcap");
+    let st = Command::new(env!("CARGO_BIN_EXE_chanmix"))
+        .args(["record", "--quiet", "--overwrite", "--preset", "quick-2d"])
+        .args(["--steps", "30000", "-o"])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let (got, want) = (
+        std::fs::read(&out).unwrap(),
+        std::fs::read(root.join("quick-2d.mcap")).unwrap(),
+    );
+    assert_eq!(got.len(), want.len(), "sizes differ");
+    let first = got.iter().zip(&want).position(|(a, b)| a != b);
+    assert_eq!(first, None, "the files differ first at byte {first:?}");
+}

@@ -47,17 +47,22 @@ fn check(args: &[&Path], steps: Option<&[u64]>) -> String {
 /// A quick-2d recording of 6000 steps with a frame every 1000 steps and a
 /// checkpoint every 2000.
 fn small(t: &TmpDir) -> PathBuf {
-    let p = t.join("run.mcap");
-    record(
-        &p,
-        6000,
-        &[
-            "--set",
-            "record.frame_every=1000",
-            "--set",
-            "record.checkpoint_every=2000",
-        ],
-    );
+    recorded(t, "run.mcap", &[])
+}
+
+/// `small`'s run into `name`, with more `--set` overrides.
+fn recorded(t: &TmpDir, name: &str, sets: &[&str]) -> PathBuf {
+    let p = t.join(name);
+    let mut a = vec![
+        "--set",
+        "record.frame_every=1000",
+        "--set",
+        "record.checkpoint_every=2000",
+    ];
+    for x in sets {
+        a.extend(["--set", x]);
+    }
+    record(&p, 6000, &a);
     p
 }
 
@@ -307,4 +312,238 @@ fn vendored_foxglove_schemas_equal_the_npm_package() {
         );
         assert_eq!(ours["title"], format!("foxglove.{name}"));
     }
+}
+
+/// A quick-2d recording of 6000 steps with the Foxglove channel on at a
+/// cadence of its own (1500 steps: 0, 1500, ..., 6000, three of them at
+/// /particles frames, none but 0 and 6000 at checkpoints).
+fn with_channel(t: &TmpDir) -> PathBuf {
+    recorded(
+        t,
+        "fox.mcap",
+        &["record.foxglove=true", "record.foxglove_every=1500"],
+    )
+}
+
+/// The payloads of `topic` in `p`, by step.
+fn payloads(p: &Path, topic: &str) -> std::collections::BTreeMap<u64, Vec<u8>> {
+    let bytes = std::fs::read(p).unwrap();
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == topic)
+        .map(|m| {
+            let step = chanmix::record::foxglove::message_step(&m.data).expect("a step");
+            (step, m.data.into_owned())
+        })
+        .collect()
+}
+
+#[test]
+fn foxglove_channel_records_replays_resumes_and_exports_bit_for_bit() {
+    let t = TmpDir::new("viewers-channel");
+    let run = with_channel(&t);
+    let steps: Vec<u64> = (0..=4).map(|k| k * 1500).collect();
+    // What info says about it.
+    let v = rec::info_json(&run);
+    assert_eq!(v["counts"]["/foxglove/particles"], 5, "{v}");
+    let viewers = v["viewers"].to_string();
+    assert!(
+        viewers.contains("/foxglove/particles") && viewers.contains("channel_mm"),
+        "{viewers}"
+    );
+    // Every message validates against Foxglove's published schema, and its
+    // points are the /particles frame's where the recording has one.
+    let c = check(
+        &[
+            &run,
+            Path::new("foxglove"),
+            &run,
+            &repo().join("schemas/foxglove"),
+        ],
+        Some(&steps),
+    );
+    assert!(c.contains("'/foxglove/particles': 5"), "{c}");
+    // A re-simulation reproduces every message of the channel bit for bit.
+    let r = chanmix(["replay", s(&run), "--verify"]).ok();
+    assert!(r.stdout.contains("match bit for bit"), "{}", r.stdout);
+    // A damaged point cloud is caught by the re-simulation and named.
+    let bad = t.join("bad.mcap");
+    rec::rewrite(
+        &run,
+        &bad,
+        |m| {
+            if m.topic == "/foxglove/particles" && rec::step_of(m) == 3000 {
+                let mut j: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+                j["point_stride"] = 18.into();
+                m.data = serde_json::to_vec(&j).unwrap();
+            }
+            true
+        },
+        |m| m.topic == "/checkpoint",
+    );
+    chanmix(["replay", s(&bad), "--verify"]).fails(4, &["/foxglove/particles", "3000"]);
+    // One point's species changed: the re-simulation names the point.
+    let bad_point = t.join("bad-point.mcap");
+    rec::rewrite(
+        &run,
+        &bad_point,
+        |m| {
+            if m.topic == "/foxglove/particles" && rec::step_of(m) == 4500 {
+                use base64::Engine as _;
+                let b64 = base64::engine::general_purpose::STANDARD;
+                let mut j: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+                let mut data = b64.decode(j["data"].as_str().unwrap()).unwrap();
+                // 2D: x, y, speed (float32), species (uint8): 13 bytes a point.
+                data[7 * 13 + 12] = 3 - data[7 * 13 + 12];
+                j["data"] = b64.encode(&data).into();
+                m.data = serde_json::to_vec(&j).unwrap();
+            }
+            true
+        },
+        |m| m.topic == "/checkpoint",
+    );
+    chanmix(["replay", s(&bad_point), "--verify"])
+        .fails(4, &["/foxglove/particles", "4500", "point 7"]);
+    // `recover` checks each message's content and keeps what comes before.
+    let r = chanmix(["recover", s(&bad), "-o", s(&t.join("rec.mcap"))]).ok();
+    assert!(
+        r.stdout
+            .contains("/foxglove/particles at step 3000: point_stride = 18, expected 13 in 2D"),
+        "{}",
+        r.stdout
+    );
+    // A resume of a run cut short (inside a chunk, and at a chunk's end, as
+    // a killed run leaves it) writes the uninterrupted file byte for byte.
+    let bytes = std::fs::read(&run).unwrap();
+    let chunk_ends: Vec<u64> = rec::records(&bytes)
+        .iter()
+        .filter(|x| x.op == rec::OP_CHUNK)
+        .map(|x| x.end())
+        .collect();
+    for (k, off) in [chunk_ends[1], chunk_ends[2] - 1000]
+        .into_iter()
+        .enumerate()
+    {
+        let cut = t.join(&format!("cut{k}.mcap.partial"));
+        std::fs::write(&cut, &bytes[..off as usize]).unwrap();
+        chanmix(["resume", s(&cut), "--quiet"]).ok();
+        let out = t.join(&format!("cut{k}.mcap"));
+        assert!(
+            std::fs::read(&out).unwrap() == bytes,
+            "resumed from a cut at byte {off}: {:?}",
+            rec::first_difference(&run, &out)
+        );
+    }
+    // `export --format foxglove` of the /particles frames writes the very
+    // payloads the channel holds at the steps both have.
+    let fox = t.join("view.mcap");
+    export(&run, "foxglove", &fox, &["--quiet"]).ok();
+    let (a, b) = (
+        payloads(&run, "/foxglove/particles"),
+        payloads(&fox, "/foxglove/particles"),
+    );
+    assert_eq!(a.keys().copied().collect::<Vec<_>>(), steps);
+    assert_eq!(b.len(), 7);
+    for step in [0, 3000, 6000] {
+        assert!(a[&step] == b[&step], "step {step}: the payloads differ");
+    }
+}
+
+#[test]
+fn foxglove_channel_on_a_recording_without_it_is_refused() {
+    // A /foxglove/particles message in a recording whose config does not
+    // record the channel is not chanmix's: named, not skipped.
+    let t = TmpDir::new("viewers-channel-foreign");
+    let fox = with_channel(&t);
+    let plain = small(&t);
+    let mixed = t.join("mixed.mcap");
+    let cloud = payloads(&fox, "/foxglove/particles")[&3000].clone();
+    let (meta, toml) = rec::identity(&plain);
+    let file = std::fs::File::create(&mixed).unwrap();
+    let mut w = chanmix::record::writer::Recorder::create(
+        chanmix::record::writer::SyncFile::new(file),
+        &chanmix::record::writer::RunMeta { fields: meta },
+        &toml,
+    )
+    .unwrap();
+    for m in rec::stream(&plain) {
+        let step = rec::step_of(&m);
+        let topic = rec::topic_of(&m.topic);
+        w.write(&chanmix::record::observer::Message {
+            topic,
+            step,
+            log_time: m.log_time,
+            data: m.data,
+        })
+        .unwrap();
+        if topic == chanmix::record::wire::Topic::Diagnostics && step == 3000 {
+            w.write(&chanmix::record::observer::Message {
+                topic: chanmix::record::wire::Topic::Foxglove,
+                step,
+                log_time: m.log_time,
+                data: cloud.clone(),
+            })
+            .unwrap();
+        }
+    }
+    w.finish().unwrap();
+    chanmix(["replay", s(&mixed), "--verify"])
+        .fails(3, &["/foxglove/particles", "record.foxglove is off"]);
+    let r = chanmix(["info", s(&mixed)]);
+    assert!(
+        r.stdout.contains("record.foxglove is off") || r.stderr.contains("record.foxglove is off"),
+        "{r:#?}"
+    );
+}
+
+/// In 3D the points carry z (17 bytes a point, 13 in 2D): a tiny paper-3d
+/// box recorded with the channel at the frame cadence, checked against its
+/// /particles frames and Foxglove's schema, and re-simulated bit for bit.
+#[test]
+fn foxglove_channel_in_3d_carries_z() {
+    let t = TmpDir::new("viewers-channel-3d");
+    let run = t.join("tiny3d.mcap");
+    chanmix([
+        "record",
+        "--preset",
+        "paper-3d",
+        "--set",
+        "domain.lx=0.0008",
+        "--set",
+        "domain.ly=0.0004",
+        "--set",
+        "domain.lz=0.0002",
+        "--set",
+        "particles.initial=\"filled\"",
+        "--set",
+        "record.frame_every=1000",
+        "--set",
+        "record.checkpoint_every=2000",
+        "--set",
+        "record.grid=[8,8,4]",
+        "--set",
+        "record.foxglove=true",
+        "--steps",
+        "2000",
+        "--quiet",
+        "-o",
+        s(&run),
+    ])
+    .ok();
+    let c = check(
+        &[
+            &run,
+            Path::new("foxglove"),
+            &run,
+            &repo().join("schemas/foxglove"),
+        ],
+        Some(&[0, 1000, 2000]),
+    );
+    assert!(c.contains("'/foxglove/particles': 3"), "{c}");
+    let cloud: serde_json::Value =
+        serde_json::from_slice(&payloads(&run, "/foxglove/particles")[&1000]).unwrap();
+    assert_eq!(cloud["point_stride"], 17);
+    assert_eq!(cloud["fields"][2]["name"], "z");
+    chanmix(["replay", s(&run), "--verify"]).ok();
 }

@@ -171,7 +171,7 @@ pub fn scan_recording(path: &Path) -> Result<RecordingInfo> {
             Topic::Checkpoint => info.checkpoints.push(step),
             Topic::Particles => info.frames.push(step),
             Topic::Stop => stopped = Some(step),
-            Topic::Tracers => {}
+            Topic::Tracers | Topic::Foxglove => {}
         }
     }
     if info.first_step == u64::MAX {

@@ -43,12 +43,12 @@ fn viewers(file: &Path, s: &Scan) -> Vec<(String, String)> {
     let f = file.display();
     let n = |t: &str| s.counts.get(t).copied().unwrap_or(0);
     let mut v = Vec::new();
-    if n(crate::export::foxglove::PARTICLES_TOPIC) > 0 {
+    if n(Topic::Foxglove.name()) > 0 {
         v.push((
-            crate::export::foxglove::PARTICLES_TOPIC.to_string(),
+            Topic::Foxglove.name().to_string(),
             format!(
-                "Foxglove: open {f} (3D panel, frame {}; points colour by species or speed)",
-                crate::export::foxglove::FRAME_ID
+                "Foxglove: open {f} (3D panel, display frame {}; colour points by species or speed)",
+                crate::record::foxglove::FRAME_ID
             ),
         ));
     }
@@ -156,6 +156,9 @@ fn print_config(s: &Scan) {
                 c.checkpoint_every,
                 cfg.record.grid
             );
+            if let Some(f) = c.foxglove_every {
+                println!("                foxglove/{f} steps");
+            }
             if !cfg.record.all_in_steps() {
                 let r = &cfg.record;
                 println!(
@@ -181,11 +184,11 @@ fn print_contents(s: &Scan, dt: f64) {
     println!("channels");
     for t in Topic::ALL {
         let n = s.counts.get(t.name()).copied().unwrap_or(0);
-        if t == Topic::Stop && n == 0 {
+        if matches!(t, Topic::Stop | Topic::Foxglove) && n == 0 {
             continue;
         }
         println!(
-            "  {:<14} {:>8} messages {:>12} bytes",
+            "  {:<20} {:>8} messages {:>12} bytes",
             t.name(),
             n,
             s.bytes.get(t.name()).copied().unwrap_or(0)

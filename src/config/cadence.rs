@@ -185,4 +185,9 @@ pub struct Cadences {
     pub sample_every: u64,
     /// `/checkpoint` every this many steps.
     pub checkpoint_every: u64,
+    /// `/foxglove/particles` every this many steps, if recorded. Left out
+    /// of the metadata when off, so that older recordings' `cadence_steps`
+    /// read and compare as written.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub foxglove_every: Option<u64>,
 }

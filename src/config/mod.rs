@@ -313,6 +313,23 @@ pub struct RecordConfig {
     /// Base grid of the slice counts: boxes along x, y (and z in 3D).
     #[serde(default = "d_grid")]
     pub grid: Vec<u32>,
+    /// Records `/foxglove/particles` (a `foxglove.PointCloud` per frame, in
+    /// JSON) so that Foxglove shows the run as it is recorded. Off by
+    /// default and then not written out at all, so that configurations,
+    /// their hashes and recordings made before the channel existed stay
+    /// bit for bit what they were.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub foxglove: bool,
+    /// The `/foxglove/particles` cadence (default: `frame_every`). Its own
+    /// cadence because a viewer wants many more frames than the analysis
+    /// does, and a point-cloud frame costs about 13 B per particle against
+    /// a `/particles` frame's 80-odd.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub foxglove_every: Option<Cadence>,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 fn d_frame() -> Cadence {
@@ -337,6 +354,8 @@ impl Default for RecordConfig {
             sample_every: d_sample(),
             checkpoint_every: d_frame(),
             grid: d_grid(),
+            foxglove: false,
+            foxglove_every: None,
         }
     }
 }
@@ -353,6 +372,7 @@ impl RecordConfig {
             self.checkpoint_every,
         ]
         .iter()
+        .chain(self.foxglove_every.iter())
         .all(Cadence::is_steps)
     }
 
@@ -390,12 +410,24 @@ impl RecordConfig {
             slice_window,
             "record.slice_window",
         )?;
+        let frame_every = raw("record.frame_every", &self.frame_every)?;
+        let foxglove_every = match (self.foxglove, &self.foxglove_every) {
+            (false, None) => None,
+            (false, Some(c)) => {
+                return Err(ConfigError::Parse(format!(
+                    "record.foxglove_every = {c} is set, but record.foxglove is false; set record.foxglove = true to record /foxglove/particles"
+                )))
+            }
+            (true, None) => Some(frame_every),
+            (true, Some(c)) => Some(raw("record.foxglove_every", c)?),
+        };
         Ok(Cadences {
-            frame_every: raw("record.frame_every", &self.frame_every)?,
+            frame_every,
             tracer_frame_every: raw("record.tracer_every", &self.tracer_frame_every)?,
             slice_window,
             sample_every,
             checkpoint_every,
+            foxglove_every,
         })
     }
 }

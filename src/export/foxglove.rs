@@ -1,106 +1,32 @@
 //! Frames as Foxglove shows them: an MCAP file with `/foxglove/particles`
-//! (schema `foxglove.PointCloud`, JSON messages) and one
-//! `/foxglove/transforms` message (`foxglove.FrameTransform`) that roots the
-//! points' frame in `world`.
-//!
-//! The schemas are Foxglove's own JSON Schemas, vendored verbatim from the
-//! npm package `@foxglove/schemas` (`schemas/foxglove/`, refreshed by
-//! `schemas/foxglove/update.sh`; tests/viewers.rs checks the copies against
-//! the package), so every message here validates against what Foxglove
-//! publishes.
-//!
-//! Units: Foxglove's 3D panel is built for scenes metres across, where a
-//! 25 mm channel would be a dot, so positions are written in millimetres
-//! in the frame `channel_mm` (named so that nobody reads them as metres).
-//! Each point packs x, y, z (float32, mm), speed |v| (float32, m/s) and
-//! species (uint8): 17 bytes. Timestamps are the simulated time; Foxglove's
-//! playback speed setting slows the millisecond-scale run down to be seen.
+//! (schema `foxglove.PointCloud`, JSON messages built by
+//! [`crate::record::foxglove`], the same bytes a recording made with
+//! `record.foxglove = true` holds) and one `/foxglove/transforms` message
+//! (`foxglove.FrameTransform`) that roots the points' frame in `world`.
 
 use super::{PartialFile, RunInfo, Sink};
 use crate::error::{Error, Result};
+pub use crate::record::foxglove::{
+    frame_transform, point_cloud, point_stride, FRAME_ID, FRAME_TRANSFORM_SCHEMA, PARTICLES_TOPIC,
+    POINT_CLOUD_SCHEMA, SCHEMAS_VERSION, TRANSFORMS_TOPIC,
+};
 use crate::record::wire::ParticlesMsg;
-use base64::Engine as _;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// Foxglove's JSON Schema of `foxglove.PointCloud` (from `@foxglove/schemas`).
-pub const POINT_CLOUD_SCHEMA: &str = include_str!("../../schemas/foxglove/PointCloud.json");
-/// Foxglove's JSON Schema of `foxglove.FrameTransform`.
-pub const FRAME_TRANSFORM_SCHEMA: &str = include_str!("../../schemas/foxglove/FrameTransform.json");
-/// The `@foxglove/schemas` version the two schemas come from.
-pub const SCHEMAS_VERSION: &str = include_str!("../../schemas/foxglove/VERSION");
-
-/// The point-cloud topic.
-pub const PARTICLES_TOPIC: &str = "/foxglove/particles";
-/// The transform topic.
-pub const TRANSFORMS_TOPIC: &str = "/foxglove/transforms";
-/// The frame the points are in (millimetres).
-pub const FRAME_ID: &str = "channel_mm";
-/// Bytes per point.
-pub const POINT_STRIDE: usize = 17;
-
-/// foxglove.NumericType values used here.
-const FLOAT32: u8 = 7;
-const UINT8: u8 = 1;
-
-fn stamp(t: f64) -> serde_json::Value {
-    let ns = (t * 1e9).round().max(0.0) as u64;
-    serde_json::json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
-}
-
-/// One frame as a `foxglove.PointCloud` JSON message.
-pub fn point_cloud(dim: usize, m: &ParticlesMsg, buf: &mut Vec<u8>) -> String {
-    let n = m.id.len();
-    buf.clear();
-    buf.reserve(n * POINT_STRIDE);
-    for i in 0..n {
-        let mut speed2 = 0.0;
-        for k in 0..3 {
-            let x = if k < dim {
-                m.pos[i * dim + k] * 1e3
-            } else {
-                0.0
-            };
-            buf.extend_from_slice(&(x as f32).to_le_bytes());
-        }
-        for k in 0..dim {
-            speed2 += m.vel[i * dim + k] * m.vel[i * dim + k];
-        }
-        buf.extend_from_slice(&(speed2.sqrt() as f32).to_le_bytes());
-        buf.push(m.species[i]);
+/// One recorded frame as a point-cloud message.
+pub fn of_frame(dim: usize, m: &ParticlesMsg, buf: &mut Vec<u8>) -> Vec<u8> {
+    fn row(v: &[f64], dim: usize, i: usize) -> &[f64] {
+        &v[i * dim..(i + 1) * dim]
     }
-    let field = |name: &str, offset: usize, ty: u8| serde_json::json!({"name": name, "offset": offset, "type": ty});
-    serde_json::json!({
-        "timestamp": stamp(m.time),
-        "frame_id": FRAME_ID,
-        "pose": {
-            "position": {"x": 0.0, "y": 0.0, "z": 0.0},
-            "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
-        },
-        "point_stride": POINT_STRIDE,
-        "fields": [
-            field("x", 0, FLOAT32),
-            field("y", 4, FLOAT32),
-            field("z", 8, FLOAT32),
-            field("speed", 12, FLOAT32),
-            field("species", 16, UINT8),
-        ],
-        "data": base64::engine::general_purpose::STANDARD.encode(buf),
-    })
-    .to_string()
-}
-
-/// The `foxglove.FrameTransform` that places `channel_mm` in `world`
-/// (identity: the channel's origin is the inlet's lower corner).
-pub fn frame_transform(t: f64) -> String {
-    serde_json::json!({
-        "timestamp": stamp(t),
-        "parent_frame_id": "world",
-        "child_frame_id": FRAME_ID,
-        "translation": {"x": 0.0, "y": 0.0, "z": 0.0},
-        "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
-    })
-    .to_string()
+    point_cloud(
+        m.step,
+        m.time,
+        dim,
+        &m.species,
+        |i| (row(&m.pos, dim, i), row(&m.vel, dim, i)),
+        buf,
+    )
 }
 
 /// Writes a Foxglove MCAP file.
@@ -222,8 +148,8 @@ impl Sink for FoxgloveSink {
             )
             .map_err(|e| mcap_err(&out, e))?;
         }
-        let msg = point_cloud(self.dim, m, &mut self.buf);
-        w.write_to_known_channel(&header(self.particles, self.frames), msg.as_bytes())
+        let msg = of_frame(self.dim, m, &mut self.buf);
+        w.write_to_known_channel(&header(self.particles, self.frames), &msg)
             .map_err(|e| mcap_err(&out, e))?;
         self.frames += 1;
         Ok(())

@@ -5,6 +5,7 @@
 //! no physics.
 
 pub mod check;
+pub mod foxglove;
 mod framing;
 pub mod identity;
 pub mod observer;
@@ -61,7 +62,8 @@ pub fn run_meta(cfg: &RunConfig, target_steps: u64) -> Result<RunMeta, ConfigErr
     Ok(RunMeta { fields: f })
 }
 
-/// Step of a message from its payload (every wire type starts with `step`).
+/// Step of a MessagePack message from its payload (every wire type starts
+/// with `step`); [`Topic::step_of`] reads any topic's.
 pub fn message_step(data: &[u8]) -> Option<u64> {
     #[derive(serde::Deserialize)]
     struct S {
@@ -88,7 +90,7 @@ pub struct Recorded {
     pub step: u64,
     /// log_time [ns].
     pub log_time: u64,
-    /// MessagePack payload.
+    /// Payload (MessagePack; JSON for [`Topic::Foxglove`]).
     pub data: Vec<u8>,
 }
 
@@ -132,11 +134,13 @@ pub struct RawMessage {
 }
 
 impl RawMessage {
-    /// Decodes the step (every wire type starts with it) and checks it
-    /// against the message header: sequence = step mod 2^32, log_time =
-    /// step x dt in ns.
+    /// Decodes the step (every message carries it) and checks it against
+    /// the message header: sequence = step mod 2^32, log_time = step x dt
+    /// in ns.
     pub fn with_step(self, dt: f64) -> Result<Recorded, MessageError> {
-        let step = message_step(&self.data)
+        let step = self
+            .topic
+            .step_of(&self.data)
             .ok_or_else(|| MessageError::new(self.topic.name(), None, "message without a step"))?;
         if self.sequence != step as u32 || self.log_time != observer::log_time(step, dt) {
             return Err(MessageError::new(
@@ -186,15 +190,19 @@ impl Order {
         let dt = id.expect.dt;
         let gap = |steps: u64| observer::log_time(steps, dt) + 1;
         let t0 = from_start.then_some(0);
+        let mut per_topic = vec![
+            (Topic::Particles, t0, gap(c.frame_every)),
+            (Topic::Tracers, t0, gap(c.tracer_frame_every)),
+            (Topic::Slices, t0, gap(c.slice_window)),
+            (Topic::Diagnostics, t0, gap(c.slice_window)),
+            (Topic::Checkpoint, t0, gap(c.checkpoint_every)),
+        ];
+        if let Some(f) = c.foxglove_every {
+            per_topic.push((Topic::Foxglove, t0, gap(f)));
+        }
         Order {
             last: None,
-            per_topic: vec![
-                (Topic::Particles, t0, gap(c.frame_every)),
-                (Topic::Tracers, t0, gap(c.tracer_frame_every)),
-                (Topic::Slices, t0, gap(c.slice_window)),
-                (Topic::Diagnostics, t0, gap(c.slice_window)),
-                (Topic::Checkpoint, t0, gap(c.checkpoint_every)),
-            ],
+            per_topic,
             end: observer::log_time(id.target, dt) + 1,
             relaxed_until: id
                 .meta
@@ -220,7 +228,20 @@ impl Order {
             ));
         }
         let relaxed = self.relaxed_until.is_some_and(|r| log_time <= r);
-        if let Some(e) = self.per_topic.iter_mut().find(|e| e.0 == t) {
+        let entry = self.per_topic.iter_mut().find(|e| e.0 == t);
+        if entry.is_none() && t == Topic::Foxglove && !relaxed {
+            return err(
+                "a message on a channel the recording's config does not record (record.foxglove is off)"
+                    .into(),
+            );
+        }
+        if let Some(e) = entry {
+            // After a forced resume with other cadences, a channel's gap
+            // counts from the resume point at the earliest (a channel it
+            // switched on has no message before it).
+            if let (Some(prev), Some(r)) = (e.1.as_mut(), self.relaxed_until) {
+                *prev = (*prev).max(r.min(log_time));
+            }
             if let Some(prev) = e.1 {
                 if !relaxed && log_time - prev.min(log_time) > e.2 {
                     return err(format!(
@@ -297,7 +318,7 @@ impl MessageStream {
                         MessageError::new(topic.clone(), message_step(&data), "not a chanmix topic")
                     })?;
                     self.order.next(t, log_time).map_err(|e| MessageError {
-                        step: message_step(&data),
+                        step: t.step_of(&data),
                         ..e
                     })?;
                     if t == Topic::Checkpoint {

@@ -30,7 +30,7 @@ pub struct Message {
     pub step: u64,
     /// Simulated time in ns (log_time).
     pub log_time: u64,
-    /// MessagePack payload.
+    /// Payload (MessagePack; JSON for [`Topic::Foxglove`]).
     pub data: Vec<u8>,
 }
 
@@ -41,6 +41,10 @@ pub struct Observer {
     window: Periodic,
     sample: Periodic,
     checkpoint: Periodic,
+    /// `/foxglove/particles`, when the config records it.
+    foxglove: Option<Periodic>,
+    /// Scratch space of the point clouds' packed points.
+    cloud: Vec<u8>,
     grid: Vec<u32>,
     config_hash: String,
     counts: [Vec<u32>; 2],
@@ -65,6 +69,8 @@ impl Observer {
             window: Periodic(c.slice_window),
             sample: Periodic(c.sample_every),
             checkpoint: Periodic(c.checkpoint_every),
+            foxglove: c.foxglove_every.map(Periodic),
+            cloud: Vec::new(),
             grid,
             config_hash: config_hash.to_string(),
             counts: [vec![0; boxes], vec![0; boxes]],
@@ -214,6 +220,12 @@ impl Observer {
             push(
                 Topic::Diagnostics,
                 encode(&DiagnosticsMsg::from(&sim.diagnostics())),
+            );
+        }
+        if self.foxglove.is_some_and(|f| f.fires(step)) {
+            push(
+                Topic::Foxglove,
+                super::foxglove::of_state(sim.state(), dt, &mut self.cloud),
             );
         }
         if self.checkpoint.fires(step) || force_checkpoint {

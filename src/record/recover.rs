@@ -86,6 +86,7 @@ fn check_message(m: &Recorded, e: &Expect) -> std::result::Result<(), MessageErr
         Topic::Diagnostics => m.decode_checked::<DiagnosticsMsg>(e).map(drop),
         Topic::Checkpoint => m.decode_checked::<CheckpointMsg>(e).map(drop),
         Topic::Stop => m.decode_checked::<StopMsg>(e).map(drop),
+        Topic::Foxglove => super::foxglove::check(&m.data, e),
     }
 }
 

@@ -23,6 +23,11 @@ pub enum Topic {
     Slices,
     /// `/diagnostics`: per-window diagnostics.
     Diagnostics,
+    /// `/foxglove/particles`: the particles as a `foxglove.PointCloud` in
+    /// JSON, for Foxglove ([`super::foxglove`]). Only in a recording whose
+    /// config sets `record.foxglove = true`: its channel is added with its
+    /// first message, so recordings without it are what they always were.
+    Foxglove,
     /// `/checkpoint`: full-state checkpoints.
     Checkpoint,
     /// `/stop`: where a run stopped early on request, with what a resume
@@ -43,12 +48,14 @@ impl Topic {
         Topic::Checkpoint,
     ];
 
-    /// Every topic chanmix writes.
-    pub const ALL: [Topic; 6] = [
+    /// Every topic chanmix writes, in the order they are written within
+    /// one step (the order the reader checks).
+    pub const ALL: [Topic; 7] = [
         Topic::Particles,
         Topic::Tracers,
         Topic::Slices,
         Topic::Diagnostics,
+        Topic::Foxglove,
         Topic::Checkpoint,
         Topic::Stop,
     ];
@@ -60,6 +67,7 @@ impl Topic {
             Topic::Tracers => "/tracers",
             Topic::Slices => "/slices",
             Topic::Diagnostics => "/diagnostics",
+            Topic::Foxglove => super::foxglove::PARTICLES_TOPIC,
             Topic::Checkpoint => "/checkpoint",
             Topic::Stop => "/stop",
         }
@@ -77,6 +85,7 @@ impl Topic {
             Topic::Tracers => include_str!("../../schemas/tracers.json"),
             Topic::Slices => include_str!("../../schemas/slices.json"),
             Topic::Diagnostics => include_str!("../../schemas/diagnostics.json"),
+            Topic::Foxglove => super::foxglove::POINT_CLOUD_SCHEMA,
             Topic::Checkpoint => include_str!("../../schemas/checkpoint.json"),
             Topic::Stop => include_str!("../../schemas/stop.json"),
         }
@@ -89,8 +98,28 @@ impl Topic {
             Topic::Tracers => "chanmix.Tracers",
             Topic::Slices => "chanmix.Slices",
             Topic::Diagnostics => "chanmix.Diagnostics",
+            Topic::Foxglove => "foxglove.PointCloud",
             Topic::Checkpoint => "chanmix.Checkpoint",
             Topic::Stop => "chanmix.Stop",
+        }
+    }
+
+    /// The channel's message encoding: MessagePack for chanmix's own
+    /// channels (compact, exact floats), JSON for the Foxglove channel
+    /// (what Foxglove reads with a `jsonschema` schema).
+    pub fn message_encoding(self) -> &'static str {
+        match self {
+            Topic::Foxglove => "json",
+            _ => "msgpack",
+        }
+    }
+
+    /// The step of a message of this topic from its payload (every message
+    /// carries it), `None` if it has none.
+    pub fn step_of(self, data: &[u8]) -> Option<u64> {
+        match self {
+            Topic::Foxglove => super::foxglove::message_step(data),
+            _ => super::message_step(data),
         }
     }
 

@@ -108,7 +108,7 @@ impl<W: Write + Seek> Recorder<W> {
             .add_schema(t.schema_name(), "jsonschema", t.schema().as_bytes())?;
         let cid = self
             .mcap
-            .add_channel(sid, t.name(), "msgpack", &BTreeMap::new())?;
+            .add_channel(sid, t.name(), t.message_encoding(), &BTreeMap::new())?;
         self.channels.insert(t, cid);
         Ok(cid)
     }
@@ -122,7 +122,8 @@ impl<W: Write + Seek> Recorder<W> {
 
     /// Writes one message; after a resume point (a checkpoint or a stop),
     /// ends the chunk and syncs. A channel outside [`Topic::RECORDED`] (the
-    /// `/stop` of a stopped run) is added when its first message comes.
+    /// `/stop` of a stopped run, `/foxglove/particles` when configured) is
+    /// added when its first message comes.
     pub fn write(&mut self, m: &Message) -> Result<(), RecordError> {
         if self.failed {
             return Err(RecordError::Poisoned);

@@ -181,6 +181,26 @@ pub fn describe(t: Topic, recorded: &[u8], replayed: &[u8]) -> String {
             (Ok(a), Ok(b)) => format!("recorded {a:?}, replayed {b:?}"),
             _ => fallback(),
         },
+        Topic::Foxglove => match (
+            crate::record::foxglove::points(recorded),
+            crate::record::foxglove::points(replayed),
+        ) {
+            (Some(a), Some(b)) if a.len() != b.len() => {
+                format!("{} points recorded, {} replayed", a.len(), b.len())
+            }
+            (Some(a), Some(b)) => a
+                .iter()
+                .zip(&b)
+                .position(|(p, q)| p != q)
+                .map(|i| {
+                    format!(
+                        "point {i}: recorded bytes {:02x?}, replayed {:02x?} (coordinates [mm] and speed [m/s] as float32, then species)",
+                        a[i], b[i]
+                    )
+                })
+                .unwrap_or_else(|| format!("the points agree, the JSON differs: {}", fallback())),
+            _ => fallback(),
+        },
         Topic::Stop => match (decode::<StopMsg>(recorded), decode::<StopMsg>(replayed)) {
             (Ok(a), Ok(b)) if a.checkpoint.state_hash != b.checkpoint.state_hash => format!(
                 "state_hash: recorded {}, replayed {}",

@@ -207,9 +207,9 @@ pub fn messages(p: &Path) -> Vec<Msg> {
     stream(p).collect()
 }
 
-/// Step of a message (every payload starts with `step`).
+/// Step of a message (every payload carries its `step`).
 pub fn step_of(m: &Msg) -> u64 {
-    chanmix::record::message_step(&m.data).expect("a step")
+    topic_of(&m.topic).step_of(&m.data).expect("a step")
 }
 
 /// Compares two recordings message by message (streaming both); `None` if

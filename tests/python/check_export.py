@@ -5,6 +5,10 @@ packages), bit for bit where the format keeps f64.
     check_export.py RECORDING xyz FILE.xyz [STEPS]
     check_export.py RECORDING vtu FILE.pvd [STEPS]
     check_export.py RECORDING foxglove FILE.mcap SCHEMA_DIR [STEPS]
+    check_export.py RECORDING foxglove RECORDING SCHEMA_DIR [STEPS]
+
+The last form checks the recording's own /foxglove/particles channel
+(record.foxglove = true) against its /particles frames.
 
 STEPS is a comma-separated list of the steps the export must hold (default:
 every recorded frame). Frames the recording does not hold (a re-simulated
@@ -168,11 +172,14 @@ def check_foxglove(dim, frames, path, schema_dir, steps):
             published["foxglove." + name] = json.load(f)
     counts = {}
     got_steps = []
+    in_recording = os.path.samefile(path, RECORDING)
     with open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
         assert summary is not None, "no summary section"
         for schema, channel, message in reader.iter_messages():
+            if in_recording and not channel.topic.startswith("/foxglove/"):
+                continue
             assert channel.message_encoding == "json", channel.message_encoding
             assert schema.encoding == "jsonschema", schema.encoding
             js = json.loads(schema.data)
@@ -191,16 +198,21 @@ def check_foxglove(dim, frames, path, schema_dir, steps):
             assert n * stride == len(data), "data is whole points"
             step = steps[len(got_steps)]
             got_steps.append(step)
+            compare_exact("step field", msg["step"], step)
+            if in_recording:
+                compare_exact("sequence", message.sequence, step % (1 << 32))
             m = frames.get(step)
             if m is None:
                 continue
             compare_exact(f"time at {step}", ns, round(m["time"] * 1e9))
             compare_exact(f"count at {step}", n, len(m["id"]))
             off = {fl["name"]: fl["offset"] for fl in msg["fields"]}
+            compare_exact("fields", sorted(off), sorted(["x", "y", "z"][:dim] + ["speed", "species"]))
+            compare_exact("point_stride", stride, 4 * dim + 5)
             for i in range(n):
                 p = data[i * stride:(i + 1) * stride]
-                xyz = [struct.unpack_from("<f", p, off[c])[0] for c in "xyz"]
-                want = [f32(v * 1e3) for v in xyz3(m["pos"], dim, i)]
+                xyz = [struct.unpack_from("<f", p, off[c])[0] for c in "xyz"[:dim]]
+                want = [f32(m["pos"][i * dim + k] * 1e3) for k in range(dim)]
                 compare_exact(f"point {i} at {step}", xyz, want)
                 compare_exact(f"species {i} at {step}", p[off["species"]], m["species"][i])
                 s2 = 0.0
@@ -211,12 +223,18 @@ def check_foxglove(dim, frames, path, schema_dir, steps):
                     f"speed {i} at {step}", struct.unpack_from("<f", p, off["speed"])[0], f32(s2 ** 0.5)
                 )
     compare_exact("point-cloud frames", counts.get("/foxglove/particles", 0), len(steps))
-    assert counts.get("/foxglove/transforms", 0) >= 1, "no transform"
+    if not in_recording:
+        assert counts.get("/foxglove/transforms", 0) >= 1, "no transform"
     print(f"foxglove: {counts} messages valid against the published schemas, points equal the recording")
 
 
+RECORDING = None
+
+
 def main():
+    global RECORDING
     rec, kind, out = sys.argv[1:4]
+    RECORDING = rec
     rest = sys.argv[4:]
     schema_dir = None
     if kind == "foxglove":

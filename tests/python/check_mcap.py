@@ -1,6 +1,8 @@
 """Independent reader check: decode every channel of a chanmix recording with the
 Python `mcap` and `msgpack` packages and check each message against the channel's
-JSON Schema (required fields and JSON types, array lengths n x D).
+JSON Schema (required fields and JSON types, array lengths n x D). The optional
+Foxglove channel (JSON messages, Foxglove's own schema) is validated with the
+`jsonschema` package against schemas/foxglove/.
 
 Usage: python check_mcap.py FILE [SCHEMA_DIR]
 Prints one summary line per topic and 'ok'; exits non-zero on any problem.
@@ -39,6 +41,21 @@ def check(value, schema, where):
         raise AssertionError(f"{where}: {value} not in {schema['enum']}")
 
 
+def check_foxglove(schema, channel, message, js, schema_dir):
+    import jsonschema
+
+    assert channel.message_encoding == "json", channel.message_encoding
+    assert schema.name == "foxglove.PointCloud", schema.name
+    if schema_dir:
+        with open(os.path.join(schema_dir, "foxglove", "PointCloud.json")) as sf:
+            assert json.load(sf) == js, "schema of /foxglove/particles differs from the vendored one"
+    msg = json.loads(message.data)
+    jsonschema.validate(msg, js)
+    assert msg["step"] % (1 << 32) == message.sequence, "sequence = step"
+    t = msg["timestamp"]
+    assert t["sec"] * 1_000_000_000 + t["nsec"] == message.log_time, "log_time = timestamp"
+
+
 def main():
     path = sys.argv[1]
     schema_dir = sys.argv[2] if len(sys.argv) > 2 else None
@@ -54,9 +71,13 @@ def main():
         atts = {a.name: a for a in reader.iter_attachments()}
         assert "config.toml" in atts, atts.keys()
         for schema, channel, message in reader.iter_messages():
-            assert channel.message_encoding == "msgpack", channel.message_encoding
             assert schema.encoding == "jsonschema", schema.encoding
             js = json.loads(schema.data)
+            if channel.topic == "/foxglove/particles":
+                check_foxglove(schema, channel, message, js, schema_dir)
+                counts[channel.topic] = counts.get(channel.topic, 0) + 1
+                continue
+            assert channel.message_encoding == "msgpack", channel.message_encoding
             if schema_dir:
                 name = channel.topic.strip("/") + ".json"
                 with open(os.path.join(schema_dir, name)) as sf:
@@ -81,6 +102,8 @@ def main():
     for t in ["/particles", "/tracers", "/slices", "/diagnostics", "/checkpoint"]:
         assert counts.get(t, 0) > 0, f"no messages on {t}"
         print(f"{t} {counts[t]}")
+    if "/foxglove/particles" in counts:
+        print(f"/foxglove/particles {counts['/foxglove/particles']} valid against Foxglove's schema")
     print("ok")
 
 
