@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Regenerates the reference recordings and their expected diagnostics.
 # Run after an intended physics change:   bash recordings/regenerate.sh
-# tests/reference.rs replays each recording with --verify and compares its
+# tests/physics/reference.rs replays each recording with --verify and compares its
 # last /diagnostics with recordings/expected/*.json.
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -10,7 +10,7 @@
 //!
 //! Normal deviates come from our own Box–Muller transform on `libm`
 //! (not `rand_distr`), so that the same bits are produced on every platform
-//! whatever features other crates enable; `tests/rng.rs` pins golden values.
+//! whatever features other crates enable; `tests/physics/rng.rs` pins golden values.
 
 use rand_chacha::ChaCha8Rng;
 use rand_core::{Rng, SeedableRng};

@@ -1,7 +1,7 @@
 //! Bit-for-bit determinism: repeat runs, thread counts, seeds, in-memory
 //! checkpoint/resume, serialisation, and one golden hash.
 
-mod common;
+use crate::common;
 
 use chanmix::config::RunConfig;
 use chanmix::sim::{Setup, Simulation, State};

@@ -2,7 +2,7 @@
 //! binary collision, exact momentum conservation, the bitwise antisymmetry
 //! of pair forces, and the independence of results from the Verlet skin.
 
-mod common;
+use crate::common;
 
 use chanmix::config::RunConfig;
 use chanmix::math::Vector;

@@ -4,7 +4,7 @@
 //! locked by another process, 75 stopped early and resumable (130, the
 //! abort by a SIGINT after a stop signal, is in tests/stop.rs).
 
-#[path = "common/rec.rs"]
+#[path = "../common/rec.rs"]
 mod rec;
 
 use chanmix::record::wire::{decode, encode, DiagnosticsMsg};

@@ -1,7 +1,7 @@
 //! Configuration: validation errors name the field, the value and the limit;
 //! presets validate and round-trip; a run that blows up says where and when.
 
-mod common;
+use crate::common;
 
 use chanmix::config::{ConfigError, RunConfig, PRESETS};
 use chanmix::error::OutOfRange;
@@ -385,7 +385,7 @@ fn crossing_the_box_in_one_step_is_a_blow_up() {
 /// The Foxglove channel is off unless asked for, and off leaves no trace:
 /// the canonical TOML, and so every config hash, is what it was before the
 /// channel existed (the reference recordings' hashes are checked against
-/// their configs on every open; tests/reference.rs re-records one byte for
+/// their configs on every open; tests/physics/reference.rs re-records one byte for
 /// byte). On, it changes the hash and resolves its own cadence.
 #[test]
 fn foxglove_channel_is_off_by_default_and_off_leaves_the_hash_alone() {

@@ -1,7 +1,7 @@
 //! The inlet (physics-notes §4): the steady-state density it sustains, its
 //! exact rate in a deterministic control, and the species it labels.
 
-mod common;
+use crate::common;
 
 use chanmix::config::RunConfig;
 use chanmix::sim::Simulation;
