@@ -20,8 +20,22 @@ pub const PACKAGES: [&str; 10] = [
     "signac==2.4.1",
 ];
 
+/// The environment, made on first use. The tests of one binary run side by
+/// side and several ask for it, and two test processes may too, so making
+/// it is serialised within the process (a mutex) and across processes (an
+/// flock on `pyenv.lock`): a second caller waits and finds it made.
 pub fn venv() -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("pyenv");
+    use std::os::fd::AsRawFd;
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _in_process = LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    let base = Path::new(env!("CARGO_TARGET_TMPDIR"));
+    std::fs::create_dir_all(base).unwrap();
+    let lock = std::fs::File::create(base.join("pyenv.lock")).unwrap();
+    // SAFETY: flock on the open descriptor of `lock`, released when it is
+    // closed at the end of this function.
+    let r = unsafe { libc::flock(lock.as_raw_fd(), libc::LOCK_EX) };
+    assert_eq!(r, 0, "flock {}", base.join("pyenv.lock").display());
+    let dir = base.join("pyenv");
     let py = dir.join("bin/python");
     let stamp = dir.join(".installed");
     let want = PACKAGES.join(" ");
