@@ -7,7 +7,7 @@
 use super::geometry::{base_map, BaseGrid, Binner, Geometry};
 use super::msd::MsdAccumulator;
 use crate::config::RunConfig;
-use crate::error::{Error, OutOfRange, Result};
+use crate::error::{Error, Result};
 use crate::record::wire::{DiagnosticsMsg, ParticlesMsg, SlicesMsg, Topic};
 use crate::record::{for_each_raw, MessageStream};
 use crate::replay::{run_parallel, Job, SegmentOptions, Segments};
@@ -473,33 +473,12 @@ pub fn counts_by_resimulation(
                 }
                 Ok(Flow::Continue)
             })?;
-            let h = sim.state_hash();
-            if let crate::replay::End::Checkpoint { step, state_hash } = &seg.end {
-                if &h != state_hash {
-                    return Err(Error::Mismatch {
-                        step: *step,
-                        what: format!(
-                            "re-simulation of the segment {}..{step} does not reproduce the recorded checkpoint (state hash {h}, recorded {state_hash}): the recording and this chanmix disagree",
-                            seg.start.step
-                        ),
-                    });
-                }
-            }
+            seg.check_end(&sim.state_hash())?;
             Ok(Some((seg.end_step() - seg.start.step, sampler.counts)))
         },
         |_| false,
     )?;
-    if segments.reached() < until {
-        return Err(OutOfRange::new(
-            "--until-step",
-            until,
-            format!(
-                "re-simulation needs a closing checkpoint, and the recording's checkpoints reach step {}",
-                segments.reached()
-            ),
-        )
-        .into());
-    }
+    segments.require_reached(until)?;
     let mut total = Counts::new(g.boxes(), true);
     let mut info = ResimInfo {
         segments: 0,

@@ -23,7 +23,7 @@ use crate::error::{Error, OutOfRange, Result};
 use crate::record::output::OutputError;
 use crate::record::wire::{ParticlesMsg, Topic};
 use crate::record::{for_each_raw, Identity};
-use crate::replay::{End, Job, SegmentOptions, Segments};
+use crate::replay::{Job, SegmentOptions, Segments};
 use crate::sim::Flow;
 use std::path::{Path, PathBuf};
 
@@ -321,33 +321,12 @@ pub fn resimulated_frames(
         if let Some(e) = err {
             return Err(e);
         }
-        let h = sim.state_hash();
-        if let End::Checkpoint { step, state_hash } = &seg.end {
-            if &h != state_hash {
-                return Err(Error::Mismatch {
-                    step: *step,
-                    what: format!(
-                        "re-simulation of the segment {}..{step} does not reproduce the recorded checkpoint (state hash {h}, recorded {state_hash}): the recording and this chanmix disagree",
-                        seg.start.step
-                    ),
-                });
-            }
-        }
+        seg.check_end(&sim.state_hash())?;
         if seg.end_step() >= until {
             break;
         }
     }
-    if segments.reached() < until {
-        return Err(OutOfRange::new(
-            "--until-step",
-            until,
-            format!(
-                "re-simulation needs a closing checkpoint, and the recording's checkpoints reach step {}",
-                segments.reached()
-            ),
-        )
-        .into());
-    }
+    segments.require_reached(until)?;
     Ok(())
 }
 

@@ -65,6 +65,23 @@ impl Segment {
             End::Open { last_step } => *last_step,
         }
     }
+
+    /// Checks the state a re-simulation of this segment reached, hashed to
+    /// `hash`, against the recorded checkpoint that closes it (a segment
+    /// closed otherwise has nothing to check here): what makes every use of
+    /// re-simulated frames or counts as trustworthy as the recorded ones.
+    pub fn check_end(&self, hash: &str) -> Result<()> {
+        match &self.end {
+            End::Checkpoint { step, state_hash } if hash != state_hash => Err(Error::Mismatch {
+                step: *step,
+                what: format!(
+                    "re-simulation of the segment {}..{step} does not reproduce the recorded checkpoint (state hash {hash}, recorded {state_hash}): the recording and this chanmix disagree",
+                    self.start.step
+                ),
+            }),
+            _ => Ok(()),
+        }
+    }
 }
 
 /// One piece of work of a re-simulation.
@@ -155,6 +172,25 @@ impl Segments {
     /// The last step covered by the segments yielded so far.
     pub fn reached(&self) -> u64 {
         self.reached
+    }
+
+    /// After the segments were used: an error naming `--until-step` if they
+    /// stopped short of `until` (a recovered or still-open recording has no
+    /// checkpoint to close the rest), so that nothing re-simulated comes out
+    /// short without saying so.
+    pub fn require_reached(&self, until: u64) -> Result<()> {
+        if self.reached >= until {
+            return Ok(());
+        }
+        Err(crate::error::OutOfRange::new(
+            "--until-step",
+            until,
+            format!(
+                "re-simulation needs a closing checkpoint, and the recording's checkpoints reach step {}",
+                self.reached
+            ),
+        )
+        .into())
     }
 
     /// After the whole recording was streamed: what keeps it from being
