@@ -169,6 +169,17 @@ pub enum Error {
         /// Why.
         why: String,
     },
+    /// Steps of the recording that no configuration it holds re-simulates
+    /// (made before a forced resume by a chanmix that did not keep the
+    /// earlier configuration, or straddling one from a stop point): a
+    /// limit of the recording, not damage.
+    #[error("{}: {why}", path.display())]
+    CannotResimulate {
+        /// The recording.
+        path: PathBuf,
+        /// Which steps, and why.
+        why: String,
+    },
     /// The checkpoint does not belong to this configuration or format.
     #[error("the checkpoint at step {step} does not match this run:\n{}\n(pass --force to continue anyway; the result will not be bit-identical to the original run)", problems.iter().map(|p| format!("  {p}")).collect::<Vec<_>>().join("\n"))]
     ConfigMismatch {
@@ -233,6 +244,7 @@ impl Error {
         match self {
             Error::Config(_) | Error::OutOfRange(_) | Error::Analysis(_) => ErrorKind::BadInput,
             Error::ConfigMismatch { .. } | Error::Usage(_) => ErrorKind::BadInput,
+            Error::CannotResimulate { .. } => ErrorKind::BadInput,
             Error::Read(e) => e.kind(),
             Error::Message(_) | Error::NotResumable { .. } | Error::Identity { .. } => {
                 ErrorKind::Corrupt

@@ -519,6 +519,152 @@ fn checkpoint_of_another_config_is_refused_with_a_diff() {
         .contains("reynolds = 310.0"));
 }
 
+/// `chanmix resume` of `input` with `args`, into `out` (quietly).
+fn resume_into(input: &Path, out: &Path, args: &[&str]) -> Run {
+    let mut a = vec![os("resume"), input.as_os_str(), os("--quiet")];
+    a.extend(args.iter().map(|x| os(x)));
+    a.extend([os("-o"), out.as_os_str()]);
+    chanmix(a)
+}
+
+fn verify_ok(p: &Path, segments: usize) {
+    let v = chanmix([os("replay"), p.as_os_str(), os("--verify")]).ok();
+    assert!(
+        v.stdout.contains(&format!("verified: {segments} segments")),
+        "{}",
+        v.stdout
+    );
+    assert!(!v.stdout.contains("NOT verified"), "{}", v.stdout);
+}
+
+#[test]
+fn forced_resumes_keep_every_configuration_so_the_result_verifies_extends_and_rewinds() {
+    use chanmix::record::identity::{FORCED_FROM_STEP, FORCED_HISTORY};
+    let r = reference(STEPS);
+    let dir = TmpDir::new("eras");
+    let (a, b, c, d, same) = (
+        dir.join("a.mcap"),
+        dir.join("b.mcap"),
+        dir.join("c.mcap"),
+        dir.join("d.mcap"),
+        dir.join("same.mcap"),
+    );
+    let force = |re: &str, until: &str| {
+        vec![
+            "--set".to_string(),
+            format!("turbulence.reynolds={re}"),
+            "--until-step".into(),
+            until.into(),
+            "--force".into(),
+        ]
+    };
+    let a_args = force("310", "40000");
+    resume_into(
+        &r,
+        &a,
+        &a_args.iter().map(String::as_str).collect::<Vec<_>>(),
+    )
+    .ok();
+    // Every segment re-simulates with the configuration that made it: the
+    // copied ones with the recorded config, the rest with the forced one.
+    verify_ok(&a, 4);
+
+    // Forced a second time, and extended without a change: both readable,
+    // complete and verified (before, the first lost its first era and the
+    // second its forced keys, and chanmix refused both as damaged).
+    let b_args = force("320", "50000");
+    resume_into(
+        &a,
+        &b,
+        &b_args.iter().map(String::as_str).collect::<Vec<_>>(),
+    )
+    .ok();
+    resume_into(&a, &c, &["--until-step", "50000"]).ok();
+    for p in [&b, &c] {
+        assert_eq!(info_json(p)["complete"], true, "{}", p.display());
+        verify_ok(p, 5);
+    }
+    let v = info_json(&b);
+    let eras = v["earlier_configs"].as_array().unwrap();
+    assert_eq!(eras.len(), 2, "{v:#}");
+    assert_eq!(eras[0]["until_step"], 30000);
+    assert_eq!(eras[1]["until_step"], 40000);
+    assert!(eras[1]["config_toml"]
+        .as_str()
+        .unwrap()
+        .contains("reynolds = 310.0"));
+    let text = info_text(&b).ok().stdout;
+    assert!(
+        text.contains("steps 0..30000") && text.contains("300.0 -> 310.0"),
+        "{text}"
+    );
+    assert!(
+        text.contains("steps 30001..40000") && text.contains("310.0 -> 320.0"),
+        "{text}"
+    );
+    assert_eq!(
+        info_json(&c)["earlier_configs"].as_array().unwrap().len(),
+        1
+    );
+    chanmix([os("analyze"), b.as_os_str(), os("--resimulate")]).ok();
+
+    // Resumed from before the force point without --set: the steps there
+    // were made with the recorded config, which the resume takes back, so
+    // the result is the original run, byte for byte, with no forced keys.
+    resume_into(&a, &d, &["--from-step", "20000", "--until-step", "40000"]).ok();
+    resume_into(&r, &same, &["--until-step", "40000"]).ok();
+    assert_eq!(std::fs::read(&d).unwrap(), std::fs::read(&same).unwrap());
+    assert!(info_json(&d)["meta"].get(FORCED_FROM_STEP).is_none());
+
+    // A forced recording of an older chanmix, which kept only the latest
+    // force point and not the config before it: what can be re-simulated
+    // is, and the rest is named and fails the verification (exit 2), as it
+    // fails a re-simulating analysis; an extension keeps what it has.
+    let old = dir.join("old.mcap");
+    rewrite_identity(
+        &a,
+        &old,
+        |m| {
+            m.remove(FORCED_HISTORY);
+        },
+        |t| t,
+        |_| true,
+    );
+    let o = chanmix([os("replay"), old.as_os_str(), os("--verify")]).fails(
+        2,
+        &["the steps of 4 of its parts", "not verified as a whole"],
+    );
+    assert!(o.stdout.contains("verified: 1 segments"), "{}", o.stdout);
+    assert!(o.stdout.contains("NOT verified: steps 10001..20000: steps up to 30000 were made with an earlier configuration (hash"), "{}", o.stdout);
+    chanmix([
+        os("analyze"),
+        old.as_os_str(),
+        os("--resimulate"),
+        os("--from-step"),
+        os("0"),
+    ])
+    .fails(2, &["does not hold"]);
+    let old_c = dir.join("old-c.mcap");
+    resume_into(&old, &old_c, &["--until-step", "50000"]).ok();
+    assert_eq!(info_json(&old_c)["complete"], true);
+    assert!(info_text(&old_c)
+        .ok()
+        .stdout
+        .contains("cannot be re-simulated"));
+    // An edited history is named, like every other identity record.
+    let bad = dir.join("bad.mcap");
+    rewrite_identity(
+        &b,
+        &bad,
+        |m| {
+            m.insert(FORCED_HISTORY.into(), "[{\"until_step\": 1}]".into());
+        },
+        |t| t,
+        |_| true,
+    );
+    info_text(&bad).fails(3, &["forced_history: not a list of steps and hashes"]);
+}
+
 #[test]
 fn checkpoint_of_another_format_version_or_damaged_state() {
     let r = reference(STEPS);

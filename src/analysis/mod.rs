@@ -414,8 +414,7 @@ fn gather(
                 Err(why) => why.to_string(),
                 Ok(_) => "--resimulate".to_string(),
             };
-            let (counts, ri) =
-                counts_by_resimulation(path, &info.cfg, g, &info.base, from, until, every)?;
+            let (counts, ri) = counts_by_resimulation(path, g, &info.base, from, until, every)?;
             Ok(Sourced {
                 counts,
                 resim: Some(ri),

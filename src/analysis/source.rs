@@ -439,7 +439,6 @@ pub struct ResimInfo {
 /// finish cannot matter.
 pub fn counts_by_resimulation(
     path: &Path,
-    cfg: &RunConfig,
     g: &Geometry,
     base: &BaseGrid,
     from: u64,
@@ -463,7 +462,7 @@ pub fn counts_by_resimulation(
             let Job::Segment(seg) = job else {
                 return Ok(None);
             };
-            let mut sim = seg.start.to_sim(cfg)?;
+            let mut sim = seg.start.to_sim(seg.config()?)?;
             let mut sampler = Sampler::new(g, base);
             sim.advance(seg.end_step(), |sim| -> Result<Flow> {
                 let s = sim.step_index();

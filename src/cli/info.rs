@@ -29,6 +29,7 @@ pub fn run(a: InfoArgs) -> Result<()> {
     }
     print_identity(&a.file, &s);
     print_config(&s);
+    print_eras(&s);
     print_contents(&s, dt);
     println!("viewers");
     for (channel, how) in viewers(&a.file, &s) {
@@ -80,6 +81,19 @@ fn print_json(file: &Path, s: &Scan, dt: f64) -> Result<()> {
         .into_iter()
         .map(|(channel, how)| serde_json::json!({"channel": channel, "how": how}))
         .collect();
+    if let Ok(id) = s.identity() {
+        v["earlier_configs"] = id
+            .eras
+            .iter()
+            .map(|e| {
+                serde_json::json!({
+                    "until_step": e.until_step,
+                    "config_hash": e.config_hash,
+                    "config_toml": e.config.as_ref().map(|(t, _)| t),
+                })
+            })
+            .collect();
+    }
     if let Some(l) = s.last_step {
         v["time_covered"] =
             serde_json::json!([s.first_step.unwrap_or(0) as f64 * dt, l as f64 * dt]);
@@ -167,6 +181,36 @@ fn print_config(s: &Scan) {
                 );
             }
         }
+    }
+}
+
+/// The earlier configurations of a recording resumed with `--force` and a
+/// changed configuration: which steps each made, and how it differs from
+/// the next (what a reader of the run's numbers must know).
+fn print_eras(s: &Scan) {
+    let Ok(id) = s.identity() else { return };
+    let mut first = 0;
+    for (k, e) in id.eras.iter().enumerate() {
+        let next = id.eras.get(k + 1).map_or(Some(&id.cfg), |n| {
+            n.config.as_ref().map(|(_, c)| c.as_ref())
+        });
+        let how = match (&e.config, next) {
+            (Some((_, c)), Some(n)) => c
+                .diff(n)
+                .iter()
+                .map(|d| d.replacen(": recorded ", ": ", 1).replacen(", now ", " -> ", 1))
+                .collect::<Vec<_>>()
+                .join("; "),
+            (None, _) => "the config is not in the recording (forced by an older chanmix): these steps cannot be re-simulated".into(),
+            (Some(_), None) => "changed (the next config is not in the recording)".into(),
+        };
+        println!(
+            "{:<16}steps {first}..{}: config {}, then resumed with --force: {how}",
+            if k == 0 { "earlier config" } else { "" },
+            e.until_step,
+            e.config_hash
+        );
+        first = e.until_step + 1;
     }
 }
 

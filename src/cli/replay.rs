@@ -44,6 +44,9 @@ pub fn run(a: ReplayArgs) -> Result<()> {
         report.messages,
         t0.elapsed().as_secs_f64()
     );
+    for (first, last, why) in &report.unverified {
+        println!("NOT verified: steps {first}..{last}: {why}");
+    }
     if let Some((from, last, n)) = report.tail {
         println!(
             "note: the recording ends without a closing checkpoint: its {n} messages after the last checkpoint (step {from}) up to step {last} were re-simulated from that checkpoint and match (counted above); resume it from step {from} to complete it"
@@ -59,6 +62,16 @@ pub fn run(a: ReplayArgs) -> Result<()> {
             "note: the run was stopped early at step {stop}: its {n} messages after the last checkpoint (step {from}) and the stop point's state were re-simulated and match; `chanmix resume {}` continues it",
             a.file.display()
         );
+    }
+    if !report.unverified.is_empty() {
+        return Err(Error::CannotResimulate {
+            path: a.file.clone(),
+            why: format!(
+                "the steps of {} of its parts (step 0 and the segments between checkpoints; listed above) could not be re-simulated, so the recording is not verified as a whole",
+                report.unverified.len()
+            ),
+        }
+        .into());
     }
     Ok(())
 }

@@ -189,7 +189,7 @@ pub fn export(
             // checkpoints stop short of it (recovered, or still open) is
             // refused rather than exported short.
             let until = opt.until.min(id.target);
-            resimulated_frames(path, &id.cfg, opt.from, until, every, &mut emit)?;
+            resimulated_frames(path, opt.from, until, every, &mut emit)?;
             "re-simulated"
         }
     };
@@ -275,7 +275,6 @@ pub fn recorded_frames(
 /// past the last checkpoint (up to `until`) fail as out of range.
 pub fn resimulated_frames(
     path: &Path,
-    cfg: &RunConfig,
     from: u64,
     until: u64,
     every: u64,
@@ -296,8 +295,9 @@ pub fn resimulated_frames(
     let mut last_emitted: Option<u64> = None;
     while let Some(job) = segments.next_job()? {
         let Job::Segment(seg) = job else { continue };
-        let mut sim = seg.start.to_sim(cfg)?;
-        let dt = cfg.numerics.dt;
+        let made = seg.config()?;
+        let mut sim = seg.start.to_sim(made)?;
+        let dt = made.numerics.dt;
         let wanted = |s: u64, last: Option<u64>| {
             s >= from && s <= until && s.is_multiple_of(every) && last.is_none_or(|l| s > l)
         };

@@ -9,12 +9,13 @@
 
 use super::check::Expect;
 use super::reader::Reader;
-use super::scan::open_recording;
+use super::scan::{open_recording, Head};
 use super::wire::FORMAT_VERSION;
 use crate::config::RunConfig;
 use crate::error::{Error, MessageError};
 use std::collections::BTreeMap;
 use std::path::Path;
+use std::sync::Arc;
 
 /// The most steps a run may have: 10^12 DEM steps is 10^5 s of simulated
 /// time at dt = 1e-7 s, some 10^4 transits of the paper's slowest point, and
@@ -23,9 +24,51 @@ pub const MAX_STEPS: u64 = 1_000_000_000_000;
 
 /// Metadata keys that a forced resume with a changed configuration adds:
 /// checkpoints up to `forced_from_step` carry `forced_from_config_hash`.
+/// They name the latest such resume; [`FORCED_HISTORY`] names them all.
 pub const FORCED_FROM_STEP: &str = "forced_from_step";
 /// See [`FORCED_FROM_STEP`].
 pub const FORCED_FROM_CONFIG_HASH: &str = "forced_from_config_hash";
+/// Metadata key of every forced resume with a changed configuration, as a
+/// JSON list of [`EraMeta`] in step order. A recording forced more than once
+/// (or extended after it was forced) has steps of several configurations,
+/// and each must be known to read, resume and re-simulate the steps it made.
+/// Recordings of chanmix before it kept only the latest force, in
+/// [`FORCED_FROM_STEP`] and [`FORCED_FROM_CONFIG_HASH`].
+pub const FORCED_HISTORY: &str = "forced_history";
+
+/// The attachment that holds the configuration of the steps up to
+/// `until_step` (before a forced resume there): what re-simulating them needs.
+pub fn earlier_config_name(until_step: u64) -> String {
+    format!("config.until-step-{until_step}.toml")
+}
+
+/// Whether an attachment name is one of [`earlier_config_name`]'s.
+pub fn is_earlier_config(name: &str) -> bool {
+    name.starts_with("config.until-step-") && name.ends_with(".toml")
+}
+
+/// One entry of [`FORCED_HISTORY`]: the steps up to `until_step` (and after
+/// the previous entry's) were made with the configuration of this hash.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct EraMeta {
+    /// The forced resume's step (its checkpoint or stop point).
+    pub until_step: u64,
+    /// The hash of the configuration before it.
+    pub config_hash: String,
+}
+
+/// The steps of a recording made with one earlier configuration: those up
+/// to `until_step` and after the previous era's (see [`FORCED_HISTORY`]).
+#[derive(Clone, Debug)]
+pub struct Era {
+    /// See [`EraMeta`].
+    pub until_step: u64,
+    /// See [`EraMeta`].
+    pub config_hash: String,
+    /// The configuration, from its attachment; `None` in a recording made by
+    /// a chanmix that did not keep it (its steps cannot be re-simulated).
+    pub config: Option<(String, Arc<RunConfig>)>,
+}
 
 /// The checked identity of a recording.
 #[derive(Clone, Debug)]
@@ -40,22 +83,28 @@ pub struct Identity {
     pub target: u64,
     /// What its messages must look like.
     pub expect: Expect,
+    /// The earlier configurations of a recording resumed with `--force` and
+    /// a changed configuration, in step order (empty if it never was).
+    pub eras: Vec<Era>,
+    /// `cfg`, shared with re-simulation jobs.
+    current: Arc<RunConfig>,
 }
 
 impl Identity {
     /// Opens a recording and checks its identity records.
     pub fn open(path: &Path) -> Result<(Reader, Identity), Error> {
-        let (reader, meta, config_toml) = open_recording(path)?;
-        let id = Identity::check(path, meta, config_toml)?;
+        let (reader, head) = open_recording(path)?;
+        let id = Identity::check(path, head)?;
         Ok((reader, id))
     }
 
     /// Checks metadata and configuration against each other.
-    pub fn check(
-        path: &Path,
-        meta: BTreeMap<String, String>,
-        config_toml: String,
-    ) -> Result<Identity, Error> {
+    pub fn check(path: &Path, head: Head) -> Result<Identity, Error> {
+        let Head {
+            meta,
+            config_toml,
+            earlier_configs,
+        } = head;
         let cfg = super::recording_config(&config_toml)
             .map_err(|e| MessageError::new("config.toml", None, e))?;
         let mut problems = Vec::new();
@@ -114,6 +163,7 @@ impl Identity {
                 0
             }
         };
+        let eras = eras_of(&meta, earlier_configs, &mut problems);
         if !problems.is_empty() {
             return Err(Error::Identity {
                 path: path.to_path_buf(),
@@ -124,22 +174,193 @@ impl Identity {
             expect: Expect::of(&cfg)?,
             meta,
             config_toml,
+            current: Arc::new(cfg.clone()),
             cfg,
             target,
+            eras,
         })
     }
 
-    /// The config hash a checkpoint at `step` must carry: the recording's,
-    /// or, before a forced resume with a changed configuration, the earlier one.
-    pub fn checkpoint_hash_ok(&self, step: u64, hash: &str) -> bool {
-        if hash == self.expect.config_hash {
-            return true;
-        }
-        let forced_step = self
-            .meta
-            .get(FORCED_FROM_STEP)
-            .and_then(|s| s.parse::<u64>().ok());
-        matches!(forced_step, Some(f) if step <= f)
-            && self.meta.get(FORCED_FROM_CONFIG_HASH).map(String::as_str) == Some(hash)
+    /// The era that made `step`, `None` for the recording's own config.
+    fn era_of(&self, step: u64) -> Option<&Era> {
+        self.eras.iter().find(|e| step <= e.until_step)
     }
+
+    /// The config hash a checkpoint at `step` must carry: the recording's,
+    /// or, before a forced resume with a changed configuration, the one of
+    /// the steps it closes.
+    pub fn checkpoint_hash_ok(&self, step: u64, hash: &str) -> bool {
+        hash == self.expect.config_hash || self.era_of(step).is_some_and(|e| e.config_hash == hash)
+    }
+
+    /// The configuration (TOML and parsed) that made `step`, `None` if the
+    /// recording does not hold it (see [`Era::config`]).
+    pub fn config_at(&self, step: u64) -> Option<(&str, &Arc<RunConfig>)> {
+        match self.era_of(step) {
+            None => Some((&self.config_toml, &self.current)),
+            Some(e) => e.config.as_ref().map(|(t, c)| (t.as_str(), c)),
+        }
+    }
+
+    /// The one configuration that made steps `first..=last`, to re-simulate
+    /// them; an error that says why there is none (the steps straddle a
+    /// forced resume from a stop point, or the recording lacks it).
+    pub fn config_for(&self, first: u64, last: u64) -> Result<Arc<RunConfig>, String> {
+        let (a, b) = (self.era_of(first), self.era_of(last.max(first)));
+        if a.map(|e| e.until_step) != b.map(|e| e.until_step) {
+            let f = a.map_or(0, |e| e.until_step);
+            return Err(format!(
+                "steps {first}..{last} straddle the forced resume with a changed configuration at step {f} (a resume from a stop point), so no one configuration re-simulates them"
+            ));
+        }
+        match a {
+            None => Ok(self.current.clone()),
+            Some(Era {
+                config: Some((_, c)),
+                ..
+            }) => Ok(c.clone()),
+            Some(e) => Err(format!(
+                "steps up to {} were made with an earlier configuration (hash {}) that the recording does not hold (it was resumed with --force by a chanmix that did not keep it)",
+                e.until_step, e.config_hash
+            )),
+        }
+    }
+
+    /// The eras kept in a recording resumed from `from`: those that end
+    /// before it, and the one it ends with `hash_now`'s configuration if
+    /// the steps up to `from` were made with another.
+    pub fn eras_until(&self, from: u64, hash_now: &str) -> Vec<Era> {
+        let mut eras: Vec<Era> = self
+            .eras
+            .iter()
+            .filter(|e| e.until_step < from)
+            .cloned()
+            .collect();
+        let (hash, config) = match self.era_of(from) {
+            Some(e) => (e.config_hash.clone(), e.config.clone()),
+            None => (
+                self.expect.config_hash.clone(),
+                Some((self.config_toml.clone(), self.current.clone())),
+            ),
+        };
+        if hash != hash_now {
+            eras.push(Era {
+                until_step: from,
+                config_hash: hash,
+                config,
+            });
+        }
+        eras
+    }
+}
+
+/// The metadata and attachments that record `eras` (see [`FORCED_HISTORY`]).
+pub fn eras_meta(eras: &[Era], meta: &mut BTreeMap<String, String>) -> Vec<(String, String)> {
+    let Some(last) = eras.last() else {
+        return Vec::new();
+    };
+    meta.insert(FORCED_FROM_STEP.into(), last.until_step.to_string());
+    meta.insert(FORCED_FROM_CONFIG_HASH.into(), last.config_hash.clone());
+    let list: Vec<EraMeta> = eras
+        .iter()
+        .map(|e| EraMeta {
+            until_step: e.until_step,
+            config_hash: e.config_hash.clone(),
+        })
+        .collect();
+    meta.insert(
+        FORCED_HISTORY.into(),
+        serde_json::to_string(&list).expect("eras serialise"),
+    );
+    eras.iter()
+        .filter_map(|e| {
+            let (toml, _) = e.config.as_ref()?;
+            Some((earlier_config_name(e.until_step), toml.clone()))
+        })
+        .collect()
+}
+
+/// The eras of a recording from its metadata and attachments; what does
+/// not agree is added to `problems`.
+fn eras_of(
+    meta: &BTreeMap<String, String>,
+    mut configs: BTreeMap<String, String>,
+    problems: &mut Vec<String>,
+) -> Vec<Era> {
+    let latest = match (
+        meta.get(FORCED_FROM_STEP),
+        meta.get(FORCED_FROM_CONFIG_HASH),
+    ) {
+        (None, None) => None,
+        (Some(s), Some(h)) => match s.parse::<u64>() {
+            Ok(s) => Some(EraMeta {
+                until_step: s,
+                config_hash: h.clone(),
+            }),
+            Err(_) => {
+                problems.push(format!("{FORCED_FROM_STEP}: '{s}' is not a step"));
+                None
+            }
+        },
+        _ => {
+            problems.push(format!(
+                "{FORCED_FROM_STEP} and {FORCED_FROM_CONFIG_HASH}: one is in the metadata without the other"
+            ));
+            None
+        }
+    };
+    let list: Vec<EraMeta> = match meta.get(FORCED_HISTORY) {
+        None => latest.iter().cloned().collect(),
+        Some(j) => match serde_json::from_str::<Vec<EraMeta>>(j) {
+            Ok(l) => {
+                if l.last() != latest.as_ref() {
+                    problems.push(format!(
+                        "{FORCED_HISTORY}: its last entry is not the one of {FORCED_FROM_STEP} and {FORCED_FROM_CONFIG_HASH}"
+                    ));
+                }
+                if l.windows(2).any(|w| w[0].until_step >= w[1].until_step) {
+                    problems.push(format!("{FORCED_HISTORY}: the steps are not in order"));
+                }
+                l
+            }
+            Err(e) => {
+                problems.push(format!(
+                    "{FORCED_HISTORY}: not a list of steps and hashes ({e})"
+                ));
+                Vec::new()
+            }
+        },
+    };
+    let mut eras = Vec::with_capacity(list.len());
+    for e in list {
+        let name = earlier_config_name(e.until_step);
+        let config = configs
+            .remove(&name)
+            .and_then(|toml| match super::recording_config(&toml) {
+                Ok(c) if c.hash_hex() == e.config_hash => Some((toml, Arc::new(c))),
+                Ok(c) => {
+                    problems.push(format!(
+                        "{name}: the configuration hashes to {}, the metadata says {}",
+                        c.hash_hex(),
+                        e.config_hash
+                    ));
+                    None
+                }
+                Err(err) => {
+                    problems.push(format!("{name}: {err}"));
+                    None
+                }
+            });
+        eras.push(Era {
+            until_step: e.until_step,
+            config_hash: e.config_hash,
+            config,
+        });
+    }
+    for name in configs.keys() {
+        problems.push(format!(
+            "{name}: an earlier configuration that no forced resume in the metadata names"
+        ));
+    }
+    eras
 }

@@ -20,7 +20,7 @@ pub mod writer;
 
 pub use identity::{Identity, MAX_STEPS};
 pub use recording::{RecordOptions, Recording, ResumeOptions, RunOutcome, Stopped, Summary, Until};
-pub use scan::{open_recording, scan, Scan, StopPoint};
+pub use scan::{open_recording, scan, Head, Scan, StopPoint};
 pub use stop::{parse_duration, Deadline, StopFlag, StopReason};
 
 use crate::config::{ConfigError, RunConfig};

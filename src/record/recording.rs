@@ -226,16 +226,22 @@ impl Recording {
     pub fn resume(input: &Path, opts: ResumeOptions) -> Result<Self> {
         let input_lock = Some(lock_input(input)?);
         let s = scan(input)?;
-        let recorded = s.identity()?.cfg.clone();
+        let id = s.identity()?;
+        let from = resume_step(&s, opts.from_step, &id.cfg)?;
+        // The configuration that made the steps up to `from` (a recording
+        // forced with another one later holds it as an earlier config).
+        let (recorded_toml, recorded) = match id.config_at(from) {
+            Some((t, c)) => (t.to_string(), RunConfig::clone(c)),
+            None => (id.config_toml.clone(), id.cfg.clone()),
+        };
         let mut warnings = Vec::new();
         let cfg = if opts.overrides.is_empty() {
             recorded.clone()
         } else {
-            let c = RunConfig::from_toml_with(&s.config_toml, &opts.overrides)?;
+            let c = RunConfig::from_toml_with(&recorded_toml, &opts.overrides)?;
             warnings.extend(c.validate(opts.force)?);
             c
         };
-        let from = resume_step(&s, opts.from_step, &cfg)?;
         let point = match &s.stopped {
             Some(sp) if sp.step == from && !s.checkpoints.contains(&from) => {
                 let stop = s.read_stop()?.ok_or_else(|| Error::NotResumable {
@@ -275,18 +281,20 @@ impl Recording {
         };
         let output = Output::claim(&out, &partial, claim)?;
         let mut meta = run_meta(&cfg, until)?;
-        let old_hash = &point.checkpoint().config_hash;
-        if *old_hash != cfg.hash_hex() {
-            // A forced resume with another configuration: the copied
-            // checkpoints carry the old hash (see `Identity`).
-            meta.fields
-                .insert(identity::FORCED_FROM_STEP.into(), from.to_string());
-            meta.fields
-                .insert(identity::FORCED_FROM_CONFIG_HASH.into(), old_hash.clone());
-        }
+        // The copied steps keep the configurations that made them: after a
+        // forced resume with another one, the copied checkpoints carry the
+        // old hash, and re-simulating them needs the old config (see
+        // `Identity`); so does every later resume of the result.
+        let eras = s.identity()?.eras_until(from, &cfg.hash_hex());
+        let earlier = identity::eras_meta(&eras, &mut meta.fields);
         let from_stop = matches!(point, ResumePoint::Stop(..));
         let start = || -> Result<Background<SyncFile>> {
-            let mut rec = Recorder::create(SyncFile::new(output.file()?), &meta, &cfg.to_toml())?;
+            let mut rec = Recorder::create_with(
+                SyncFile::new(output.file()?),
+                &meta,
+                &earlier,
+                &cfg.to_toml(),
+            )?;
             copy_until(input, from, from_stop, &mut rec)?;
             Ok(Background::spawn(rec))
         };

@@ -124,11 +124,12 @@ fn rewrite(
     id: Identity,
     out: &Output,
 ) -> Result<RecoverReport> {
-    let mut rec = Recorder::create(
+    let mut fields = id.meta.clone();
+    let earlier = super::identity::eras_meta(&id.eras, &mut fields);
+    let mut rec = Recorder::create_with(
         SyncFile::new(out.file()?),
-        &RunMeta {
-            fields: id.meta.clone(),
-        },
+        &RunMeta { fields },
+        &earlier,
         &id.config_toml,
     )?;
     let expect = id.expect.clone();

@@ -69,6 +69,18 @@ pub enum RecordError {
 impl<W: Write + Seek> Recorder<W> {
     /// Starts a recording: header, metadata, config attachment, schemas and channels.
     pub fn create(sink: W, meta: &RunMeta, config_toml: &str) -> Result<Self, RecordError> {
+        Self::create_with(sink, meta, &[], config_toml)
+    }
+
+    /// [`create`](Self::create) for a recording with earlier configurations
+    /// (name, TOML; see [`Identity`](super::Identity)): attached before
+    /// `config.toml`, so that a reader has them all when it has that.
+    pub fn create_with(
+        sink: W,
+        meta: &RunMeta,
+        earlier_configs: &[(String, String)],
+        config_toml: &str,
+    ) -> Result<Self, RecordError> {
         let opts = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .chunk_size(Some(8 * 1024 * 1024))
@@ -83,6 +95,15 @@ impl<W: Write + Seek> Recorder<W> {
             name: "chanmix.run".into(),
             metadata: meta.fields.clone(),
         })?;
+        for (name, toml) in earlier_configs {
+            mcap.attach(&mcap::Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: name.clone(),
+                media_type: "application/toml".into(),
+                data: std::borrow::Cow::Borrowed(toml.as_bytes()),
+            })?;
+        }
         mcap.attach(&mcap::Attachment {
             log_time: 0,
             create_time: 0,

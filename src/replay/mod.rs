@@ -15,14 +15,15 @@
 pub mod diff;
 
 use crate::config::RunConfig;
-use crate::error::{Error, MessageError, Result};
+use crate::error::{Error, Result};
 use crate::record::observer::{Message, Observer};
 use crate::record::wire::{CheckpointMsg, StopMsg, Topic};
-use crate::record::{open_recording, recording_config, MessageStream, Recorded};
+use crate::record::{MessageStream, Recorded};
 use crate::sim::{AnySim, Flow};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 /// How a segment ends.
 #[derive(Clone, Debug)]
@@ -54,9 +55,37 @@ pub struct Segment {
     /// The recorded messages with start < step <= end, in order (empty
     /// unless [`SegmentOptions::messages`]).
     pub messages: Vec<Recorded>,
+    /// The configuration that made its steps (see [`Segment::config`]).
+    config: Made,
+}
+
+/// The configuration that made some steps of a recording, or why the
+/// recording does not hold one (see `Identity::config_for`).
+#[derive(Clone, Debug)]
+struct Made {
+    config: std::result::Result<Arc<RunConfig>, String>,
+    path: Arc<PathBuf>,
+}
+
+impl Made {
+    fn get(&self) -> Result<&RunConfig> {
+        self.config
+            .as_deref()
+            .map_err(|why| Error::CannotResimulate {
+                path: self.path.to_path_buf(),
+                why: why.clone(),
+            })
+    }
 }
 
 impl Segment {
+    /// The configuration to re-simulate it with: the recording's, or the
+    /// earlier one that made its steps in a recording resumed with `--force`
+    /// and a changed configuration; an error if the recording lacks it.
+    pub fn config(&self) -> Result<&RunConfig> {
+        self.config.get()
+    }
+
     /// The last step of the segment.
     pub fn end_step(&self) -> u64 {
         match &self.end {
@@ -87,17 +116,29 @@ impl Segment {
 /// One piece of work of a re-simulation.
 #[derive(Clone, Debug)]
 pub enum Job {
-    /// The messages of step 0, to compare with a fresh start from the config.
-    Initial(Vec<Recorded>),
+    /// The messages of step 0, to compare with a fresh start from the
+    /// config that made them.
+    Initial(Vec<Recorded>, Initial),
     /// A segment.
     Segment(Box<Segment>),
+}
+
+/// What step 0 was made with (see [`Job::Initial`]).
+#[derive(Clone, Debug)]
+pub struct Initial(Made);
+
+impl Initial {
+    /// The configuration that made step 0 (see [`Segment::config`]).
+    pub fn config(&self) -> Result<&RunConfig> {
+        self.0.get()
+    }
 }
 
 impl Job {
     /// The step it ends at (its order in the recording).
     pub fn end_step(&self) -> u64 {
         match self {
-            Job::Initial(_) => 0,
+            Job::Initial(..) => 0,
             Job::Segment(s) => s.end_step(),
         }
     }
@@ -222,12 +263,22 @@ impl Segments {
         start < self.opt.until && end > self.opt.from
     }
 
+    /// The configuration that made steps `first..=last`.
+    fn made(&self, first: u64, last: u64) -> Made {
+        Made {
+            config: self.stream.identity().config_for(first, last),
+            path: Arc::new(self.path.clone()),
+        }
+    }
+
     fn segment(&mut self, start: Recorded, messages: Vec<Recorded>, end: End) -> Result<Job> {
-        let seg = Segment {
+        let mut seg = Segment {
             start: start.decode_checked(&self.stream.identity().expect)?,
             end,
             messages,
+            config: self.made(0, 0),
         };
+        seg.config = self.made(seg.start.step + 1, seg.end_step());
         self.reached = self.reached.max(seg.end_step());
         Ok(Job::Segment(Box::new(seg)))
     }
@@ -292,7 +343,7 @@ impl Segments {
             if self.opt.initial && step == 0 {
                 let mut msgs = std::mem::take(&mut self.initial);
                 msgs.push(m.clone());
-                job = Some(Job::Initial(msgs));
+                job = Some(Job::Initial(msgs, Initial(self.made(0, 0))));
             }
         } else if let Some((start, mut msgs)) = self.open.take() {
             if self.wanted(start.step, step) {
@@ -427,6 +478,12 @@ pub enum Verdict {
         /// What differs (topic, particle, field).
         what: String,
     },
+    /// The recording does not hold the configuration that made the job's
+    /// steps (see [`Segment::config`]): nothing was compared.
+    Unverifiable {
+        /// Why.
+        why: String,
+    },
 }
 
 /// Summary of a verification.
@@ -445,6 +502,9 @@ pub struct VerifyReport {
     /// The run was stopped early: (checkpoint step, stop step, messages),
     /// the stop point's state and window verified too.
     pub stopped: Option<(u64, u64, usize)>,
+    /// Steps that could not be re-simulated, so were not compared: (first
+    /// step, last step, why). A verification with any is not a pass.
+    pub unverified: Vec<(u64, u64, String)>,
     /// What keeps the recording from being complete (empty if it is; also
     /// empty after a mismatch, which ends the reading).
     pub missing: Vec<String>,
@@ -453,15 +513,16 @@ pub struct VerifyReport {
 /// Verifies a whole recording: step 0 against a fresh start from the
 /// config, then every segment re-simulated from its checkpoint with every
 /// message compared byte for byte, a stopped run's stop point included.
+/// Each job runs with the configuration that made its steps (a recording
+/// resumed with `--force` and a changed configuration holds the earlier
+/// ones), and steps it does not hold one for are reported as unverified.
 /// `progress` gets the end step of each verified segment.
 pub fn verify(path: &Path, progress: impl Fn(u64) + Sync) -> Result<VerifyReport> {
-    let (_, _, toml) = open_recording(path)?;
-    let cfg = recording_config(&toml).map_err(|e| MessageError::new("config.toml", None, e))?;
     let jobs = Segments::open(path, SegmentOptions::everything())?;
     let (verdicts, mut jobs) = run_parallel(
         jobs,
         |job| {
-            let v = verify_job(&cfg, &job)?;
+            let v = verify_job(&job)?;
             progress(job.end_step());
             Ok((job, v))
         },
@@ -473,6 +534,7 @@ pub fn verify(path: &Path, progress: impl Fn(u64) + Sync) -> Result<VerifyReport
         mismatch: None,
         tail: None,
         stopped: None,
+        unverified: Vec::new(),
         missing: Vec::new(),
     };
     for (job, v) in verdicts {
@@ -480,6 +542,14 @@ pub fn verify(path: &Path, progress: impl Fn(u64) + Sync) -> Result<VerifyReport
             Verdict::Mismatch { step, what } => {
                 report.mismatch = Some((step, what));
                 break;
+            }
+            Verdict::Unverifiable { why } => {
+                let (first, last) = match &job {
+                    Job::Initial(..) => (0, 0),
+                    Job::Segment(seg) => (seg.start.step + 1, seg.end_step()),
+                };
+                report.unverified.push((first, last, why));
+                continue;
             }
             Verdict::Match { messages } => messages,
         };
@@ -502,10 +572,19 @@ pub fn verify(path: &Path, progress: impl Fn(u64) + Sync) -> Result<VerifyReport
     Ok(report)
 }
 
-/// Verifies one job.
-fn verify_job(cfg: &RunConfig, job: &Job) -> Result<Verdict> {
+/// Verifies one job with the configuration that made its steps.
+fn verify_job(job: &Job) -> Result<Verdict> {
+    let cfg = match job {
+        Job::Initial(_, made) => made.config(),
+        Job::Segment(seg) => seg.config(),
+    };
+    let cfg = match cfg {
+        Ok(c) => c,
+        Err(Error::CannotResimulate { why, .. }) => return Ok(Verdict::Unverifiable { why }),
+        Err(e) => return Err(e),
+    };
     match job {
-        Job::Initial(msgs) => verify_initial(cfg, msgs),
+        Job::Initial(msgs, _) => verify_initial(cfg, msgs),
         Job::Segment(seg) => verify_segment(cfg, seg),
     }
 }

@@ -265,8 +265,8 @@ pub fn assert_same_messages(a: &Path, b: &Path) {
 
 /// The metadata and config of a recording.
 pub fn identity(p: &Path) -> (BTreeMap<String, String>, String) {
-    let (_, meta, toml) = chanmix::record::open_recording(p).expect("a chanmix recording");
-    (meta, toml)
+    let (_, head) = chanmix::record::open_recording(p).expect("a chanmix recording");
+    (head.meta, head.config_toml)
 }
 
 /// The topic of a topic name.

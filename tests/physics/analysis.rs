@@ -336,8 +336,7 @@ fn base_grid_and_resimulation_agree_where_both_apply() {
     ] {
         let g = resolve(&spec, &info.base).unwrap();
         let base = counts_from_base(p, &g, &info.base, 2000, 12_000).unwrap();
-        let (resim, ri) =
-            counts_by_resimulation(p, &info.cfg, &g, &info.base, 2000, 12_000, 10).unwrap();
+        let (resim, ri) = counts_by_resimulation(p, &g, &info.base, 2000, 12_000, 10).unwrap();
         assert_eq!(ri.segments, 4);
         assert_same_counts(&base, &resim);
         assert_eq!(base.samples, 1000);
@@ -403,7 +402,7 @@ fn resimulation_agrees_with_dense_frames_off_the_base_grid() {
     };
     let g = resolve(&spec, &info.base).unwrap();
     assert!(chanmix::analysis::geometry::base_map(&g, &info.base).is_err());
-    let (resim, _) = counts_by_resimulation(p, &info.cfg, &g, &info.base, 500, 4000, 50).unwrap();
+    let (resim, _) = counts_by_resimulation(p, &g, &info.base, 500, 4000, 50).unwrap();
     let acc = MsdAccumulator::new(info.cfg.transit_steps(), info.cfg.domain.lx);
     let frames = frame_pass(p, &g, &info.base, (500, 4000), 50, acc).unwrap();
     assert_eq!(frames.frames, 70);
@@ -442,19 +441,56 @@ fn resimulation_agrees_with_dense_frames_off_the_base_grid() {
 
 #[test]
 fn a_damaged_checkpoint_chain_is_detected_by_resimulation() {
-    // Re-simulating with a different config (another seed) must fail the
-    // bit-for-bit check at the first segment's end.
+    // A checkpoint whose state was changed and hashed again (so it passes
+    // its own check) is not where the segment before it leads: the
+    // re-simulation fails the bit-for-bit check at that segment's end.
+    use chanmix::record::observer::Message;
+    use chanmix::record::wire::{decode, encode, CheckpointMsg, Topic};
+    use chanmix::record::writer::{Recorder, RunMeta, SyncFile};
+    use chanmix::record::{open_recording, MessageStream};
     let p = short();
-    let mut info = scan_recording(p).unwrap();
-    info.cfg.seed += 1;
+    let info = scan_recording(p).unwrap();
+    let bad = tmp("chain.mcap");
+    let (_, head) = open_recording(p).unwrap();
+    let file = std::fs::File::create(&bad).unwrap();
+    let meta = RunMeta { fields: head.meta };
+    let mut rec = Recorder::create(SyncFile::new(file), &meta, &head.config_toml).unwrap();
+    let mut stream = MessageStream::open(p).unwrap();
+    let mut changed = 0;
+    while let Some(m) = stream.next_message().unwrap() {
+        let mut data = m.data;
+        if m.topic == Topic::Checkpoint && m.step == 3000 {
+            let c: CheckpointMsg = decode(&data).unwrap();
+            let mut st = c.to_state::<2>().unwrap();
+            st.particles.vel[3][0] = -st.particles.vel[3][0];
+            data = encode(&CheckpointMsg::of(
+                &st,
+                info.cfg.numerics.dt,
+                &c.config_hash,
+            ));
+            changed += 1;
+        }
+        rec.write(&Message {
+            topic: m.topic,
+            step: m.step,
+            log_time: m.log_time,
+            data,
+        })
+        .unwrap();
+    }
+    rec.finish().unwrap();
+    assert_eq!(changed, 1);
     let g = resolve(&GeometrySpec::default(), &info.base).unwrap();
-    let e = counts_by_resimulation(p, &info.cfg, &g, &info.base, 0, 3000, 10).unwrap_err();
+    let e = counts_by_resimulation(&bad, &g, &info.base, 0, 3000, 10).unwrap_err();
     assert_eq!(e.kind(), ErrorKind::Mismatch, "{e}");
     assert!(
-        e.to_string()
-            .contains("does not reproduce the recorded checkpoint"),
+        e.to_string().contains(
+            "re-simulation of the segment 0..3000 does not reproduce the recorded checkpoint"
+        ),
         "{e}"
     );
+    // The untouched recording re-simulates cleanly over the same steps.
+    counts_by_resimulation(p, &g, &info.base, 0, 3000, 10).unwrap();
 }
 
 fn input_error(p: &Path, o: Options) -> String {
