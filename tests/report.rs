@@ -5,6 +5,8 @@
 //! screenshot. Then the bad inputs: a single-R study, a failed analysis, a
 //! study still running, an empty workspace.
 
+#[path = "common/apt.rs"]
+mod apt;
 #[path = "common/cli.rs"]
 mod cli;
 #[path = "common/python.rs"]
@@ -77,30 +79,6 @@ fn verdicts(v: &serde_json::Value) -> Vec<String> {
         .collect()
 }
 
-/// Installs Debian's chromium and its driver if missing (apt, as root).
-fn chromium() -> Result<(), String> {
-    let has = |c: &str| Path::new(c).exists();
-    if has("/usr/bin/chromium") && has("/usr/bin/chromedriver") {
-        return Ok(());
-    }
-    // SAFETY: geteuid has no preconditions.
-    if unsafe { libc::geteuid() } != 0 {
-        return Err("not root: cannot apt-get install chromium".into());
-    }
-    let st = Command::new("sh")
-        .args([
-            "-c",
-            "apt-get update -q >/dev/null 2>&1; DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium chromium-driver >/dev/null",
-        ])
-        .status()
-        .map_err(|e| e.to_string())?;
-    if st.success() && has("/usr/bin/chromium") && has("/usr/bin/chromedriver") {
-        Ok(())
-    } else {
-        Err("apt-get install chromium chromium-driver failed".into())
-    }
-}
-
 #[test]
 fn report_of_a_tiny_study_in_a_real_browser() {
     let t = TmpDir::new("report-browser");
@@ -157,14 +135,12 @@ fn report_of_a_tiny_study_in_a_real_browser() {
     );
 
     // The browser.
-    if let Err(why) = chromium() {
-        let msg = format!("\n\n*** BROWSER CHECK NOT RUN: {why} ***\n\n");
-        eprintln!("{msg}");
-        assert!(
-            std::env::var("CI").as_deref() != Ok("true"),
-            "{msg}(CI=true: refusing to pass without running)"
-        );
-        return;
+    if let Err(why) = apt::install(
+        &["chromium", "chromium-driver"],
+        &["/usr/bin/chromium", "/usr/bin/chromedriver"],
+        true,
+    ) {
+        return apt::not_run("BROWSER CHECK", &why);
     }
     let py = python::venv().join("bin/python");
     let shot = t.join("shot.png");

@@ -1,5 +1,7 @@
 //! `chanmix export` read by the viewers' own readers: extended XYZ by ASE
-//! (`ase.io.read(..., index=":")`), VTU/PVD by meshio, the Foxglove MCAP by
+//! (`ase.io.read(..., index=":")`) and OVITO's Python module, VTU/PVD by
+//! meshio and by ParaView itself (Debian's python3-paraview, installed by
+//! the test, playing the .pvd through its time steps), the Foxglove MCAP by
 //! the python `mcap` reader with every message validated (`jsonschema`)
 //! against Foxglove's published schemas. Positions, ids and times equal the
 //! recording's bit for bit (tests/python/check_export.py). Re-simulated
@@ -7,6 +9,8 @@
 //! schemas equal the npm package's. Bad input fails cleanly and leaves
 //! nothing behind.
 
+#[path = "common/apt.rs"]
+mod apt;
 #[path = "common/python.rs"]
 mod python;
 #[path = "common/rec.rs"]
@@ -128,6 +132,48 @@ fn xyz_vtu_and_foxglove_read_back_bit_for_bit() {
             .iter()
             .all(|n| !n.contains("partial") && !n.ends_with(".old")),
         "{names:?}"
+    );
+}
+
+#[test]
+fn vtu_series_plays_in_paraview_at_the_recorded_times() {
+    let pv = PathBuf::from("/usr/bin/pvpython");
+    if let Err(why) = apt::install(&["python3-paraview"], &["/usr/bin/pvpython"], false) {
+        return apt::not_run("PARAVIEW CHECK", &why);
+    }
+    let t = TmpDir::new("viewers-paraview");
+    let run = small(&t);
+    let out = t.join("view");
+    chanmix([
+        "export",
+        s(&run),
+        "--format",
+        "vtu",
+        "-o",
+        s(&out),
+        "--quiet",
+    ])
+    .ok();
+    let dump = t.join("paraview.json");
+    let o = Command::new(&pv)
+        .arg(repo().join("tests/python/paraview_dump.py"))
+        .arg(out.join("run.pvd"))
+        .arg(&dump)
+        .output()
+        .expect("pvpython runs");
+    assert!(
+        o.status.success(),
+        "pvpython failed:\n{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let frames: Vec<u64> = (0..=6).map(|k| k * 1000).collect();
+    let v = check(&[&run, Path::new("paraview"), &dump], Some(&frames));
+    assert!(
+        v.contains(
+            "7 time steps played by ParaView's PVD reader, 7 equal to the recording bit for bit"
+        ),
+        "{v}"
     );
 }
 

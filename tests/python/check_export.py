@@ -4,10 +4,12 @@ packages), bit for bit where the format keeps f64.
 
     check_export.py RECORDING xyz FILE.xyz [STEPS]
     check_export.py RECORDING vtu FILE.pvd [STEPS]
+    check_export.py RECORDING paraview DUMP.json [STEPS]
     check_export.py RECORDING foxglove FILE.mcap SCHEMA_DIR [STEPS]
     check_export.py RECORDING foxglove RECORDING SCHEMA_DIR [STEPS]
 
-The last form checks the recording's own /foxglove/particles channel
+The paraview form checks what ParaView itself read from a .pvd, dumped by
+paraview_dump.py under `pvpython`. The last form checks the recording's own /foxglove/particles channel
 (record.foxglove = true) against its /particles frames.
 
 STEPS is a comma-separated list of the steps the export must hold (default:
@@ -159,6 +161,36 @@ def check_vtu(dim, frames, path, steps):
     print(f"vtu: {len(sets)} frames read by meshio through the pvd, {exact} equal to the recording bit for bit")
 
 
+def check_paraview(dim, frames, path, steps):
+    with open(path) as f:
+        d = json.load(f)
+    for name in ["id", "species", "velocity", "radius"]:
+        assert name in d["arrays"], f"ParaView lacks the point array {name}: {d['arrays']}"
+    compare_exact("time step count", len(d["times"]), len(steps))
+    exact = 0
+    for fr, step in zip(d["frames"], steps):
+        m = frames.get(step)
+        if m is None:
+            continue
+        # The time ParaView plays the frame at is the recorded time.
+        compare_exact(f"ParaView time at {step}", fr["time"], m["time"])
+        compare_exact(f"grid at {step}", fr["class"], "vtkUnstructuredGrid")
+        compare_exact(f"point type at {step}", fr["point_type"], "double")
+        n = len(m["id"])
+        compare_exact(f"count at {step}", len(fr["points"]), n)
+        compare_exact(f"vertex cells at {step}", fr["cells"], n)
+        compare_exact(f"ids at {step}", [int(x) for x in fr["id"]], m["id"])
+        compare_exact(f"species at {step}", [int(x) for x in fr["species"]], m["species"])
+        for i in range(n):
+            compare_exact(f"point[{i}] at {step}", fr["points"][i], xyz3(m["pos"], dim, i))
+            compare_exact(f"velocity[{i}] at {step}", fr["velocity"][i], xyz3(m["vel"], dim, i))
+        assert all(r > 0 for r in fr["radius"]), "radius"
+        exact += 1
+    print(
+        f"paraview: {len(d['times'])} time steps played by ParaView's PVD reader, {exact} equal to the recording bit for bit"
+    )
+
+
 def f32(x):
     return struct.unpack("<f", struct.pack("<f", x))[0]
 
@@ -245,6 +277,8 @@ def main():
         check_xyz(dim, frames, out, steps)
     elif kind == "vtu":
         check_vtu(dim, frames, out, steps)
+    elif kind == "paraview":
+        check_paraview(dim, frames, out, steps)
     elif kind == "foxglove":
         check_foxglove(dim, frames, out, schema_dir, steps)
     else:
