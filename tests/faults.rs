@@ -651,6 +651,26 @@ fn forced_resumes_keep_every_configuration_so_the_result_verifies_extends_and_re
         .ok()
         .stdout
         .contains("cannot be re-simulated"));
+    // What the messages are indexed and sized by cannot change, even with
+    // --force: before, a changed dt wrote a file readable only up to its
+    // first /slices, and a changed pool one that no replay could read.
+    for (set, field) in [
+        ("numerics.dt=5e-8", "numerics.dt = "),
+        ("domain.lx=0.003", "domain = 0.003 x 0.0005 m"),
+        ("record.grid=[20,10]", "record.grid = [20, 10]"),
+        ("particles.volume_fraction=0.1", "turbulence.pool_size = "),
+        ("turbulence.enabled=false", "turbulence.pool_size = 0"),
+    ] {
+        let out = dir.join("refused.mcap");
+        resume_into(
+            &r,
+            &out,
+            &["--set", set, "--until-step", "40000", "--force"],
+        )
+        .fails(2, &[field, "even with --force", "record a new run"]);
+        assert!(!out.exists() && !partial_of(&out).exists(), "{set}");
+    }
+
     // An edited history is named, like every other identity record.
     let bad = dir.join("bad.mcap");
     rewrite_identity(

@@ -58,6 +58,54 @@ impl Expect {
     }
 }
 
+impl Expect {
+    /// The first way in which `new` (the expectations of a configuration a
+    /// forced resume would continue with) changes what the recording's
+    /// messages are indexed and sized by, as the error to refuse it with:
+    /// the step dt (log_time = step x dt), the box (and so the dimension),
+    /// the base grid of `/slices`, and the tracer pool that every checkpoint
+    /// and `/tracers` frame holds. A recording with two of any of these could
+    /// be neither read back nor analysed as one run; `--force` changes
+    /// physics, not these.
+    pub fn unchangeable(&self, new: &Expect) -> Option<crate::error::OutOfRange> {
+        use crate::error::{num, OutOfRange};
+        let list = |v: &[f64]| v.iter().map(|x| num(*x)).collect::<Vec<_>>().join(" x ");
+        let why = "a resume, even with --force, must keep what the recording's messages are indexed and sized by; record a new run for another value";
+        if new.dt != self.dt {
+            return Some(OutOfRange::new(
+                "numerics.dt",
+                num(new.dt),
+                format!("the recording's steps are {} s: {why}", num(self.dt)),
+            ));
+        }
+        if new.lengths != self.lengths {
+            return Some(OutOfRange::new(
+                "domain",
+                format!("{} m", list(&new.lengths)),
+                format!("the recording's box is {} m: {why}", list(&self.lengths)),
+            ));
+        }
+        if new.grid != self.grid {
+            return Some(OutOfRange::new(
+                "record.grid",
+                format!("{:?}", new.grid),
+                format!("the recording's base grid is {:?}: {why}", self.grid),
+            ));
+        }
+        if new.pool != self.pool {
+            return Some(OutOfRange::new(
+                "turbulence.pool_size",
+                new.pool,
+                format!(
+                    "the recording's tracer pool has {} tracers (its size follows turbulence.enabled, particles.volume_fraction and the box unless turbulence.pool_size is set): {why}",
+                    self.pool
+                ),
+            ));
+        }
+        None
+    }
+}
+
 /// A wire type that can be checked against its channel's invariants.
 pub trait Invariants {
     /// The channel.

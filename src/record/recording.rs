@@ -26,6 +26,7 @@
 //! renamed by [`Recording::finish`]. The simulation runs on the caller's
 //! rayon pool (`pool.install(|| ...)`); results do not depend on its size.
 
+use super::check::Expect;
 use super::identity;
 use super::observer::{Message, Observer};
 use super::output::{lock_input, partial_path, Claim, Output};
@@ -254,6 +255,9 @@ impl Recording {
         };
         // A damaged checkpoint is refused before the output is opened.
         let mut sim = point.checkpoint().to_sim(&cfg)?;
+        if let Some(e) = Expect::of(&recorded)?.unchangeable(&Expect::of(&cfg)?) {
+            return Err(e.into());
+        }
         let mut problems = point.checkpoint().problems(&cfg);
         problems.extend(recorded.diff(&cfg));
         if !problems.is_empty() {
