@@ -611,7 +611,13 @@ fn forced_resumes_keep_every_configuration_so_the_result_verifies_extends_and_re
     // Resumed from before the force point without --set: the steps there
     // were made with the recorded config, which the resume takes back, so
     // the result is the original run, byte for byte, with no forced keys.
-    resume_into(&a, &d, &["--from-step", "20000", "--until-step", "40000"]).ok();
+    let o = resume_into(&a, &d, &["--from-step", "20000", "--until-step", "40000"]).ok();
+    assert!(
+        o.stderr
+            .contains("step 20000 was made with an earlier configuration of this recording"),
+        "{}",
+        o.stderr
+    );
     resume_into(&r, &same, &["--until-step", "40000"]).ok();
     assert_eq!(std::fs::read(&d).unwrap(), std::fs::read(&same).unwrap());
     assert!(info_json(&d)["meta"].get(FORCED_FROM_STEP).is_none());

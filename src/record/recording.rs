@@ -236,6 +236,14 @@ impl Recording {
             None => (id.config_toml.clone(), id.cfg.clone()),
         };
         let mut warnings = Vec::new();
+        if recorded.hash_hex() != id.cfg.hash_hex() {
+            warnings.push(format!(
+                "note: step {from} was made with an earlier configuration of this recording (hash {}; its config.toml, hash {}, was forced in after it), so the run continues with that one{}, as the run that checkpoint belongs to",
+                recorded.hash_hex(),
+                id.cfg.hash_hex(),
+                if opts.overrides.is_empty() { "" } else { ", with the --set overrides on top" }
+            ));
+        }
         let cfg = if opts.overrides.is_empty() {
             recorded.clone()
         } else {
