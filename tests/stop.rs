@@ -463,3 +463,57 @@ fn a_sigint_after_a_stop_signal_aborts_at_once() {
     assert_same_messages(&full, &out);
     assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&full).unwrap());
 }
+
+#[test]
+fn a_forced_resume_from_a_stop_point_verifies_across_the_change() {
+    // A run stopped mid-window between checkpoints and resumed with another
+    // configuration: the segment around the stop was made by two configs,
+    // and re-simulation switches at the stop step as the resumed run did
+    // (the open /slices window carried over), so every message verifies.
+    let dir = TmpDir::new("forced-stop");
+    let out = dir.join("run.mcap");
+    let flag = StopFlag::new();
+    let opts = RecordOptions {
+        stop: Some(flag.clone()),
+        ..Default::default()
+    };
+    let stopped = pool().install(|| {
+        let mut rec = Recording::create(&out, &quick(), 40_000, opts).unwrap();
+        stop_after(&mut rec, &flag, 23_456);
+        rec.suspend(StopReason::Requested).unwrap()
+    });
+    let forced = dir.join("forced.mcap");
+    pool().install(|| {
+        let opts = ResumeOptions {
+            output: Some(forced.clone()),
+            overrides: vec!["turbulence.reynolds=310".into()],
+            force: true,
+            ..Default::default()
+        };
+        let mut rec = Recording::resume(&stopped.partial, opts).unwrap();
+        assert_eq!(rec.from_step(), 23_457);
+        assert_eq!(rec.run(&mut |_| {}).unwrap(), RunOutcome::Reached);
+        rec.finish().unwrap();
+    });
+    let v = pool().install(|| chanmix::replay::verify(&forced, |_| {}).unwrap());
+    assert!(v.mismatch.is_none() && v.unverified.is_empty(), "{v:?}");
+    assert_eq!(v.segments, 4, "{v:?}");
+    assert!(v.missing.is_empty(), "{v:?}");
+    // The switch matters: the steps after the stop differ from the
+    // unchanged run's, so a replay with one config could not match them.
+    let plain = dir.join("plain.mcap");
+    pool().install(|| {
+        let opts = ResumeOptions {
+            output: Some(plain.clone()),
+            ..Default::default()
+        };
+        let mut rec = Recording::resume(&stopped.partial, opts).unwrap();
+        assert_eq!(rec.run(&mut |_| {}).unwrap(), RunOutcome::Reached);
+        rec.finish().unwrap();
+    });
+    let (a, b) = (messages(&forced), messages(&plain));
+    assert_eq!(a.len(), b.len());
+    let first_diff = a.iter().zip(&b).position(|(x, y)| x.data != y.data);
+    let step = first_diff.map(|k| step_of(&a[k]));
+    assert!(step.is_some_and(|s| s > 23_457 && s <= 24_000), "{step:?}");
+}

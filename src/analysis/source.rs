@@ -462,16 +462,17 @@ pub fn counts_by_resimulation(
             let Job::Segment(seg) = job else {
                 return Ok(None);
             };
-            let mut sim = seg.start.to_sim(seg.config()?)?;
+            let mut sim = seg.start_sim()?;
             let mut sampler = Sampler::new(g, base);
-            sim.advance(seg.end_step(), |sim| -> Result<Flow> {
+            let sample = |sim: &mut crate::sim::AnySim| -> Result<Flow> {
                 let s = sim.step_index();
                 if s > from && s <= until && s.is_multiple_of(every) {
                     sim.for_each_alive(|sp, x| sampler.particle(sp, x));
                     sampler.end_sample();
                 }
                 Ok(Flow::Continue)
-            })?;
+            };
+            seg.advance(&mut sim, sample, |_, _| Ok(()))?;
             seg.check_end(&sim.state_hash())?;
             Ok(Some((seg.end_step() - seg.start.step, sampler.counts)))
         },

@@ -295,9 +295,10 @@ pub fn resimulated_frames(
     let mut last_emitted: Option<u64> = None;
     while let Some(job) = segments.next_job()? {
         let Job::Segment(seg) = job else { continue };
-        let made = seg.config()?;
-        let mut sim = seg.start.to_sim(made)?;
-        let dt = made.numerics.dt;
+        let mut sim = seg.start_sim()?;
+        // dt is the same in every configuration of a recording (a resume
+        // refuses to change it, even when forced).
+        let dt = sim.dt();
         let wanted = |s: u64, last: Option<u64>| {
             s >= from && s <= until && s.is_multiple_of(every) && last.is_none_or(|l| s > l)
         };
@@ -306,21 +307,15 @@ pub fn resimulated_frames(
             f(&frame_of(&mut sim, dt))?;
             last_emitted = Some(s0);
         }
-        let mut err: Option<Error> = None;
-        sim.advance(seg.end_step(), |sim| -> Result<Flow> {
+        let emit = |sim: &mut crate::sim::AnySim| -> Result<Flow> {
             let s = sim.step_index();
             if wanted(s, last_emitted) {
-                if let Err(e) = f(&frame_of(sim, dt)) {
-                    err = Some(e);
-                    return Ok(Flow::Break);
-                }
+                f(&frame_of(sim, dt))?;
                 last_emitted = Some(s);
             }
             Ok(Flow::Continue)
-        })?;
-        if let Some(e) = err {
-            return Err(e);
-        }
+        };
+        seg.advance(&mut sim, emit, |_, _| Ok(()))?;
         seg.check_end(&sim.state_hash())?;
         if seg.end_step() >= until {
             break;

@@ -202,27 +202,34 @@ impl Identity {
         }
     }
 
-    /// The one configuration that made steps `first..=last`, to re-simulate
-    /// them; an error that says why there is none (the steps straddle a
-    /// forced resume from a stop point, or the recording lacks it).
-    pub fn config_for(&self, first: u64, last: u64) -> Result<Arc<RunConfig>, String> {
-        let (a, b) = (self.era_of(first), self.era_of(last.max(first)));
-        if a.map(|e| e.until_step) != b.map(|e| e.until_step) {
-            let f = a.map_or(0, |e| e.until_step);
-            return Err(format!(
-                "steps {first}..{last} straddle the forced resume with a changed configuration at step {f} (a resume from a stop point), so no one configuration re-simulates them"
-            ));
-        }
-        match a {
-            None => Ok(self.current.clone()),
-            Some(Era {
-                config: Some((_, c)),
-                ..
-            }) => Ok(c.clone()),
-            Some(e) => Err(format!(
-                "steps up to {} were made with an earlier configuration (hash {}) that the recording does not hold (it was resumed with --force by a chanmix that did not keep it)",
-                e.until_step, e.config_hash
-            )),
+    /// The configurations that made steps `first..=last`, to re-simulate
+    /// them, in order: each with the last step it made (more than one where
+    /// the steps span a forced resume from a stop point, which is no segment
+    /// boundary); an error that says why if the recording lacks one.
+    pub fn config_for(&self, first: u64, last: u64) -> Result<Vec<(u64, Arc<RunConfig>)>, String> {
+        let last = last.max(first);
+        let mut pieces = Vec::new();
+        let mut at = first;
+        loop {
+            let (until, cfg) = match self.era_of(at) {
+                None => (last, self.current.clone()),
+                Some(Era {
+                    until_step,
+                    config: Some((_, c)),
+                    ..
+                }) => ((*until_step).min(last), c.clone()),
+                Some(e) => {
+                    return Err(format!(
+                        "steps up to {} were made with an earlier configuration (hash {}) that the recording does not hold (it was resumed with --force by a chanmix that did not keep it)",
+                        e.until_step, e.config_hash
+                    ))
+                }
+            };
+            pieces.push((until, cfg));
+            if until >= last {
+                return Ok(pieces);
+            }
+            at = until + 1;
         }
     }
 

@@ -59,31 +59,78 @@ pub struct Segment {
     config: Made,
 }
 
-/// The configuration that made some steps of a recording, or why the
-/// recording does not hold one (see `Identity::config_for`).
+/// The configurations that made some steps of a recording, or why the
+/// recording does not hold them (see `Identity::config_for`).
 #[derive(Clone, Debug)]
 struct Made {
-    config: std::result::Result<Arc<RunConfig>, String>,
+    pieces: std::result::Result<Vec<(u64, Arc<RunConfig>)>, String>,
     path: Arc<PathBuf>,
 }
 
 impl Made {
-    fn get(&self) -> Result<&RunConfig> {
-        self.config
+    fn pieces(&self) -> Result<&[(u64, Arc<RunConfig>)]> {
+        self.pieces
             .as_deref()
             .map_err(|why| Error::CannotResimulate {
                 path: self.path.to_path_buf(),
                 why: why.clone(),
             })
     }
+
+    fn first(&self) -> Result<&RunConfig> {
+        Ok(&self.pieces()?[0].1)
+    }
+}
+
+/// The simulation `sim` continued with another configuration, through the
+/// canonical state as a resume does (checkpoint -> state -> simulation), so
+/// that a re-simulation across a forced resume from a stop point steps as
+/// the resumed run did, bit for bit.
+fn reconfigured(sim: &mut AnySim, cfg: &RunConfig) -> Result<AnySim> {
+    let ck = crate::on_sim!(sim, s => {
+        let dt = s.setup.dt;
+        CheckpointMsg::of(s.state(), dt, "")
+    });
+    Ok(ck.to_sim(cfg)?)
 }
 
 impl Segment {
-    /// The configuration to re-simulate it with: the recording's, or the
-    /// earlier one that made its steps in a recording resumed with `--force`
-    /// and a changed configuration; an error if the recording lacks it.
+    /// The configuration that made its first step, to start a
+    /// re-simulation with: the recording's, or the earlier one of a
+    /// recording resumed with `--force` and a changed configuration; an
+    /// error if the recording lacks it.
     pub fn config(&self) -> Result<&RunConfig> {
-        self.config.get()
+        self.config.first()
+    }
+
+    /// The simulation at its starting checkpoint (see [`Segment::config`]).
+    pub fn start_sim(&self) -> Result<AnySim> {
+        Ok(self.start.to_sim(self.config()?)?)
+    }
+
+    /// Steps `sim` (from [`Segment::start_sim`]) to the segment's end as
+    /// [`AnySim::advance`] does, with the configuration that made each step:
+    /// at a forced resume from a stop point inside the segment it continues
+    /// with the next configuration, as the resumed run did, and tells
+    /// `switch` (the new configuration and the step) so that an observer
+    /// can follow.
+    pub fn advance(
+        &self,
+        sim: &mut AnySim,
+        mut after: impl FnMut(&mut AnySim) -> Result<Flow>,
+        mut switch: impl FnMut(&RunConfig, u64) -> Result<()>,
+    ) -> Result<Flow> {
+        for (k, (until, cfg)) in self.config.pieces()?.iter().enumerate() {
+            if k > 0 {
+                *sim = reconfigured(sim, cfg)?;
+                switch(cfg, sim.step_index())?;
+            }
+            let until = (*until).min(self.end_step());
+            if sim.advance(until, &mut after)? == Flow::Break {
+                return Ok(Flow::Break);
+            }
+        }
+        Ok(Flow::Continue)
     }
 
     /// The last step of the segment.
@@ -130,7 +177,7 @@ pub struct Initial(Made);
 impl Initial {
     /// The configuration that made step 0 (see [`Segment::config`]).
     pub fn config(&self) -> Result<&RunConfig> {
-        self.0.get()
+        self.0.first()
     }
 }
 
@@ -266,7 +313,7 @@ impl Segments {
     /// The configuration that made steps `first..=last`.
     fn made(&self, first: u64, last: u64) -> Made {
         Made {
-            config: self.stream.identity().config_for(first, last),
+            pieces: self.stream.identity().config_for(first, last),
             path: Arc::new(self.path.clone()),
         }
     }
@@ -574,18 +621,13 @@ pub fn verify(path: &Path, progress: impl Fn(u64) + Sync) -> Result<VerifyReport
 
 /// Verifies one job with the configuration that made its steps.
 fn verify_job(job: &Job) -> Result<Verdict> {
-    let cfg = match job {
-        Job::Initial(_, made) => made.config(),
-        Job::Segment(seg) => seg.config(),
+    let r = match job {
+        Job::Initial(msgs, made) => made.config().and_then(|cfg| verify_initial(cfg, msgs)),
+        Job::Segment(seg) => verify_segment(seg),
     };
-    let cfg = match cfg {
-        Ok(c) => c,
-        Err(Error::CannotResimulate { why, .. }) => return Ok(Verdict::Unverifiable { why }),
-        Err(e) => return Err(e),
-    };
-    match job {
-        Job::Initial(msgs, _) => verify_initial(cfg, msgs),
-        Job::Segment(seg) => verify_segment(cfg, seg),
+    match r {
+        Err(Error::CannotResimulate { why, .. }) => Ok(Verdict::Unverifiable { why }),
+        r => r,
     }
 }
 
@@ -611,17 +653,28 @@ fn verify_initial(cfg: &RunConfig, recorded: &[Recorded]) -> Result<Verdict> {
 /// recorded ones. A segment closed by a checkpoint must match exactly; an
 /// open one as far as it goes (the recording may end inside its last step);
 /// one ending at a stop point must also reach the stop's state and window.
-pub fn verify_segment(cfg: &RunConfig, seg: &Segment) -> Result<Verdict> {
-    let mut sim = seg.start.to_sim(cfg)?;
-    let mut obs = Observer::of(cfg)?;
+/// Across a forced resume from a stop point inside the segment the observer
+/// continues as the resumed run's did: with the new configuration and the
+/// open `/slices` window.
+pub fn verify_segment(seg: &Segment) -> Result<Verdict> {
+    let mut sim = seg.start_sim()?;
+    let obs = std::cell::RefCell::new(Observer::of(seg.config()?)?);
     let end = seg.end_step();
     let closed = matches!(seg.end, End::Checkpoint { .. });
     let mut expected = seg.messages.iter();
     let mut compared = 0usize;
     let mut verdict = None;
-    let run = sim.advance(end, |sim| -> Result<Flow> {
+    let switch = |cfg: &RunConfig, step: u64| -> Result<()> {
+        let window = obs.borrow().window();
+        let mut next = Observer::of(cfg)?;
+        next.restore_window(&window, step)?;
+        *obs.borrow_mut() = next;
+        Ok(())
+    };
+    let after = |sim: &mut AnySim| -> Result<Flow> {
         let step = sim.step_index();
-        for m in obs.observe(sim, false, closed && step == end) {
+        let produced = obs.borrow_mut().observe(sim, false, closed && step == end);
+        for m in produced {
             match expected.next() {
                 Some(r) => match compare(&m, r) {
                     Some(what) => {
@@ -645,7 +698,8 @@ pub fn verify_segment(cfg: &RunConfig, seg: &Segment) -> Result<Verdict> {
             }
         }
         Ok(Flow::Continue)
-    });
+    };
+    let run = seg.advance(&mut sim, after, switch);
     match run {
         Err(Error::Sim(e)) => {
             return Ok(Verdict::Mismatch {
@@ -679,7 +733,7 @@ pub fn verify_segment(cfg: &RunConfig, seg: &Segment) -> Result<Verdict> {
                 ),
             });
         }
-        if obs.window() != stop.window {
+        if obs.borrow().window() != stop.window {
             return Ok(Verdict::Mismatch {
                 step: end,
                 what: "/stop: the open /slices window differs from the recorded one".into(),
