@@ -664,6 +664,7 @@ fn forced_resumes_keep_every_configuration_so_the_result_verifies_extends_and_re
         ("numerics.dt=5e-8", "numerics.dt = "),
         ("domain.lx=0.003", "domain = 0.003 x 0.0005 m"),
         ("record.grid=[20,10]", "record.grid = [20, 10]"),
+        ("record.sample_every=100", "record.sample_every = 100 steps"),
         ("particles.volume_fraction=0.1", "turbulence.pool_size = "),
         ("turbulence.enabled=false", "turbulence.pool_size = 0"),
     ] {

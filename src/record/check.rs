@@ -63,7 +63,8 @@ impl Expect {
     /// forced resume would continue with) changes what the recording's
     /// messages are indexed and sized by, as the error to refuse it with:
     /// the step dt (log_time = step x dt), the box (and so the dimension),
-    /// the base grid of `/slices`, and the tracer pool that every checkpoint
+    /// the base grid of `/slices` and its sampling cadence, and the tracer
+    /// pool that every checkpoint
     /// and `/tracers` frame holds. A recording with two of any of these could
     /// be neither read back nor analysed as one run; `--force` changes
     /// physics, not these.
@@ -90,6 +91,16 @@ impl Expect {
                 "record.grid",
                 format!("{:?}", new.grid),
                 format!("the recording's base grid is {:?}: {why}", self.grid),
+            ));
+        }
+        if new.cadences.sample_every != self.cadences.sample_every {
+            return Some(OutOfRange::new(
+                "record.sample_every",
+                format!("{} steps", new.cadences.sample_every),
+                format!(
+                    "the recording's /slices sum samples taken every {} steps, and the analysis combines them as one series: {why}",
+                    self.cadences.sample_every
+                ),
             ));
         }
         if new.pool != self.pool {
