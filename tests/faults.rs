@@ -549,22 +549,16 @@ fn forced_resumes_keep_every_configuration_so_the_result_verifies_extends_and_re
         dir.join("d.mcap"),
         dir.join("same.mcap"),
     );
-    let force = |re: &str, until: &str| {
-        vec![
-            "--set".to_string(),
-            format!("turbulence.reynolds={re}"),
-            "--until-step".into(),
-            until.into(),
-            "--force".into(),
-        ]
+    let forced = |input: &Path, out: &Path, re: &str, until: &str| {
+        let set = format!("turbulence.reynolds={re}");
+        resume_into(
+            input,
+            out,
+            &["--set", &set, "--until-step", until, "--force"],
+        )
+        .ok();
     };
-    let a_args = force("310", "40000");
-    resume_into(
-        &r,
-        &a,
-        &a_args.iter().map(String::as_str).collect::<Vec<_>>(),
-    )
-    .ok();
+    forced(&r, &a, "310", "40000");
     // Every segment re-simulates with the configuration that made it: the
     // copied ones with the recorded config, the rest with the forced one.
     verify_ok(&a, 4);
@@ -572,13 +566,7 @@ fn forced_resumes_keep_every_configuration_so_the_result_verifies_extends_and_re
     // Forced a second time, and extended without a change: both readable,
     // complete and verified (before, the first lost its first era and the
     // second its forced keys, and chanmix refused both as damaged).
-    let b_args = force("320", "50000");
-    resume_into(
-        &a,
-        &b,
-        &b_args.iter().map(String::as_str).collect::<Vec<_>>(),
-    )
-    .ok();
+    forced(&a, &b, "320", "50000");
     resume_into(&a, &c, &["--until-step", "50000"]).ok();
     for p in [&b, &c] {
         assert_eq!(info_json(p)["complete"], true, "{}", p.display());

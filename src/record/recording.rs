@@ -297,7 +297,7 @@ impl Recording {
         // forced resume with another one, the copied checkpoints carry the
         // old hash, and re-simulating them needs the old config (see
         // `Identity`); so does every later resume of the result.
-        let eras = s.identity()?.eras_until(from, &cfg.hash_hex());
+        let eras = id.eras_until(from, &cfg.hash_hex());
         let earlier = identity::eras_meta(&eras, &mut meta.fields);
         let from_stop = matches!(point, ResumePoint::Stop(..));
         let start = || -> Result<Background<SyncFile>> {

@@ -45,6 +45,17 @@ pub enum End {
     },
 }
 
+impl End {
+    /// The step it is at.
+    pub fn step(&self) -> u64 {
+        match self {
+            End::Checkpoint { step, .. } => *step,
+            End::Stop(s) => s.step,
+            End::Open { last_step } => *last_step,
+        }
+    }
+}
+
 /// The run between two resume points of a recording.
 #[derive(Clone, Debug)]
 pub struct Segment {
@@ -135,11 +146,7 @@ impl Segment {
 
     /// The last step of the segment.
     pub fn end_step(&self) -> u64 {
-        match &self.end {
-            End::Checkpoint { step, .. } => *step,
-            End::Stop(s) => s.step,
-            End::Open { last_step } => *last_step,
-        }
+        self.end.step()
     }
 
     /// Checks the state a re-simulation of this segment reached, hashed to
@@ -319,13 +326,14 @@ impl Segments {
     }
 
     fn segment(&mut self, start: Recorded, messages: Vec<Recorded>, end: End) -> Result<Job> {
-        let mut seg = Segment {
-            start: start.decode_checked(&self.stream.identity().expect)?,
+        let start: CheckpointMsg = start.decode_checked(&self.stream.identity().expect)?;
+        let config = self.made(start.step + 1, end.step());
+        let seg = Segment {
+            start,
             end,
             messages,
-            config: self.made(0, 0),
+            config,
         };
-        seg.config = self.made(seg.start.step + 1, seg.end_step());
         self.reached = self.reached.max(seg.end_step());
         Ok(Job::Segment(Box::new(seg)))
     }
