@@ -651,18 +651,19 @@ fn forced_resumes_keep_every_configuration_so_the_result_verifies_extends_and_re
     for (set, field) in [
         ("numerics.dt=5e-8", "numerics.dt = "),
         ("domain.lx=0.003", "domain = 0.003 x 0.0005 m"),
+        (
+            "dim=3 domain.lz=0.0003 record.grid=[40,20,2]",
+            "domain = 0.002 x 0.0005 x 0.0003 m",
+        ),
         ("record.grid=[20,10]", "record.grid = [20, 10]"),
         ("record.sample_every=100", "record.sample_every = 100 steps"),
         ("particles.volume_fraction=0.1", "turbulence.pool_size = "),
         ("turbulence.enabled=false", "turbulence.pool_size = 0"),
     ] {
         let out = dir.join("refused.mcap");
-        resume_into(
-            &r,
-            &out,
-            &["--set", set, "--until-step", "40000", "--force"],
-        )
-        .fails(2, &[field, "even with --force", "record a new run"]);
+        let mut args: Vec<&str> = set.split(' ').flat_map(|x| ["--set", x]).collect();
+        args.extend(["--until-step", "40000", "--force"]);
+        resume_into(&r, &out, &args).fails(2, &[field, "even with --force", "record a new run"]);
         assert!(!out.exists() && !partial_of(&out).exists(), "{set}");
     }
 

@@ -261,11 +261,14 @@ impl Recording {
             }
             _ => ResumePoint::Checkpoint(s.read_checkpoint(from)?),
         };
-        // A damaged checkpoint is refused before the output is opened.
-        let mut sim = point.checkpoint().to_sim(&cfg)?;
+        // A change of what the messages are indexed and sized by is refused
+        // first: a checkpoint of another dimension would otherwise read as
+        // damaged.
         if let Some(e) = Expect::of(&recorded)?.unchangeable(&Expect::of(&cfg)?) {
             return Err(e.into());
         }
+        // A damaged checkpoint is refused before the output is opened.
+        let mut sim = point.checkpoint().to_sim(&cfg)?;
         let mut problems = point.checkpoint().problems(&cfg);
         problems.extend(recorded.diff(&cfg));
         if !problems.is_empty() {
