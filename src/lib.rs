@@ -36,6 +36,7 @@ pub mod config;
 pub mod error;
 pub mod export;
 pub mod math;
+pub mod output;
 pub mod params;
 pub mod plot;
 pub mod record;

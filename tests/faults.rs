@@ -1425,3 +1425,310 @@ fn random_byte_flips_never_panic() {
     println!("{in_data} flips in chunk data, {detected} detected");
     assert!(in_data > 200 && detected * 10 >= in_data * 9);
 }
+
+// ---------------------------------------------------------------------------
+// Writers replace only a regular file (issue 21, F09) and leave nothing
+// behind when refused, failed or stopped (F13).
+
+/// What is at `p`, in words (for the assertions' messages).
+fn kind_at(p: &Path) -> &'static str {
+    use std::os::unix::fs::FileTypeExt;
+    match std::fs::symlink_metadata(p) {
+        Err(_) => "nothing",
+        Ok(m) => {
+            let t = m.file_type();
+            if t.is_symlink() {
+                "symlink"
+            } else if t.is_fifo() {
+                "fifo"
+            } else if t.is_char_device() {
+                "char device"
+            } else if t.is_dir() {
+                "directory"
+            } else {
+                "regular file"
+            }
+        }
+    }
+}
+
+/// Makes a node of `kind` at `p` (a FIFO, a character device as /dev/full
+/// is, a link to `aside`, a directory); false if this machine cannot
+/// (mknod needs root).
+fn make_node(kind: &str, p: &Path, aside: &Path) -> bool {
+    use std::os::unix::ffi::OsStrExt;
+    let _ = std::fs::remove_file(p);
+    let _ = std::fs::remove_dir_all(p);
+    let c = std::ffi::CString::new(p.as_os_str().as_bytes()).unwrap();
+    match kind {
+        // SAFETY: plain libc calls on a NUL-terminated path.
+        "fifo" => unsafe { libc::mkfifo(c.as_ptr(), 0o600) == 0 },
+        "char device" => unsafe {
+            libc::mknod(c.as_ptr(), libc::S_IFCHR | 0o600, libc::makedev(1, 7)) == 0
+        },
+        "symlink" => std::os::unix::fs::symlink(aside, p).is_ok(),
+        "directory" => std::fs::create_dir(p).is_ok(),
+        _ => unreachable!(),
+    }
+}
+
+#[test]
+fn writers_replace_only_regular_files_even_with_overwrite() {
+    let base = reference(STEPS);
+    let dir = TmpDir::new("not-regular");
+    let node = dir.join("node");
+    let aside = dir.join("aside.txt");
+    let b = base.as_os_str();
+    let n = node.as_os_str();
+    let writers: Vec<(&str, Vec<&OsStr>)> = vec![
+        (
+            "record",
+            vec![
+                os("record"),
+                os("--preset"),
+                os("quick-2d"),
+                os("--steps"),
+                os("100"),
+                os("--quiet"),
+                os("--overwrite"),
+                os("-o"),
+                n,
+            ],
+        ),
+        (
+            "resume",
+            vec![
+                os("resume"),
+                b,
+                os("--extend"),
+                os("0.00001"),
+                os("--quiet"),
+                os("--overwrite"),
+                os("-o"),
+                n,
+            ],
+        ),
+        (
+            "recover",
+            vec![os("recover"), b, os("--overwrite"), os("-o"), n],
+        ),
+        (
+            "export",
+            vec![
+                os("export"),
+                b,
+                os("--format"),
+                os("foxglove"),
+                os("-q"),
+                os("--overwrite"),
+                os("-o"),
+                n,
+            ],
+        ),
+    ];
+    let mut tried = 0;
+    for kind in ["fifo", "char device", "symlink", "directory"] {
+        for (what, args) in &writers {
+            std::fs::write(&aside, b"not chanmix's").unwrap();
+            if !make_node(kind, &node, &aside) {
+                continue;
+            }
+            tried += 1;
+            let r = chanmix(args);
+            assert_eq!(
+                (r.code, kind_at(&node)),
+                (Some(2), kind),
+                "{what} -o <{kind}> --overwrite must be refused and leave the {kind}: {r:#?}"
+            );
+            assert!(
+                r.stderr.contains("not a regular file"),
+                "{what}: {}",
+                r.stderr
+            );
+            assert_eq!(
+                std::fs::read(&aside).unwrap(),
+                b"not chanmix's",
+                "{what} through a link"
+            );
+            assert_eq!(
+                kind_at(&partial_of(&node)),
+                "nothing",
+                "{what} left a partial"
+            );
+        }
+    }
+    assert!(
+        tried >= 12,
+        "FIFOs, links and directories are always possible"
+    );
+
+    // A partial that is not a regular file (a FIFO where the recorder's
+    // partial goes) is refused as well, and left alone.
+    let out = dir.join("out.mcap");
+    assert!(make_node("fifo", &partial_of(&out), &aside));
+    chanmix([
+        os("record"),
+        os("--steps"),
+        os("100"),
+        os("--quiet"),
+        os("--overwrite"),
+        os("-o"),
+        out.as_os_str(),
+    ])
+    .fails(2, &["out.mcap.partial", "FIFO", "not a regular file"]);
+    assert_eq!(kind_at(&partial_of(&out)), "fifo");
+
+    // Tables and figures: a link among them is refused, not written through.
+    let tables = dir.join("tables");
+    std::fs::create_dir(&tables).unwrap();
+    std::fs::write(&aside, b"not chanmix's").unwrap();
+    std::os::unix::fs::symlink(&aside, tables.join("summary.txt")).unwrap();
+    chanmix([
+        os("analyze"),
+        b,
+        os("--from-step"),
+        os("5000"),
+        os("--out"),
+        tables.as_os_str(),
+    ])
+    .fails(2, &["summary.txt", "symbolic link", "not a regular file"]);
+    assert_eq!(std::fs::read(&aside).unwrap(), b"not chanmix's");
+    assert_eq!(kind_at(&tables.join("summary.txt")), "symlink");
+}
+
+/// Waits until process `pid` catches SIGTERM (its handler is installed):
+/// then a SIGTERM tests the handler, not the start-up.
+fn wait_catching_sigterm(pid: u32) {
+    let t0 = std::time::Instant::now();
+    loop {
+        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+        let caught = status
+            .lines()
+            .find_map(|l| l.strip_prefix("SigCgt:"))
+            .and_then(|m| u64::from_str_radix(m.trim(), 16).ok())
+            .unwrap_or(0);
+        if caught & (1 << (libc::SIGTERM - 1)) != 0 {
+            return;
+        }
+        assert!(
+            t0.elapsed().as_secs() < 60,
+            "process {pid} never caught SIGTERM"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
+
+#[test]
+fn export_leaves_nothing_when_refused_failed_or_stopped() {
+    let base = reference(STEPS);
+    let dir = TmpDir::new("export-leftovers");
+    let b = base.as_os_str();
+    let export = |fmt: &str, out: &Path, extra: &[&str]| -> Vec<std::ffi::OsString> {
+        let mut a: Vec<std::ffi::OsString> = ["export", "--format", fmt, "-q", "-o"]
+            .iter()
+            .map(|x| x.into())
+            .collect();
+        a.insert(1, b.to_owned());
+        a.push(out.as_os_str().to_owned());
+        a.extend(extra.iter().map(|x| x.into()));
+        a
+    };
+    // Refused (no frame in range): no directory is left, nor its parents.
+    for fmt in ["xyz", "vtu", "foxglove"] {
+        let out = dir.join(&format!("new-{fmt}/a/b"));
+        chanmix(export(fmt, &out, &["--from-step", "999999999"])).fails(2, &["--from-step"]);
+        assert_eq!(
+            kind_at(&dir.join(&format!("new-{fmt}"))),
+            "nothing",
+            "{fmt}"
+        );
+    }
+    // An existing directory stays, with what it held.
+    let kept = dir.join("kept");
+    std::fs::create_dir(&kept).unwrap();
+    std::fs::write(kept.join("mine.txt"), b"mine").unwrap();
+    chanmix(export("vtu", &kept, &["--from-step", "999999999"])).fails(2, &["--from-step"]);
+    let names: Vec<_> = std::fs::read_dir(&kept)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    assert_eq!(names, ["mine.txt"]);
+    // A file where the directory goes: refused (exit 2), with --overwrite too.
+    let file = dir.join("file");
+    std::fs::write(&file, b"hi").unwrap();
+    for fmt in ["xyz", "vtu"] {
+        chanmix(export(fmt, &file, &["--overwrite"]))
+            .fails(2, &["file exists and is a regular file, not a directory"]);
+        assert_eq!(std::fs::read(&file).unwrap(), b"hi");
+    }
+    // A frames directory holding something no export wrote is not replaced.
+    let vtu = dir.join("vtu");
+    chanmix(export("vtu", &vtu, &["--every", "10000"])).ok();
+    std::fs::write(vtu.join("ref").join("notes.txt"), b"mine").unwrap();
+    chanmix(export("vtu", &vtu, &["--every", "10000", "--overwrite"]))
+        .fails(2, &["notes.txt", "did not write"]);
+    assert_eq!(std::fs::read(vtu.join("ref/notes.txt")).unwrap(), b"mine");
+
+    // Stopped by SIGTERM mid-way: exit 75, a message, nothing left.
+    for fmt in ["xyz", "vtu"] {
+        let out = dir.join(&format!("stopped-{fmt}"));
+        let args = export(fmt, &out, &["--resimulate", "--every", "1"]);
+        let child = std::process::Command::new(bin())
+            .args(&args)
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        wait_catching_sigterm(child.id());
+        // Mid-way: its partial exists.
+        let partial = if fmt == "xyz" {
+            out.join("ref.xyz.partial")
+        } else {
+            out.join("ref.partial")
+        };
+        let t0 = std::time::Instant::now();
+        while kind_at(&partial) == "nothing" {
+            assert!(t0.elapsed().as_secs() < 60, "no partial appeared");
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
+        // SAFETY: a signal to our own child.
+        unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+        let o = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(75), "{fmt}: {err}");
+        assert!(err.contains("stopped by SIGTERM"), "{fmt}: {err}");
+        assert_eq!(
+            kind_at(&out),
+            "nothing",
+            "{fmt}: the stopped export left {out:?}"
+        );
+    }
+}
+
+#[test]
+fn verify_stops_cleanly_on_sigterm() {
+    let base = reference(STEPS);
+    let child = std::process::Command::new(bin())
+        .args([
+            os("replay"),
+            base.as_os_str(),
+            os("--verify"),
+            os("--threads"),
+            os("1"),
+        ])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_catching_sigterm(child.id());
+    // SAFETY: a signal to our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    // Finished before the signal arrived is fine too (a fast machine);
+    // killed by it is not.
+    assert!(
+        o.status.code() == Some(0)
+            || (o.status.code() == Some(75) && err.contains("stopped by SIGTERM")),
+        "{:?}: {err}",
+        o.status
+    );
+}

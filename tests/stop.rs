@@ -517,3 +517,94 @@ fn a_forced_resume_from_a_stop_point_verifies_across_the_change() {
     let step = first_diff.map(|k| step_of(&a[k]));
     assert!(step.is_some_and(|s| s > 23_457 && s <= 24_000), "{step:?}");
 }
+
+/// A library user who spawns processes while recording: a child between
+/// fork and exec holds duplicates of every descriptor of the parent, the
+/// output's lock among them. `suspend()` and `finish()` must release the
+/// lock themselves, so that the `resume()` right after them is never
+/// refused as busy because some other thread's child had not exec'd yet
+/// (the random failure of `library_api_records_stops_resumes_and_finishes`).
+#[test]
+fn suspend_and_resume_under_concurrent_spawning() {
+    use std::os::unix::process::CommandExt;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let dir = TmpDir::new("spawn-stress");
+    let cfg = quick();
+    let done = Arc::new(AtomicBool::new(false));
+    // Children that linger between fork and exec (a pre_exec hook, as
+    // setsid or a signal reset would be), and plain posix_spawn children.
+    let spawners: Vec<_> = (0..3)
+        .map(|k| {
+            let done = done.clone();
+            std::thread::spawn(move || {
+                let mut n = 0u64;
+                while !done.load(Ordering::Relaxed) {
+                    let mut c = Command::new("true");
+                    if k > 0 {
+                        unsafe {
+                            c.pre_exec(|| {
+                                std::thread::sleep(Duration::from_millis(3));
+                                Ok(())
+                            });
+                        }
+                    }
+                    if let Ok(mut ch) = c.spawn() {
+                        let _ = ch.wait();
+                        n += 1;
+                    }
+                }
+                n
+            })
+        })
+        .collect();
+    let mut refused = Vec::new();
+    for k in 0..15 {
+        let out = dir.join(&format!("s{k}.mcap"));
+        let flag = StopFlag::new();
+        let opts = RecordOptions {
+            stop: Some(flag.clone()),
+            ..Default::default()
+        };
+        let result = pool().install(|| {
+            let mut rec = Recording::create(&out, &cfg, 400, opts).unwrap();
+            stop_after(&mut rec, &flag, 100);
+            let s = rec.suspend(StopReason::Requested).unwrap();
+            // Resume at once, stop again, resume again, finish.
+            let flag = StopFlag::new();
+            let opts = ResumeOptions {
+                record: RecordOptions {
+                    stop: Some(flag.clone()),
+                    ..Default::default()
+                },
+                ..Default::default()
+            };
+            let mut rec = Recording::resume(&s.partial, opts)?;
+            stop_after(&mut rec, &flag, 200);
+            let s = rec.suspend(StopReason::Requested).unwrap();
+            let mut rec = Recording::resume(&s.partial, ResumeOptions::default())?;
+            assert_eq!(rec.run(&mut |_| {}).unwrap(), RunOutcome::Reached);
+            rec.finish()?;
+            // A finished file is resumed (extended) at once as well.
+            let opts = ResumeOptions {
+                until: Until::Step(500),
+                output: Some(dir.join(&format!("s{k}-ext.mcap"))),
+                ..Default::default()
+            };
+            let mut rec = Recording::resume(&out, opts)?;
+            rec.run(&mut |_| {}).unwrap();
+            rec.finish()
+        });
+        if let Err(e) = result {
+            refused.push(format!("round {k}: {e}"));
+        }
+    }
+    done.store(true, Ordering::Relaxed);
+    let spawned: u64 = spawners.into_iter().map(|t| t.join().unwrap()).sum();
+    assert!(spawned > 15, "the spawners ran ({spawned} children)");
+    assert!(
+        refused.is_empty(),
+        "{} of 15 rounds refused: {refused:#?}",
+        refused.len()
+    );
+}

@@ -294,20 +294,17 @@ pub fn summary(r: &Report) -> String {
     s
 }
 
-/// Writes the tables (CSV), the summary and the JSON into `dir`.
-pub fn write_tables(r: &Report, dir: &Path) -> std::io::Result<Vec<PathBuf>> {
-    std::fs::create_dir_all(dir)?;
+/// Writes the tables (CSV), the summary and the JSON into `dir`, each by
+/// the output protocol ([`crate::output::write_file`]: an earlier regular
+/// file is replaced whole, anything else at a name is refused).
+pub fn write_tables(r: &Report, dir: &Path) -> Result<Vec<PathBuf>, crate::output::OutputError> {
+    use crate::output::write_file;
+    crate::output::OutputDir::make(dir)?.keep();
     let mut out = Vec::new();
     for (name, t) in tables(r) {
-        let p = dir.join(format!("{name}.csv"));
-        std::fs::write(&p, t)?;
-        out.push(p);
+        out.push(write_file(&dir.join(format!("{name}.csv")), t.as_bytes())?);
     }
-    let p = dir.join("summary.txt");
-    std::fs::write(&p, summary(r))?;
-    out.push(p);
-    let p = dir.join("analysis.json");
-    std::fs::write(&p, json(r))?;
-    out.push(p);
+    out.push(write_file(&dir.join("summary.txt"), summary(r).as_bytes())?);
+    out.push(write_file(&dir.join("analysis.json"), json(r).as_bytes())?);
     Ok(out)
 }

@@ -104,7 +104,7 @@ pub struct AnalyzeArgs {
 /// Writes tables and figures into `dir`; returns the files written.
 pub fn write_outputs(r: &Report, dir: &Path) -> Result<Vec<PathBuf>> {
     let mut files = output::write_tables(r, dir)
-        .map_err(|e| crate::Error::io(dir, e))
+        .map_err(crate::Error::from)
         .context("writing tables")?;
     files.extend(crate::plot::write_figures(r, dir).map_err(crate::Error::from)?);
     Ok(files)
@@ -112,6 +112,8 @@ pub fn write_outputs(r: &Report, dir: &Path) -> Result<Vec<PathBuf>> {
 
 /// Runs `chanmix analyze`.
 pub fn run(a: AnalyzeArgs) -> Result<()> {
+    // SIGTERM/SIGINT: remove unfinished tables or figures, exit 75.
+    crate::output::exit_on_signals("analyze")?;
     let t0 = std::time::Instant::now();
     let r = a.analysis.run(&a.file)?;
     for n in r

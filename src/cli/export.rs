@@ -63,6 +63,8 @@ pub struct ExportArgs {
 
 /// Runs `chanmix export`.
 pub fn run(a: ExportArgs) -> Result<()> {
+    // SIGTERM/SIGINT: remove the unfinished output, exit 75.
+    crate::output::exit_on_signals("export")?;
     let (_, id) = Identity::open(&a.file)?;
     let until = a.until_step.unwrap_or(u64::MAX);
     let end = until.min(id.target);

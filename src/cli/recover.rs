@@ -21,6 +21,8 @@ pub struct RecoverArgs {
 
 /// Runs `chanmix recover`.
 pub fn run(a: RecoverArgs) -> Result<()> {
+    // SIGTERM/SIGINT: remove the unfinished copy (the input is untouched), exit 75.
+    crate::output::exit_on_signals("recover")?;
     let r = recover(&a.file, &a.output, a.overwrite)?;
     println!("{}", r.describe());
     Ok(())

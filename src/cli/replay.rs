@@ -31,6 +31,8 @@ pub fn run(a: ReplayArgs) -> Result<()> {
         )
         .into());
     }
+    // SIGTERM/SIGINT: a clear "stopped" (exit 75), not death by the signal.
+    crate::output::exit_on_signals("replay --verify")?;
     let pool = thread_pool(a.threads)?;
     let t0 = std::time::Instant::now();
     let report = pool.install(|| verify(&a.file, |s| eprint!("\rverified up to step {s}")))?;

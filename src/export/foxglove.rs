@@ -63,11 +63,9 @@ fn mcap_err(out: &Path, e: mcap::McapError) -> Error {
 }
 
 impl FoxgloveSink {
-    /// Opens `out` (an `.mcap` file) for writing, as a `.partial` until finished.
+    /// Opens `out` (an `.mcap` file) for writing, as a `.partial` until
+    /// finished (its directory exists).
     pub fn create(out: &Path, info: &RunInfo, overwrite: bool) -> Result<Self> {
-        if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-            super::make_dir(dir)?;
-        }
         let file = PartialFile::create(out, overwrite)?;
         let e = |e| mcap_err(out, e);
         let mut w = mcap::WriteOptions::new()

@@ -19,8 +19,8 @@ pub mod vtu;
 pub mod xyz;
 
 use crate::config::RunConfig;
-use crate::error::{Error, OutOfRange, Result};
-use crate::record::output::OutputError;
+use crate::error::{OutOfRange, Result};
+use crate::output::OutputDir;
 use crate::record::wire::{ParticlesMsg, Topic};
 use crate::record::{for_each_raw, Identity};
 use crate::replay::{Job, SegmentOptions, Segments};
@@ -163,6 +163,16 @@ pub fn export(
         Source::Recorded => 1,
         Source::Resimulate => id.expect.cadences.frame_every.max(1),
     });
+    // The directory the output goes in; made here, and removed again (if
+    // still empty) when the export fails or is refused. Declared before the
+    // sink, so that it is dropped after the sink has removed its partials.
+    let dir = match opt.format {
+        Format::Xyz | Format::Vtu => OutputDir::make(out)?,
+        Format::Foxglove => match out.parent() {
+            Some(p) if !p.as_os_str().is_empty() => OutputDir::make(p)?,
+            _ => OutputDir::make(Path::new("."))?,
+        },
+    };
     let mut sink: Box<dyn Sink> = match opt.format {
         Format::Xyz => Box::new(xyz::XyzSink::create(out, &info, opt.overwrite)?),
         Format::Vtu => Box::new(vtu::VtuSink::create(out, &info, opt.overwrite)?),
@@ -197,6 +207,7 @@ pub fn export(
         return Err(no_frames(&id, opt, every).into());
     }
     let (files, bytes) = sink.finish()?;
+    dir.keep();
     Ok(ExportSummary {
         files,
         frames,
@@ -329,98 +340,7 @@ fn frame_of(sim: &mut crate::sim::AnySim, dt: f64) -> ParticlesMsg {
     crate::on_sim!(sim, s => ParticlesMsg::of(s.state(), dt))
 }
 
-/// A file written under `<out>.partial` and renamed to `out` when
-/// complete; dropped unfinished (an error, a panic), the partial is removed,
-/// so a failed export leaves nothing that looks like output.
-pub(crate) struct PartialFile {
-    pub out: PathBuf,
-    pub partial: PathBuf,
-    w: Option<std::io::BufWriter<std::fs::File>>,
-}
-
-impl PartialFile {
-    /// Refuses an existing `out` unless `overwrite`, and a partial that
-    /// another export may be writing unless `overwrite`.
-    pub fn create(out: &Path, overwrite: bool) -> Result<Self> {
-        check_output(out, overwrite)?;
-        let partial = partial_path(out);
-        if overwrite {
-            let _ = std::fs::remove_file(&partial);
-        }
-        let f = std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&partial)
-            .map_err(|e| {
-                if e.kind() == std::io::ErrorKind::AlreadyExists {
-                    Error::from(OutputError::PartialExists {
-                        partial: partial.clone(),
-                    })
-                } else {
-                    Error::io(&partial, e)
-                }
-            })?;
-        Ok(PartialFile {
-            out: out.to_path_buf(),
-            partial,
-            w: Some(std::io::BufWriter::with_capacity(1 << 20, f)),
-        })
-    }
-
-    /// Appends bytes.
-    pub fn write(&mut self, b: &[u8]) -> Result<()> {
-        use std::io::Write;
-        let w = self.w.as_mut().expect("written after commit");
-        w.write_all(b).map_err(|e| Error::io(&self.partial, e))
-    }
-
-    /// The writer (for encoders that want `std::io::Write`).
-    pub fn writer(&mut self) -> &mut std::io::BufWriter<std::fs::File> {
-        self.w.as_mut().expect("written after commit")
-    }
-
-    /// Flushes, syncs and renames the partial to the output.
-    pub fn commit(mut self) -> Result<PathBuf> {
-        let w = self.w.take().expect("committed once");
-        let f = w
-            .into_inner()
-            .map_err(|e| Error::io(&self.partial, e.into_error()))?;
-        f.sync_all().map_err(|e| Error::io(&self.partial, e))?;
-        std::fs::rename(&self.partial, &self.out).map_err(|e| Error::io(&self.out, e))?;
-        Ok(self.out.clone())
-    }
-}
-
-impl Drop for PartialFile {
-    fn drop(&mut self) {
-        if self.w.take().is_some() {
-            let _ = std::fs::remove_file(&self.partial);
-        }
-    }
-}
-
-/// Refuses an existing output unless `overwrite`.
-pub(crate) fn check_output(out: &Path, overwrite: bool) -> Result<()> {
-    if out.exists() && !overwrite {
-        return Err(OutputError::Exists {
-            path: out.to_path_buf(),
-        }
-        .into());
-    }
-    Ok(())
-}
-
-/// The name an output is written under until it is complete.
-pub(crate) fn partial_path(out: &Path) -> PathBuf {
-    let mut s = out.as_os_str().to_os_string();
-    s.push(".partial");
-    PathBuf::from(s)
-}
-
-/// Makes the output directory (and its parents), naming it on failure.
-pub(crate) fn make_dir(dir: &Path) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))
-}
+pub(crate) use crate::output::PartialFile;
 
 /// `{:e}`: the shortest text that reads back as the same f64, in exponent
 /// form so that no value needs hundreds of digits.

@@ -12,8 +12,9 @@
 //! are written into `DIR/<stem>.partial/` and moved into place, with the
 //! `.pvd` last, when the export is complete.
 
-use super::{check_output, f64_text, make_dir, PartialFile, RunInfo, Sink};
+use super::{f64_text, PartialFile, RunInfo, Sink};
 use crate::error::{Error, Result};
+use crate::output::{check_file_target, OutputError, PartialDir};
 use crate::record::wire::ParticlesMsg;
 use base64::Engine as _;
 use std::fmt::Write as _;
@@ -25,7 +26,7 @@ pub struct VtuSink {
     info: RunInfo,
     overwrite: bool,
     /// `DIR/<stem>.partial` while writing.
-    partial_dir: Option<PathBuf>,
+    partial_dir: Option<PartialDir>,
     /// (time, file name) of each frame written.
     entries: Vec<(f64, String)>,
     bytes: u64,
@@ -35,19 +36,32 @@ pub struct VtuSink {
 
 impl VtuSink {
     /// Checks that neither `DIR/<stem>.pvd` nor `DIR/<stem>/` exists
-    /// (unless `overwrite`) and opens the partial directory.
+    /// (unless `overwrite`, and then only as an earlier export left them)
+    /// and opens the partial directory; `DIR` exists.
     pub fn create(dir: &Path, info: &RunInfo, overwrite: bool) -> Result<Self> {
-        make_dir(dir)?;
-        check_output(&dir.join(format!("{}.pvd", info.stem)), overwrite)?;
-        check_output(&dir.join(&info.stem), overwrite)?;
-        let partial = dir.join(format!("{}.partial", info.stem));
-        if partial.exists() {
-            if !overwrite {
-                return Err(crate::record::output::OutputError::PartialExists { partial }.into());
+        let stem = &info.stem;
+        if check_file_target(&dir.join(format!("{stem}.pvd")))? && !overwrite {
+            return Err(OutputError::Exists {
+                path: dir.join(format!("{stem}.pvd")),
             }
-            std::fs::remove_dir_all(&partial).map_err(|e| Error::io(&partial, e))?;
+            .into());
         }
-        std::fs::create_dir(&partial).map_err(|e| Error::io(&partial, e))?;
+        if frames_dir(&dir.join(stem), stem)? && !overwrite {
+            return Err(OutputError::Exists {
+                path: dir.join(stem),
+            }
+            .into());
+        }
+        for leftover in [format!("{stem}.partial"), format!("{stem}.old")] {
+            let p = dir.join(&leftover);
+            if frames_dir(&p, stem)? {
+                if !overwrite {
+                    return Err(OutputError::Leftover { partial: p }.into());
+                }
+                std::fs::remove_dir_all(&p).map_err(|e| Error::io(&p, e))?;
+            }
+        }
+        let partial = PartialDir::create(&dir.join(format!("{stem}.partial")))?;
         Ok(VtuSink {
             dir: dir.to_path_buf(),
             info: info.clone(),
@@ -147,7 +161,7 @@ impl Sink for VtuSink {
             .push_str("      </Cells>\n    </Piece>\n  </UnstructuredGrid>\n</VTKFile>\n");
         let name = format!("{}_{:09}.vtu", self.info.stem, m.step);
         let partial = self.partial_dir.as_ref().expect("open");
-        let p = partial.join(&name);
+        let p = partial.path().join(&name);
         std::fs::write(&p, self.xml.as_bytes()).map_err(|e| Error::io(&p, e))?;
         self.bytes += self.xml.len() as u64;
         self.entries.push((m.time, name));
@@ -159,15 +173,14 @@ impl Sink for VtuSink {
         let partial = self.partial_dir.take().expect("open");
         let frames = self.dir.join(&stem);
         let old = self.dir.join(format!("{stem}.old"));
-        // Sync the frames before they are published.
-        std::fs::File::open(&partial)
-            .and_then(|f| f.sync_all())
-            .map_err(|e| Error::io(&partial, e))?;
-        if frames.exists() {
-            let _ = std::fs::remove_dir_all(&old);
+        // Checked again: only a frames directory of ours is replaced.
+        if frames_dir(&frames, &stem)? {
+            if frames_dir(&old, &stem)? {
+                std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
+            }
             std::fs::rename(&frames, &old).map_err(|e| Error::io(&frames, e))?;
         }
-        std::fs::rename(&partial, &frames).map_err(|e| Error::io(&frames, e))?;
+        partial.publish(&frames)?;
         let mut pvd = String::from(
             "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n  <Collection>\n",
         );
@@ -182,17 +195,50 @@ impl Sink for VtuSink {
         let mut f = PartialFile::create(&self.dir.join(format!("{stem}.pvd")), self.overwrite)?;
         f.write(pvd.as_bytes())?;
         let pvd_path = f.commit()?;
-        if old.exists() {
+        if frames_dir(&old, &stem)? {
             std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
         }
         Ok((vec![pvd_path, frames], self.bytes + pvd.len() as u64))
     }
 }
 
-impl Drop for VtuSink {
-    fn drop(&mut self) {
-        if let Some(p) = self.partial_dir.take() {
-            let _ = std::fs::remove_dir_all(p);
+/// Whether `p` is a frames directory that an export of `stem` wrote:
+/// `Ok(false)` if nothing is there, `Ok(true)` for a directory of
+/// `<stem>_<step>.vtu` files only; anything else is refused, so that
+/// `--overwrite` never removes what an export did not write.
+fn frames_dir(p: &Path, stem: &str) -> Result<bool> {
+    let m = match std::fs::symlink_metadata(p) {
+        Ok(m) => m,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(false),
+        Err(e) => return Err(Error::io(p, e)),
+    };
+    if !m.is_dir() {
+        return Err(OutputError::NotDirectory {
+            path: p.to_path_buf(),
+            what: if m.file_type().is_symlink() {
+                "a symbolic link"
+            } else if m.is_file() {
+                "a regular file"
+            } else {
+                "not a directory"
+            },
+        }
+        .into());
+    }
+    let prefix = format!("{stem}_");
+    for e in std::fs::read_dir(p).map_err(|e| Error::io(p, e))? {
+        let e = e.map_err(|e| Error::io(p, e))?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        let ours = name.starts_with(&prefix)
+            && name.ends_with(".vtu")
+            && e.file_type().is_ok_and(|t| t.is_file());
+        if !ours {
+            return Err(OutputError::NotOwned {
+                path: p.to_path_buf(),
+                entry: name,
+            }
+            .into());
         }
     }
+    Ok(true)
 }

@@ -5,7 +5,7 @@
 //! diameter deep, so that viewers that need a 3D cell get a flat one.
 //! Floats are written in the shortest form that reads back as the same f64.
 
-use super::{f64_text, make_dir, PartialFile, RunInfo, Sink};
+use super::{f64_text, PartialFile, RunInfo, Sink};
 use crate::error::Result;
 use crate::record::wire::ParticlesMsg;
 use std::path::{Path, PathBuf};
@@ -28,9 +28,9 @@ pub struct XyzSink {
 }
 
 impl XyzSink {
-    /// Opens `dir/<stem>.xyz` for writing (as a `.partial` until finished).
+    /// Opens `dir/<stem>.xyz` for writing (as a `.partial` until finished;
+    /// the directory exists).
     pub fn create(dir: &Path, info: &RunInfo, overwrite: bool) -> Result<Self> {
-        make_dir(dir)?;
         let out = dir.join(format!("{}.xyz", info.stem));
         Ok(XyzSink {
             file: PartialFile::create(&out, overwrite)?,
@@ -75,7 +75,7 @@ impl Sink for XyzSink {
             s.push('\n');
         }
         self.bytes += s.len() as u64;
-        self.file.write(self.text.as_bytes())
+        Ok(self.file.write(self.text.as_bytes())?)
     }
 
     fn finish(self: Box<Self>) -> Result<(Vec<PathBuf>, u64)> {

@@ -33,14 +33,9 @@ pub enum PlotError {
     /// The drawing backend failed (its message).
     #[error("plotting failed: {0}")]
     Draw(String),
-    /// The output directory cannot be created.
-    #[error("cannot create {}: {source}", path.display())]
-    Dir {
-        /// The directory.
-        path: PathBuf,
-        /// The error.
-        source: std::io::Error,
-    },
+    /// A figure (or its directory) cannot be written.
+    #[error(transparent)]
+    Output(#[from] crate::output::OutputError),
 }
 
 type Res = Result<(), PlotError>;
@@ -132,33 +127,48 @@ fn line_mark(style: ShapeStyle) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)
     move |(a, b)| PathElement::new(vec![(a, b), (a + 20, b)], style)
 }
 
-/// Renders `$f(&area, $r)` to `$dir/$name.svg` and `.png`.
+/// Renders `$f(&area, $r)` to `$dir/$name.svg` and `.png`: drawn in
+/// memory, then written by the output protocol ([`crate::output`]), so a
+/// figure replaces only a regular file and never appears half-written.
 macro_rules! render {
     ($out:expr, $dir:expr, $name:expr, $size:expr, $f:ident, $($arg:expr),*) => {{
         let svg = $dir.join(format!("{}.svg", $name));
+        let mut text = String::new();
         {
-            let root = SVGBackend::new(&svg, $size).into_drawing_area();
+            let root = SVGBackend::with_string(&mut text, $size).into_drawing_area();
             $f(&root, $($arg),*)?;
             root.present().map_err(e)?;
         }
+        crate::output::write_file(&svg, text.as_bytes())?;
         let png = $dir.join(format!("{}.png", $name));
+        let (w, h) = $size;
+        let mut rgb = vec![0u8; w as usize * h as usize * 3];
         {
-            let root = BitMapBackend::new(&png, $size).into_drawing_area();
+            let root = BitMapBackend::with_buffer(&mut rgb, $size).into_drawing_area();
             $f(&root, $($arg),*)?;
             root.present().map_err(e)?;
         }
+        crate::output::write_file(&png, &png_bytes(&rgb, w, h)?)?;
         $out.push(svg);
         $out.push(png);
     }};
 }
 
+/// An RGB buffer as PNG, encoded as plotters encodes the files it saves
+/// (the `image` crate's default PNG encoder), so the bytes are the same.
+fn png_bytes(rgb: &[u8], w: u32, h: u32) -> Result<Vec<u8>, PlotError> {
+    use image::ImageEncoder as _;
+    let mut out = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut out)
+        .write_image(rgb, w, h, image::ColorType::Rgb8)
+        .map_err(e)?;
+    Ok(out)
+}
+
 /// Writes every figure the report allows into `dir`; returns the files.
 pub fn write_figures(r: &Report, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
     init_font();
-    std::fs::create_dir_all(dir).map_err(|source| PlotError::Dir {
-        path: dir.to_path_buf(),
-        source,
-    })?;
+    crate::output::OutputDir::make(dir)?.keep();
     let mut out = Vec::new();
     if r.snapshot.is_some() {
         let size = snapshot_size(r);

@@ -163,7 +163,7 @@ pub struct Recording {
     /// a writer of the input holds it exclusively, so a resume of a file
     /// that is still being recorded is refused, and no writer can start on
     /// an input while it is being resumed.
-    _input_lock: Option<std::fs::File>,
+    _input_lock: Option<super::output::FileLock>,
     warnings: Vec<String>,
     started: Instant,
 }
@@ -195,6 +195,7 @@ impl Recording {
         let claim = Claim {
             overwrite: opts.overwrite,
             reuse_partial: false,
+            disposable: false,
         };
         let output = Output::claim(out, &partial_path(out), claim)?;
         let rec = Recorder::create(SyncFile::new(output.file()?), &meta, &cfg.to_toml())?;
@@ -293,6 +294,7 @@ impl Recording {
         let claim = Claim {
             overwrite: opts.record.overwrite || same_as_input,
             reuse_partial: true,
+            disposable: false,
         };
         let output = Output::claim(&out, &partial, claim)?;
         let mut meta = run_meta(&cfg, until)?;

@@ -103,6 +103,7 @@ pub fn recover(input: &Path, output: &Path, overwrite: bool) -> Result<RecoverRe
         Claim {
             overwrite,
             reuse_partial: false,
+            disposable: true,
         },
     )?;
     match rewrite(input, output, reader, id, &out) {
