@@ -21,6 +21,8 @@ pub struct PlotArgs {
 
 /// Runs `chanmix plot`.
 pub fn run(a: PlotArgs) -> Result<()> {
+    // SIGTERM/SIGINT: remove an unfinished figure, exit 75.
+    crate::output::exit_on_signals("plot")?;
     let r = a.analysis.run(&a.file)?;
     let files = crate::plot::write_figures(&r, &a.out).map_err(crate::Error::from)?;
     for f in &files {
