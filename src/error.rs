@@ -34,11 +34,19 @@ pub struct OutOfRange {
 }
 
 impl OutOfRange {
-    /// Builds the error from anything printable.
+    /// Builds the error from anything printable. A value printed as a
+    /// number longer than any 64-bit integer (an `f64`'s plain decimal
+    /// form of 1e308 or 1e-300) is shown in exponent form instead, so that
+    /// no caller can print three hundred digits (see [`num`]).
     pub fn new(field: &str, value: impl fmt::Display, limit: impl Into<String>) -> Self {
+        let value = value.to_string();
+        let value = match value.parse::<f64>() {
+            Ok(v) if value.len() > 24 => format!("{v:e}"),
+            _ => value,
+        };
         OutOfRange {
             field: field.to_string(),
-            value: value.to_string(),
+            value,
             limit: limit.into(),
         }
     }

@@ -111,7 +111,10 @@ fn case_config(name: &str, reynolds: f64, extra: &[String]) -> Result<RunConfig>
         }
     };
     let mut set = vec![
-        format!("turbulence.reynolds={reynolds}"),
+        format!(
+            "turbulence.reynolds={}",
+            crate::config::toml_float(reynolds)
+        ),
         "particles.volume_fraction=0.2".to_string(),
         "particles.initial=\"filled\"".to_string(),
     ];

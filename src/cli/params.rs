@@ -1,8 +1,8 @@
 //! `chanmix params`: the paper's Table I derived from R_lambda, with the
 //! cells where the printed table differs from the formulas marked.
 
-use crate::config::RunConfig;
-use crate::error::OutOfRange;
+use crate::config::{ConfigError, RunConfig};
+use crate::error::{num, OutOfRange};
 use crate::params::{
     matches_printed, printed_digits, Derived, Material, PAPER_TABLE_I, PAPER_TABLE_I_TEXT,
 };
@@ -72,6 +72,30 @@ pub fn paper_differences(d: &Derived) -> Vec<(String, f64)> {
     out
 }
 
+/// The configuration keys that `chanmix params` sets from its options.
+const OPTION_KEYS: [(&str, &str); 3] = [
+    ("turbulence.reynolds", "--reynolds"),
+    ("particles.volume_fraction", "--rho-v"),
+    ("numerics.dt", "--dt"),
+];
+
+/// A validation error of the configuration `params` built, reworded for
+/// its options: the field and any advice name `--dt`, not `numerics.dt`.
+fn as_options(e: ConfigError) -> ConfigError {
+    match e {
+        ConfigError::OutOfRange(mut o) => {
+            for (key, opt) in OPTION_KEYS {
+                if o.field == key {
+                    o.field = opt.to_string();
+                }
+                o.limit = o.limit.replace(key, opt);
+            }
+            ConfigError::OutOfRange(o)
+        }
+        other => other,
+    }
+}
+
 /// Runs `chanmix params`.
 pub fn run(a: ParamsArgs) -> Result<()> {
     if a.dim != 2 && a.dim != 3 {
@@ -87,19 +111,21 @@ pub fn run(a: ParamsArgs) -> Result<()> {
     let mut rows = Vec::new();
     for &r in &reynolds {
         if !(r.is_finite() && r >= 3.41) {
-            return Err(
-                OutOfRange::new("--reynolds", r, "must be >= 3.41 (sigma_chi^2 >= 0)").into(),
-            );
+            return Err(OutOfRange::new(
+                "--reynolds",
+                num(r),
+                "must be a finite number >= 3.41 (sigma_chi^2 >= 0)",
+            )
+            .into());
         }
-        let cfg = RunConfig::preset(
-            preset,
-            &[
-                format!("turbulence.reynolds={r}"),
-                format!("particles.volume_fraction={}", a.rho_v),
-                format!("numerics.dt={:e}", a.dt),
-            ],
-        )?;
-        cfg.validate(true)?;
+        // The options go into the configuration as numbers, not as
+        // `--set` text (whose decimal form of 1e308 or NaN is no TOML
+        // number), and its errors name the option that was typed.
+        let mut cfg = RunConfig::preset(preset, &[])?;
+        cfg.turbulence.reynolds = r;
+        cfg.particles.volume_fraction = a.rho_v;
+        cfg.numerics.dt = a.dt;
+        cfg.validate(true).map_err(as_options)?;
         let d = Derived::new(r, &m);
         rows.push(Row {
             transit_time: cfg.transit_time(),

@@ -96,6 +96,18 @@ impl Cadence {
         }
     }
 
+    /// The cadence for an error message: as written, with its number in
+    /// exponent form when the plain one would be long (`1e-300 s`).
+    fn shown(&self) -> String {
+        match *self {
+            Cadence::Steps(n) => n.to_string(),
+            Cadence::Time { value, unit } => {
+                format!("{} {}", crate::error::num(value), unit.name())
+            }
+            Cadence::Transits(x) => format!("{} transit", crate::error::num(x)),
+        }
+    }
+
     /// The cadence in steps, before any rounding to a multiple: `dt` is the
     /// DEM step and `transit` the transit time [s]. `field` names it in errors.
     pub fn raw_steps(&self, field: &str, dt: f64, transit: f64) -> Result<u64, OutOfRange> {
@@ -107,12 +119,12 @@ impl Cadence {
         };
         let steps = seconds / dt;
         if !(seconds.is_finite() && seconds > 0.0) {
-            return Err(OutOfRange::new(field, self, CADENCE_FORMS));
+            return Err(OutOfRange::new(field, self.shown(), CADENCE_FORMS));
         }
         if steps > 1e15 {
             return Err(OutOfRange::new(
                 field,
-                self,
+                self.shown(),
                 format!("gives {steps:e} steps of dt = {dt:e} s; at most 1e15"),
             ));
         }

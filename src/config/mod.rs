@@ -13,6 +13,7 @@ mod validate;
 
 pub use cadence::{Cadence, Cadences, TimeUnit, CADENCE_FORMS};
 pub use resources::{available_memory, Cost};
+pub use validate::{MAX_CELLS, MAX_PARTICLES, MAX_POOL, MAX_SKIN};
 
 use crate::error::OutOfRange;
 use crate::math::particle_measure;
@@ -544,6 +545,20 @@ pub fn toml_diff(a: &toml::Value, b: &toml::Value, say: DiffWording<'_>) -> Vec<
     let mut out = Vec::new();
     walk("", a, b, say, &mut out);
     out
+}
+
+/// A float as a TOML literal for a `--set` override: the shortest form
+/// that reads back to the same bits (`1e308`, not 309 digits, which TOML
+/// would take for an integer out of range), and `nan`, `inf`, `-inf` as
+/// TOML spells them.
+pub fn toml_float(v: f64) -> String {
+    if v.is_nan() {
+        "nan".into()
+    } else if v.is_infinite() {
+        if v > 0.0 { "inf" } else { "-inf" }.into()
+    } else {
+        format!("{v:?}")
+    }
 }
 
 /// Parses a `--set` value: a TOML literal if it is one (number, bool,

@@ -3,7 +3,7 @@
 //! than aborting an hour in), and wall time (a warning above an hour).
 
 use super::{ConfigError, Dim, RunConfig};
-use crate::error::OutOfRange;
+use crate::error::{num, OutOfRange};
 
 /// Bytes per particle of a recorded run, measured with generous margins
 /// (max RSS of `chanmix record` on paper-2d and paper-3d: about 310 and
@@ -12,6 +12,18 @@ use crate::error::OutOfRange;
 const BYTES_PER_PARTICLE: [(Dim, f64); 2] = [(Dim::Two, 600.0), (Dim::Three, 1_500.0)];
 /// The process's own memory besides the particles [bytes].
 const BASE_BYTES: f64 = 64e6;
+/// Bytes per neighbour of a particle in the Verlet list: an entry is a
+/// `[u32; 2]`, a pair across two blocks is listed in both, and a list's
+/// vector may hold up to twice its length.
+const BYTES_PER_NEIGHBOUR: f64 = 16.0;
+/// Bytes per cell of the neighbour grid (its start and fill offsets, u32).
+const BYTES_PER_CELL: f64 = 8.0;
+/// Bytes per base-grid box of a recording: two species' u32 counts, in the
+/// accumulator, the window's message, its encoding and the writer's queue.
+const BYTES_PER_BOX: f64 = 32.0;
+/// Copies of a tracer the pool holds at its peak (drawn, stored, encoded
+/// into a checkpoint).
+const TRACER_COPIES: f64 = 3.0;
 /// Particle-steps per second of one thread, from BENCHMARKS.md (full model),
 /// for the wall-time estimate only.
 const RATE_PER_THREAD: [(Dim, f64); 2] = [(Dim::Two, 3.0e7), (Dim::Three, 1.2e7)];
@@ -27,6 +39,10 @@ pub struct Cost {
     pub bytes: f64,
     /// Wall time at the nominal speed [s].
     pub seconds: f64,
+    /// Of `bytes`, what the neighbour list and its cell grid take beyond
+    /// the default skin's (they grow as (2 + numerics.skin)^D), so that
+    /// whatever skin validation accepts is in the estimate.
+    pub neighbour_bytes: f64,
 }
 
 /// This machine's available memory [bytes] (`MemAvailable` of
@@ -43,17 +59,76 @@ fn gb(b: f64) -> String {
 }
 
 impl RunConfig {
+    /// Cells of the neighbour grid: the box cut into cells at least the
+    /// list cutoff (2 + skin) r wide along each axis, as `CellGrid::new`
+    /// does (0 without contacts, which build no grid).
+    pub fn neighbour_cells(&self) -> f64 {
+        if !self.physics.contacts {
+            return 0.0;
+        }
+        let cutoff = (2.0 + self.numerics.skin) * self.material.radius * (1.0 + 1e-9);
+        self.domain
+            .lengths()
+            .iter()
+            .map(|l| (l / cutoff).floor().max(1.0))
+            .product()
+    }
+
+    /// Neighbours per particle within the list cutoff (2 + skin) r at the
+    /// mean density: rho_v ((2 + skin) r / r)^D, since rho_v is the number
+    /// density times a particle's measure (0 without contacts).
+    pub fn neighbours_per_particle(&self) -> f64 {
+        if !self.physics.contacts {
+            return 0.0;
+        }
+        self.particles.volume_fraction * (2.0 + self.numerics.skin).powi(self.dim().n() as i32)
+    }
+
+    /// The memory of the parts that the measured bytes per particle do not
+    /// cover, each with the field that sets it: the neighbour list and grid
+    /// beyond the default skin's, the tracers beyond 2N and the recording's
+    /// base grid.
+    fn extra_bytes(&self) -> [(&'static str, f64); 3] {
+        let n = self.expected_particles();
+        let mut at_default = self.clone();
+        // `BYTES_PER_PARTICLE` was measured at the default skin.
+        at_default.numerics.skin = super::skin();
+        let list = |c: &RunConfig| {
+            n * c.neighbours_per_particle() * BYTES_PER_NEIGHBOUR
+                + c.neighbour_cells() * BYTES_PER_CELL
+        };
+        let neighbours = (list(self) - list(&at_default)).max(0.0);
+        let per_tracer = (1 + 2 * self.dim().n()) as f64 * 8.0 * TRACER_COPIES;
+        let tracers = (self.pool_size() as f64 - 2.0 * n).max(0.0) * per_tracer;
+        let boxes: f64 = self
+            .record
+            .grid
+            .iter()
+            .take(self.dim().n())
+            .map(|&g| g as f64)
+            .product();
+        [
+            ("numerics.skin", neighbours),
+            ("turbulence.pool_size", tracers),
+            ("record.grid", boxes * BYTES_PER_BOX),
+        ]
+    }
+
     /// The estimated cost of `steps` steps on `threads` threads.
     pub fn cost(&self, steps: u64, threads: usize) -> Cost {
         let d = self.dim();
         let pick = |t: &[(Dim, f64); 2]| t.iter().find(|(k, _)| *k == d).map_or(0.0, |x| x.1);
         let particles = self.expected_particles();
-        let bytes = BASE_BYTES + particles * pick(&BYTES_PER_PARTICLE);
+        let extra = self.extra_bytes();
+        let bytes = BASE_BYTES
+            + particles * pick(&BYTES_PER_PARTICLE)
+            + extra.iter().map(|e| e.1).sum::<f64>();
         let rate = pick(&RATE_PER_THREAD) * threads.max(1) as f64;
         Cost {
             particles,
             bytes,
             seconds: particles.max(1.0) * steps as f64 / rate,
+            neighbour_bytes: extra[0].1,
         }
     }
 
@@ -69,27 +144,44 @@ impl RunConfig {
         let mut warnings = Vec::new();
         if let Some(avail) = available_memory() {
             if c.bytes > avail {
-                let lengths = self
-                    .domain
-                    .lengths()
-                    .iter()
-                    .map(|l| l.to_string())
-                    .collect::<Vec<_>>()
-                    .join(" x ");
                 let what = format!(
                     "the run needs about {} for {:.3e} particles at rho_v = {}, this machine has {} available",
                     gb(c.bytes),
                     c.particles,
-                    self.particles.volume_fraction,
+                    num(self.particles.volume_fraction),
                     gb(avail)
                 );
-                if !force {
-                    return Err(OutOfRange::new(
+                // The field to change: a part beyond the particles' own
+                // memory if it is most of the estimate, else the box.
+                let part = self.extra_bytes().into_iter().find(|p| p.1 > 0.5 * c.bytes);
+                let err = match part {
+                    Some(("numerics.skin", b)) => OutOfRange::new(
+                        "numerics.skin",
+                        num(self.numerics.skin),
+                        format!(
+                            "{what}, {} of it for the neighbour list at this skin ({:.3e} neighbours per particle): lower numerics.skin, or --force",
+                            gb(b),
+                            self.neighbours_per_particle()
+                        ),
+                    ),
+                    Some(("turbulence.pool_size", b)) => OutOfRange::new(
+                        "turbulence.pool_size",
+                        self.pool_size(),
+                        format!("{what}, {} of it for the tracers beyond 2N: lower turbulence.pool_size, or --force", gb(b)),
+                    ),
+                    Some((field, b)) => OutOfRange::new(
+                        field,
+                        format!("{:?}", self.record.grid),
+                        format!("{what}, {} of it for the base grid's counts: use fewer boxes, or --force", gb(b)),
+                    ),
+                    None => OutOfRange::new(
                         "domain",
-                        format!("{lengths} m"),
+                        self.lengths_text(),
                         format!("{what}: use a smaller box, or --force"),
-                    )
-                    .into());
+                    ),
+                };
+                if !force {
+                    return Err(err.into());
                 }
                 warnings.push(format!("warning: {what}; continuing because of --force"));
             }

@@ -6,7 +6,7 @@ use crate::common;
 use chanmix::config::{ConfigError, RunConfig, PRESETS};
 use chanmix::error::OutOfRange;
 use chanmix::math::Vector;
-use chanmix::sim::SimError;
+use chanmix::sim::{SimError, Simulation};
 use common::*;
 
 fn preset(name: &str, overrides: &[&str]) -> RunConfig {
@@ -127,7 +127,7 @@ fn dt_above_a_tenth_of_the_contact_time() {
     rejects(
         &above,
         "numerics.dt",
-        &above.numerics.dt.to_string(),
+        &chanmix::error::num(above.numerics.dt),
         "t_c/10",
     );
     match above.validate(false) {
@@ -296,6 +296,270 @@ fn presets_validate_and_round_trip() {
     let back = RunConfig::from_toml_with(&c.to_toml(), &[]).unwrap();
     assert_eq!(back.seed, 77);
     assert_eq!(back, c);
+}
+
+// ------------------------------------------------ upper bounds (F10)
+
+/// What the message of any config error must not hold: a number in its
+/// plain decimal form of hundreds of digits.
+fn compact(e: &ConfigError) {
+    let msg = e.to_string();
+    let longest = msg
+        .split(|c: char| !c.is_ascii_digit())
+        .map(str::len)
+        .max()
+        .unwrap_or(0);
+    assert!(longest <= 20, "a {longest}-digit number in '{msg}'");
+}
+
+#[test]
+fn skin_is_bounded_by_the_list_and_the_box() {
+    // 1e308 made every pair a candidate (N^2 memory, outside the estimate).
+    let c = preset("quick-2d", &["numerics.skin=1e308"]);
+    rejects(&c, "numerics.skin", "1e308", "at most 10 particle radii");
+    compact(&c.validate(false).unwrap_err());
+    rejects(
+        &preset("quick-2d", &["numerics.skin=10.5"]),
+        "numerics.skin",
+        "10.5",
+        "at most 10 particle radii",
+    );
+    preset("quick-2d", &["numerics.skin=10"])
+        .validate(false)
+        .expect("the largest skin is accepted");
+    // In a box 10 radii wide, the cutoff (2 + skin) r must stay inside it.
+    let narrow = |skin: &str| {
+        preset(
+            "quick-2d",
+            &["domain.ly=1e-4", &format!("numerics.skin={skin}")],
+        )
+    };
+    rejects(
+        &narrow("8.5"),
+        "numerics.skin",
+        "8.5",
+        "stays within the shortest box side L_y = 0.0001 m",
+    );
+    narrow("8")
+        .validate(false)
+        .expect("a cutoff of the box width");
+}
+
+/// Candidate pairs of a filled quick-2d box (contacts only) after one step.
+fn candidate_pairs(skin: f64) -> (RunConfig, usize) {
+    let c = preset(
+        "quick-2d",
+        &[
+            "physics.inflow=false",
+            "turbulence.enabled=false",
+            "physics.drag=\"none\"",
+            &format!("numerics.skin={skin}"),
+        ],
+    );
+    c.validate(false).expect("valid");
+    let mut sim = Simulation::<2>::new(&c).unwrap();
+    sim.run(1).unwrap();
+    (c, sim.candidate_pairs())
+}
+
+#[test]
+fn memory_estimate_covers_the_neighbour_list_at_any_accepted_skin() {
+    // The bytes per particle were measured at the default skin; whatever a
+    // larger one adds to the list (8 bytes a pair entry) must be estimated.
+    let (c0, p0) = candidate_pairs(0.4);
+    let b0 = c0.cost(1, 1).bytes;
+    for skin in [2.0, 5.0, chanmix::config::MAX_SKIN] {
+        let (c, p) = candidate_pairs(skin);
+        assert!(p > p0, "skin {skin}: {p} pairs, default {p0}");
+        let grown = c.cost(1, 1).bytes - b0;
+        let needed = 8.0 * (p - p0) as f64;
+        assert!(
+            grown >= needed,
+            "skin {skin}: the estimate grew by {grown} bytes, the list by {needed}"
+        );
+    }
+}
+
+#[test]
+fn memory_estimate_covers_the_tracer_pool_and_the_base_grid() {
+    let base = preset("quick-2d", &[]);
+    let b0 = base.cost(1, 1).bytes;
+    // A pool of 1e8 tracers: chi, a and u (2 components each), 8 bytes apiece.
+    let pool = preset("quick-2d", &["turbulence.pool_size=100000000"]);
+    pool.validate(false).expect("valid");
+    let tracers = (1e8 - base.pool_size() as f64) * 5.0 * 8.0;
+    let grown = pool.cost(1, 1).bytes - b0;
+    assert!(grown >= tracers, "pool: +{grown} bytes for {tracers}");
+    // 1e7 boxes of two species' u32 counts.
+    let grid = preset("quick-2d", &["record.grid=[10000, 1000]"]);
+    grid.validate(false).expect("valid");
+    let counts = (1e7 - 40.0 * 20.0) * 2.0 * 4.0;
+    let grown = grid.cost(1, 1).bytes - b0;
+    assert!(grown >= counts, "grid: +{grown} bytes for {counts}");
+}
+
+#[test]
+fn indices_are_bounded_before_they_overflow() {
+    // More particles than 32-bit indices hold: the box is at fault ...
+    let big = preset("quick-2d", &["domain.lx=100", "domain.ly=100"]);
+    rejects(
+        &big,
+        "domain",
+        "100 x 100 m",
+        "particle and tracer indices are 32-bit",
+    );
+    // ... or the radius, when the paper's would fit.
+    rejects(
+        &preset(
+            "quick-2d",
+            &["material.radius=1e-9", "physics.contacts=false"],
+        ),
+        "material.radius",
+        "0.000000001",
+        "particle and tracer indices are 32-bit",
+    );
+    // A nearly empty but huge box: 1.7e11 cells of the neighbour grid.
+    rejects(
+        &preset(
+            "quick-2d",
+            &[
+                "domain.lx=10",
+                "domain.ly=10",
+                "particles.volume_fraction=1e-12",
+            ],
+        ),
+        "domain",
+        "10 x 10 m",
+        "cell indices are 32-bit",
+    );
+    rejects(
+        &preset("quick-2d", &["turbulence.pool_size=4294967296"]),
+        "turbulence.pool_size",
+        "4294967296",
+        "32-bit index",
+    );
+}
+
+// ------------------------------------------- the field at fault (F15)
+
+#[test]
+fn errors_name_the_input_at_fault_not_a_quantity_derived_from_it() {
+    // A zero tracer step made the burn-in "inf tracer steps".
+    rejects(
+        &preset("quick-2d", &["turbulence.tracer_every=0"]),
+        "turbulence.tracer_every",
+        "0",
+        ">= 1",
+    );
+    rejects(
+        &preset("quick-2d", &["numerics.dt=0"]),
+        "numerics.dt",
+        "0",
+        "> 0",
+    );
+    // A mass underflowing to 0 made the contact look overdamped.
+    let c = preset("quick-2d", &["material.radius=1e-300"]);
+    rejects(&c, "material.radius", "1e-300", "particle mass");
+    compact(&c.validate(false).unwrap_err());
+    rejects(
+        &preset("quick-2d", &["material.density=1e-310"]),
+        "material.density",
+        "1e-310",
+        "particle mass",
+    );
+    // A radius whose mass the paper's damping overdamps is the radius's.
+    rejects(
+        &preset("quick-2d", &["material.radius=1e-9"]),
+        "material.radius",
+        "0.000000001",
+        "the contact is overdamped",
+    );
+    // A really overdamped contact is the damping's, with its limit.
+    let c = preset("quick-2d", &["material.damping=1e-3"]);
+    let m = c.material.mass();
+    rejects(
+        &c,
+        "material.damping",
+        "0.001",
+        &format!(
+            "overdamped: gamma0 must be < sqrt(2 k m) = {:e} kg/s",
+            (2.0 * m).sqrt()
+        ),
+    );
+    // R_lambda = 1e-300 is refused for sigma_chi^2, in exponent form.
+    let c = preset("quick-2d", &["turbulence.reynolds=1e-300"]);
+    rejects(&c, "turbulence.reynolds", "1e-300", ">= 3.41");
+    compact(&c.validate(false).unwrap_err());
+    // A viscosity whose scales underflow is the viscosity's.
+    let c = preset("quick-2d", &["material.viscosity=1e-300"]);
+    rejects(&c, "material.viscosity", "1e-300", "positive normal number");
+    compact(&c.validate(false).unwrap_err());
+}
+
+#[test]
+fn derived_quantity_errors_give_advice_that_can_work() {
+    // t_c/10 below the smallest dt: no dt helps, the stiffness is at fault.
+    let c = preset("quick-2d", &["material.stiffness=1e6"]);
+    rejects(
+        &c,
+        "material.stiffness",
+        "1000000",
+        "so no step resolves the contact",
+    );
+    assert_eq!(c.validate(true).expect("--force runs anyway").len(), 1);
+    // 0.1 t_eta below the smallest dt: lowering dt cannot help.
+    let c = preset("quick-2d", &["turbulence.reynolds=1e5"]);
+    rejects(
+        &c,
+        "turbulence.reynolds",
+        "100000",
+        "lower turbulence.reynolds",
+    );
+    let e = c.validate(false).unwrap_err().to_string();
+    assert!(!e.contains("lower numerics.dt"), "{e}");
+    // A burn-in too long at the largest tracer step: only a shorter burn-in helps.
+    let c = preset("quick-2d", &["turbulence.burn_in=1e9"]);
+    rejects(
+        &c,
+        "turbulence.burn_in",
+        "1000000000",
+        "lower turbulence.burn_in",
+    );
+    let e = c.validate(false).unwrap_err().to_string();
+    assert!(!e.contains("raise"), "{e}");
+    // A tracer step too short for the burn-in: the tracer step is at fault,
+    // and the tracer_every it names does fit.
+    let c = preset(
+        "quick-2d",
+        &[
+            "turbulence.reynolds=50",
+            "numerics.dt=1e-9",
+            "turbulence.tracer_every=1",
+        ],
+    );
+    let e = match c.validate(false) {
+        Err(ConfigError::OutOfRange(e)) => e,
+        other => panic!("expected an error, got {other:?}"),
+    };
+    assert_eq!(e.field, "turbulence.tracer_every", "{e}");
+    let need: u64 = e
+        .limit
+        .split("raise turbulence.tracer_every to at least ")
+        .nth(1)
+        .and_then(|t| t.split(' ').next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no advice in '{e}'"));
+    let fixed = preset(
+        "quick-2d",
+        &[
+            "turbulence.reynolds=50",
+            "numerics.dt=1e-9",
+            &format!("turbulence.tracer_every={need}"),
+        ],
+    );
+    fixed
+        .validate(false)
+        .unwrap_or_else(|e| panic!("the advice fails: {e}"));
 }
 
 // ------------------------------------------------------------ blow-ups

@@ -122,3 +122,71 @@ fn each_exit_code_from_a_real_failure() {
     chanmix([os("resume"), partial_of(&out).as_os_str(), os("--quiet")]).ok();
     assert_same_messages(&r, &out);
 }
+
+/// The finding scripts' bad inputs (2026-12-20 F10, F15), through the
+/// binary: each is refused with exit 2 by an error naming the input at
+/// fault, its value in a compact form and a limit, never a later quantity
+/// derived from it, the text of an internal override, or 300 digits.
+#[test]
+fn config_errors_name_the_input_at_fault() {
+    let run = |set: &str| {
+        chanmix([
+            "run", "--preset", "quick-2d", "--steps", "2", "--quiet", "--set", set,
+        ])
+    };
+    let long_number = |s: &str| {
+        s.split(|c: char| !c.is_ascii_digit())
+            .any(|run| run.len() > 20)
+    };
+    // F10: a skin that made every pair a neighbour candidate.
+    let r = run("numerics.skin=1e308").fails(2, &["numerics.skin = 1e308", "at most 10"]);
+    assert!(!long_number(&r.stderr), "{}", r.stderr);
+    for (set, named, not) in [
+        (
+            "turbulence.tracer_every=0",
+            "turbulence.tracer_every = 0 is out of range: must be >= 1",
+            "burn_in",
+        ),
+        (
+            "material.radius=1e-300",
+            "material.radius = 1e-300 is out of range",
+            "damping",
+        ),
+        (
+            "turbulence.reynolds=1e-300",
+            "turbulence.reynolds = 1e-300 is out of range: must be >= 3.41",
+            "000000000000",
+        ),
+    ] {
+        let r = run(set).fails(2, &[named]);
+        assert!(!r.stderr.contains(not), "{set}: {}", r.stderr);
+        assert!(!long_number(&r.stderr), "{set}: {}", r.stderr);
+    }
+    // `params` sets its options as numbers and names them, not the keys.
+    for (args, named) in [
+        (
+            ["--reynolds", "1e308"],
+            "--reynolds = 1e308 is out of range: must be at most 1e5",
+        ),
+        (
+            ["--dt", "nan"],
+            "--dt = NaN is out of range: must be a finite number",
+        ),
+        (["--dt", "0"], "--dt = 0 is out of range: must be > 0"),
+        (
+            ["--rho-v", "0.9"],
+            "--rho-v = 0.9 is out of range: must be in (0, 0.55]",
+        ),
+    ] {
+        let r = chanmix(["params", args[0], args[1]]).fails(2, &[named]);
+        for not in [
+            "invalid type",
+            "burn_in",
+            "numerics.",
+            "turbulence.",
+            "particles.",
+        ] {
+            assert!(!r.stderr.contains(not), "{args:?}: {}", r.stderr);
+        }
+    }
+}
