@@ -448,8 +448,10 @@ fn a_second_runner_skips_a_busy_point_and_a_signalled_study_run_resumes() {
     wait_for(60, "both points running", || {
         dirs.iter().all(|d| state_of(d) == "running")
     });
-    // A second runner on a running point leaves it alone and says so.
-    let r = ok(&t, &["study", "run-point", s(&dirs[0])]);
+    // A second runner on a running point leaves it alone and says so (exit 5:
+    // busy, not done).
+    let r = cm(&t, &["study", "run-point", s(&dirs[0])]);
+    assert_eq!(r.code, Some(5), "{}", r.stderr);
     assert!(
         r.stderr.contains("another runner holds its lock"),
         "{}",
@@ -779,4 +781,525 @@ fn a_base_config_file_with_overrides_is_found_next_to_the_study_file() {
     let r = cm(&t, &["study", "init", s(&f), "-w", s(&t.join("ws2"))]);
     assert_eq!(r.code, Some(2), "{}", r.stderr);
     assert!(r.stderr.contains("base.toml"), "{}", r.stderr);
+}
+
+/// The base of the small studies below: a 1 mm x 0.5 mm quick-2d box,
+/// one transit (a point records and analyses in about a second).
+const SMALL: &str = "set = [\"domain.lx=0.001\", \"domain.ly=0.0005\", \"record.grid=[20, 10]\"]\n";
+
+/// A small study with `seeds`, analysis lateral intervals `ny` and
+/// `steady_after` transits; `record` is extra `[record]` text.
+fn small_study(t: &TmpDir, name: &str, seeds: &str, ny: u32, steady: f64, record: &str) -> PathBuf {
+    tiny_study(
+        t,
+        name,
+        &format!(
+            "{SMALL}[run]\ntransits = 1\nsteady_after = {steady:?}\n[record]\ncheckpoint_every = \"0.25 transit\"\n{record}[analysis]\nny = {ny}\n[axes]\nreynolds = [300.0]\nseeds = {seeds}\n"
+        ),
+    )
+}
+
+/// The point directory whose state point has this seed.
+fn point_with_seed(ws: &Path, seed: i64) -> PathBuf {
+    point_dirs(ws)
+        .into_iter()
+        .find(|d| {
+            let sp: serde_json::Value = serde_json::from_str(
+                &std::fs::read_to_string(d.join("signac_statepoint.json")).unwrap(),
+            )
+            .unwrap();
+            sp["seed"].as_i64() == Some(seed)
+        })
+        .unwrap()
+}
+
+/// The state of the point `dir` in `study status --format json`.
+fn point_status(t: &TmpDir, ws: &Path, dir: &Path) -> serde_json::Value {
+    let id = dir.file_name().unwrap().to_str().unwrap();
+    status_json(t, ws)["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["id"] == id)
+        .cloned()
+        .unwrap()
+}
+
+/// Holds a point's lock from this process, as a runner elsewhere would.
+fn hold_lock(dir: &Path) -> std::fs::File {
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(dir.join(".lock"))
+        .unwrap();
+    f.try_lock().expect("the point's lock is free");
+    f
+}
+
+fn report_points(t: &TmpDir, ws: &Path) -> Vec<serde_json::Value> {
+    let out = t.join("report");
+    ok(t, &["study", "report", s(ws), "-o", s(&out)]);
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    v["points"].as_array().unwrap().clone()
+}
+
+fn report_row(rows: &[serde_json::Value], dir: &Path) -> serde_json::Value {
+    let id = dir.file_name().unwrap().to_str().unwrap();
+    rows.iter().find(|r| r["id"] == id).cloned().unwrap()
+}
+
+#[test]
+fn a_point_whose_config_disagrees_with_its_state_point_or_the_study_is_refused() {
+    let t = TmpDir::new("study-inconsistent");
+    let f = small_study(
+        &t,
+        "incons",
+        "[1, 2]",
+        10,
+        0.5,
+        "frame_every = \"0.25 transit\"\n",
+    );
+    let ws = t.join("ws");
+    ok(&t, &["study", "init", s(&f), "-w", s(&ws)]);
+    let p1 = point_with_seed(&ws, 1);
+    let cfg_path = p1.join("config.toml");
+    let original = std::fs::read_to_string(&cfg_path).unwrap();
+    // Labelled seed 1, rho_v 0.2; edited to seed 2, rho_v 0.1.
+    let mut cfg: toml::Table = original.parse().unwrap();
+    let rho = cfg["particles"]["volume_fraction"].as_float().unwrap();
+    cfg.insert("seed".into(), toml::Value::Integer(2));
+    cfg["particles"]
+        .as_table_mut()
+        .unwrap()
+        .insert("volume_fraction".into(), toml::Value::Float(rho / 2.0));
+    std::fs::write(&cfg_path, toml::to_string(&cfg).unwrap()).unwrap();
+    let r = cm(&t, &["study", "run-point", s(&p1)]);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    for n in [
+        "config.toml has seed = 2".to_string(),
+        "make it 1".to_string(),
+        format!(
+            "config.toml has particles.volume_fraction = {:?}",
+            rho / 2.0
+        ),
+        format!("make it {rho:?}"),
+        "study init".to_string(),
+        "--force".to_string(),
+    ] {
+        assert!(r.stderr.contains(&n), "lacks {n:?}:\n{}", r.stderr);
+    }
+    assert!(!p1.join("run.mcap").exists() && !p1.join("run.mcap.partial").exists());
+    let st = point_status(&t, &ws, &p1);
+    assert_eq!(st["state"], "inconsistent", "{st}");
+    assert!(st["error"].as_str().unwrap().contains("seed = 2"), "{st}");
+    let txt = ok(&t, &["study", "status", s(&ws)]);
+    assert!(txt.stdout.contains("INCONSISTENT"), "{}", txt.stdout);
+    // The runner runs the other point and fails this one.
+    let r = cm(&t, &["study", "run", s(&ws), "--quiet"]);
+    assert_eq!(r.code, Some(1), "{}", r.stderr);
+    assert!(!p1.join("run.mcap").exists());
+    let rows = report_points(&t, &ws);
+    let row = report_row(&rows, &p1);
+    assert_eq!(row["state"], "inconsistent", "{row}");
+    assert!(
+        row["excluded"].as_str().unwrap().contains("inconsistent"),
+        "{row}"
+    );
+    assert_eq!(
+        report_row(&rows, &point_with_seed(&ws, 2))["excluded"],
+        serde_json::Value::Null
+    );
+    // A value that only the study file sets (a [record] cadence) is checked too.
+    let mut cfg: toml::Table = original.parse().unwrap();
+    cfg["record"]
+        .as_table_mut()
+        .unwrap()
+        .insert("frame_every".into(), toml::Value::Integer(777));
+    std::fs::write(&cfg_path, toml::to_string(&cfg).unwrap()).unwrap();
+    let r = cm(&t, &["study", "run-point", s(&p1)]);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(
+        r.stderr
+            .contains("config.toml has record.frame_every = 777"),
+        "{}",
+        r.stderr
+    );
+    // The repair the message names: the study rewrites the configuration.
+    ok(&t, &["study", "init", s(&f), "-w", s(&ws), "--force"]);
+    assert_eq!(std::fs::read_to_string(&cfg_path).unwrap(), original);
+    ok(&t, &["study", "run-point", s(&p1)]);
+    assert_eq!(point_status(&t, &ws, &p1)["state"], "complete");
+}
+
+#[test]
+fn a_changed_analysis_or_steady_start_makes_the_points_analyse_again_from_their_recordings() {
+    let t = TmpDir::new("study-reanalyse");
+    let f = small_study(&t, "rean", "[1, 2]", 10, 0.5, "");
+    let ws = t.join("ws");
+    ok(&t, &["study", "init", s(&f), "-w", s(&ws)]);
+    ok(&t, &["study", "run", s(&ws), "--quiet"]);
+    let read = |d: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join("analysis.json")).unwrap()).unwrap()
+    };
+    let intervals = |a: &serde_json::Value| {
+        let mut v: Vec<u64> = a["measures"]["intervals"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|i| i["interval"].as_u64().unwrap())
+            .collect();
+        v.sort();
+        v.dedup();
+        v.len()
+    };
+    let dirs = point_dirs(&ws);
+    let before: Vec<(Vec<u8>, serde_json::Value)> = dirs
+        .iter()
+        .map(|d| (std::fs::read(d.join("run.mcap")).unwrap(), read(d)))
+        .collect();
+    for (_, a) in &before {
+        assert_eq!(intervals(a), 10);
+    }
+    // ny 10 -> 5 and steady_after 0.5 -> 0.25: the configurations are the same.
+    // The first point is held by a runner meanwhile: init leaves its files alone.
+    let f2 = small_study(&t, "rean", "[1, 2]", 5, 0.25, "");
+    let lock = hold_lock(&dirs[0]);
+    let r = ok(&t, &["study", "init", s(&f2), "-w", s(&ws), "--force"]);
+    lock.unlock().unwrap();
+    drop(lock);
+    assert!(r.stderr.contains("2 unchanged"), "{}", r.stderr);
+    assert!(
+        r.stderr
+            .contains("1 point(s) were analysed with another [analysis]"),
+        "{}",
+        r.stderr
+    );
+    // The other's analysis is moved aside by init; the held one's is found out of date.
+    assert!(!dirs[1].join("analysis.json").exists());
+    assert!(dirs[1].join("analysis.json.old-1").is_file());
+    let st = point_status(&t, &ws, &dirs[1]);
+    assert_eq!(st["state"], "recorded", "{st}");
+    let st = point_status(&t, &ws, &dirs[0]);
+    assert_eq!(st["state"], "recorded", "{st}");
+    let note = st["note"].as_str().unwrap();
+    assert!(
+        note.contains("out of date") && note.contains("ny = 10"),
+        "{st}"
+    );
+    assert!(note.contains("run.steady_after"), "{st}");
+    let txt = ok(&t, &["study", "status", s(&ws)]);
+    assert!(txt.stdout.contains("needs analysis"), "{}", txt.stdout);
+    // The report shows no analysis of the old geometry beside the new study file.
+    let rows = report_points(&t, &ws);
+    for row in &rows {
+        assert!(row["excluded"].is_string(), "{row}");
+        assert_eq!(row["slope"], serde_json::Value::Null, "{row}");
+    }
+    let row = report_row(&rows, &dirs[0]);
+    assert!(
+        row["excluded"].as_str().unwrap().contains("out of date"),
+        "{row}"
+    );
+    ok(&t, &["study", "run", s(&ws), "--quiet"]);
+    for (d, (mcap, old)) in dirs.iter().zip(&before) {
+        let a = read(d);
+        assert_eq!(intervals(&a), 5, "{}", d.display());
+        // The analysis starts after half as many steps (on the sampling grid).
+        let step = |v: &serde_json::Value, k: &str| v.pointer(k).unwrap().as_u64().unwrap();
+        let (f_old, f_new) = (step(old, "/from_step"), step(&a, "/from_step"));
+        let (s_old, s_new) = (
+            step(old, "/study_inputs/from_step"),
+            step(&a, "/study_inputs/from_step"),
+        );
+        assert!((2 * s_new).abs_diff(s_old) <= 1, "{s_old} -> {s_new}");
+        assert!(f_new < f_old, "{f_old} -> {f_new}");
+        // Analysed again from the same recording, not recorded again.
+        assert!(std::fs::read(d.join("run.mcap")).unwrap() == *mcap);
+        let log = std::fs::read_to_string(d.join("point.log")).unwrap();
+        assert_eq!(log.matches("started at step 0").count(), 1, "{log}");
+        // The old analysis is kept aside.
+        let kept: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join("analysis.json.old-1")).unwrap())
+                .unwrap();
+        assert_eq!(kept["from_step"], old["from_step"]);
+        assert_eq!(point_status(&t, &ws, d)["state"], "complete");
+    }
+    let r = ok(&t, &["study", "run", s(&ws), "--quiet"]);
+    assert!(r.stderr.contains("0 of 2 points to run"), "{}", r.stderr);
+}
+
+#[test]
+fn a_truncated_analysis_is_shown_as_needing_analysis_and_redone_from_the_recording() {
+    let t = TmpDir::new("study-badanalysis");
+    let f = small_study(&t, "trunc", "[1]", 10, 0.5, "");
+    let ws = t.join("ws");
+    ok(&t, &["study", "init", s(&f), "-w", s(&ws)]);
+    ok(&t, &["study", "run", s(&ws), "--quiet"]);
+    let d = point_dirs(&ws).remove(0);
+    let good = std::fs::read(d.join("analysis.json")).unwrap();
+    let mcap = std::fs::read(d.join("run.mcap")).unwrap();
+    std::fs::write(d.join("analysis.json"), &good[..1000]).unwrap();
+    let st = point_status(&t, &ws, &d);
+    assert_eq!(st["state"], "recorded", "{st}");
+    assert!(
+        st["note"].as_str().unwrap().contains("cannot be used"),
+        "{st}"
+    );
+    let txt = ok(&t, &["study", "status", s(&ws)]);
+    assert!(txt.stdout.contains("needs analysis"), "{}", txt.stdout);
+    let row = report_row(&report_points(&t, &ws), &d);
+    assert!(
+        row["excluded"].as_str().unwrap().contains("run-point"),
+        "{row}"
+    );
+    // What the report tells the user to do works: the analysis is redone,
+    // the recording kept, the damaged file moved aside.
+    let r = ok(&t, &["study", "run-point", s(&d)]);
+    assert!(!r.stderr.contains("complete already"), "{}", r.stderr);
+    assert!(r.stderr.contains("analysis.json.old-1"), "{}", r.stderr);
+    assert_eq!(
+        std::fs::read(d.join("analysis.json.old-1")).unwrap(),
+        &good[..1000]
+    );
+    assert!(std::fs::read(d.join("run.mcap")).unwrap() == mcap);
+    assert!(std::fs::read(d.join("analysis.json")).unwrap() == good);
+    assert_eq!(point_status(&t, &ws, &d)["state"], "complete");
+    assert_eq!(
+        report_row(&report_points(&t, &ws), &d)["excluded"],
+        serde_json::Value::Null
+    );
+}
+
+#[test]
+fn a_recording_without_mcap_magic_is_moved_aside_and_the_point_restarted() {
+    let t = TmpDir::new("study-nomagic");
+    let f = small_study(&t, "nomagic", "[1, 2]", 10, 0.5, "");
+    let ws = t.join("ws");
+    ok(&t, &["study", "init", s(&f), "-w", s(&ws)]);
+    let (a, b) = (point_with_seed(&ws, 1), point_with_seed(&ws, 2));
+    // A zero-filled complete file and an empty partial (a crash before the
+    // data reached the disk).
+    std::fs::write(a.join("run.mcap"), vec![0u8; 300_000]).unwrap();
+    std::fs::write(b.join("run.mcap.partial"), b"").unwrap();
+    for d in [&a, &b] {
+        let st = point_status(&t, &ws, d);
+        assert_eq!(st["state"], "corrupt", "{st}");
+    }
+    let txt = ok(&t, &["study", "status", s(&ws)]);
+    assert!(
+        txt.stdout.contains("run-point recovers or restarts it"),
+        "{}",
+        txt.stdout
+    );
+    // As the status promises: moved aside (kept) and started again.
+    for (d, name, bytes) in [(&a, "run.mcap", 300_000u64), (&b, "run.mcap.partial", 0)] {
+        let r = ok(&t, &["study", "run-point", s(d)]);
+        assert!(r.stderr.contains("not an MCAP file"), "{}", r.stderr);
+        let aside = d.join(format!("{name}.damaged-1"));
+        assert_eq!(std::fs::metadata(&aside).unwrap().len(), bytes);
+        assert_eq!(point_status(&t, &ws, d)["state"], "complete");
+        let r = ok(&t, &["study", "run-point", s(d)]);
+        assert!(r.stderr.contains("complete already"), "{}", r.stderr);
+    }
+}
+
+#[test]
+fn nothing_is_written_outside_the_workspace_through_a_link_in_a_point() {
+    let t = TmpDir::new("study-links");
+    let f = small_study(&t, "links", "[1]", 10, 0.5, "");
+    let ws = t.join("ws");
+    ok(&t, &["study", "init", s(&f), "-w", s(&ws)]);
+    let d = point_dirs(&ws).remove(0);
+    let outside = t.join("outside");
+    std::fs::create_dir_all(&outside).unwrap();
+    let notes = outside.join("notes.txt");
+    std::fs::write(&notes, "precious line\n").unwrap();
+    // A log linked elsewhere: refused, by run-point and by the runner.
+    std::os::unix::fs::symlink(&notes, d.join("point.log")).unwrap();
+    let r = cm(&t, &["study", "run-point", s(&d)]);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("point.log") && r.stderr.contains("symbolic link"),
+        "{}",
+        r.stderr
+    );
+    let r = cm(&t, &["study", "run", s(&ws), "--quiet"]);
+    assert_eq!(r.code, Some(1), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("point.log") && r.stderr.contains("symbolic link"),
+        "{}",
+        r.stderr
+    );
+    assert_eq!(point_status(&t, &ws, &d)["state"], "inconsistent");
+    assert_eq!(std::fs::read_to_string(&notes).unwrap(), "precious line\n");
+    assert!(!d.join("run.mcap").exists() && !d.join("run.mcap.partial").exists());
+    std::fs::remove_file(d.join("point.log")).unwrap();
+    // A lock linked to a file elsewhere: its target is not created.
+    let target = outside.join("created-by-lock");
+    let _ = std::fs::remove_file(d.join(".lock"));
+    std::os::unix::fs::symlink(&target, d.join(".lock")).unwrap();
+    let r = cm(&t, &["study", "run-point", s(&d)]);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(
+        r.stderr.contains(".lock") && r.stderr.contains("symbolic link"),
+        "{}",
+        r.stderr
+    );
+    assert!(
+        std::fs::symlink_metadata(&target).is_err(),
+        "the lock's target was created"
+    );
+    std::fs::remove_file(d.join(".lock")).unwrap();
+    // The temporary of an atomic write linked elsewhere: replaced, not written through.
+    std::os::unix::fs::symlink(&notes, d.join("status.json.tmp")).unwrap();
+    ok(&t, &["study", "run-point", s(&d)]);
+    assert_eq!(std::fs::read_to_string(&notes).unwrap(), "precious line\n");
+    assert!(std::fs::symlink_metadata(d.join("status.json"))
+        .unwrap()
+        .is_file());
+    assert_eq!(point_status(&t, &ws, &d)["state"], "complete");
+    assert_eq!(std::fs::read_dir(&outside).unwrap().count(), 1);
+}
+
+#[test]
+fn a_point_locked_by_another_process_is_running_elsewhere_never_complete() {
+    let t = TmpDir::new("study-elsewhere");
+    let f = small_study(&t, "elsewhere", "[1, 2]", 10, 0.5, "");
+    let ws = t.join("ws");
+    ok(&t, &["study", "init", s(&f), "-w", s(&ws)]);
+    let (a, b) = (point_with_seed(&ws, 1), point_with_seed(&ws, 2));
+    let lock = hold_lock(&a);
+    let r = cm(&t, &["study", "run", s(&ws), "--quiet"]);
+    assert_eq!(r.code, Some(5), "{}", r.stderr);
+    assert!(
+        r.stderr
+            .contains("1 of 2 points complete, 1 running elsewhere"),
+        "{}",
+        r.stderr
+    );
+    assert!(
+        r.stderr.contains(a.file_name().unwrap().to_str().unwrap()),
+        "{}",
+        r.stderr
+    );
+    assert!(!a.join("run.mcap").exists());
+    assert_eq!(point_status(&t, &ws, &a)["state"], "running");
+    assert_eq!(point_status(&t, &ws, &b)["state"], "complete");
+    // run-point (row's command) says so in its exit code too.
+    let r = cm(&t, &["study", "run-point", s(&a), s(&b)]);
+    assert_eq!(r.code, Some(5), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("another runner holds its lock"),
+        "{}",
+        r.stderr
+    );
+    lock.unlock().unwrap();
+    drop(lock);
+    let r = ok(&t, &["study", "run", s(&ws), "--quiet"]);
+    assert!(
+        r.stderr
+            .contains("2 of 2 points complete, 0 running elsewhere"),
+        "{}",
+        r.stderr
+    );
+}
+
+#[test]
+fn init_force_changes_nothing_while_a_runner_holds_a_point_it_would_move_aside() {
+    let t = TmpDir::new("study-initbusy");
+    let f = small_study(
+        &t,
+        "initbusy",
+        "[1, 2]",
+        10,
+        0.5,
+        "frame_every = \"0.25 transit\"\n",
+    );
+    let ws = t.join("ws");
+    ok(&t, &["study", "init", s(&f), "-w", s(&ws)]);
+    ok(&t, &["study", "run", s(&ws), "--quiet"]);
+    let (a, b) = (point_with_seed(&ws, 1), point_with_seed(&ws, 2));
+    let study_before = std::fs::read(ws.join("study.toml")).unwrap();
+    let cfg_before = std::fs::read(b.join("config.toml")).unwrap();
+    let f2 = small_study(
+        &t,
+        "initbusy",
+        "[1, 2]",
+        10,
+        0.5,
+        "frame_every = \"0.2 transit\"\n",
+    );
+    let lock = hold_lock(&a);
+    let r = cm(&t, &["study", "init", s(&f2), "-w", s(&ws), "--force"]);
+    assert_eq!(r.code, Some(5), "{}", r.stderr);
+    assert!(r.stderr.contains("being run"), "{}", r.stderr);
+    assert!(
+        r.stderr.contains(a.file_name().unwrap().to_str().unwrap()),
+        "{}",
+        r.stderr
+    );
+    // Nothing moved, nothing rewritten, in either point.
+    for d in [&a, &b] {
+        assert!(!d.join("superseded-1").exists(), "{}", d.display());
+        assert!(d.join("run.mcap").is_file() && d.join("analysis.json").is_file());
+    }
+    assert_eq!(std::fs::read(ws.join("study.toml")).unwrap(), study_before);
+    assert_eq!(std::fs::read(b.join("config.toml")).unwrap(), cfg_before);
+    lock.unlock().unwrap();
+    drop(lock);
+    let r = ok(&t, &["study", "init", s(&f2), "-w", s(&ws), "--force"]);
+    assert!(r.stderr.contains("2 changed"), "{}", r.stderr);
+    for d in [&a, &b] {
+        assert!(d.join("superseded-1/run.mcap").is_file(), "{}", d.display());
+    }
+}
+
+#[test]
+fn a_dropped_point_lock_is_free_at_once_while_other_threads_spawn_processes() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let t = TmpDir::new("study-lockspawn");
+    let f = small_study(&t, "lockspawn", "[1]", 10, 0.5, "");
+    let ws = t.join("ws");
+    ok(&t, &["study", "init", s(&f), "-w", s(&ws)]);
+    let dir = point_dirs(&ws).remove(0);
+    let (_, p) = chanmix::study::Workspace::of_point(&dir).unwrap();
+    // Each spawn forks this process: the child holds a duplicate of every
+    // descriptor open at that moment, a held lock's included, until exec.
+    let stop = Arc::new(AtomicBool::new(false));
+    let spawners: Vec<_> = (0..2)
+        .map(|_| {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                let mut n = 0u64;
+                while !stop.load(Ordering::Relaxed) {
+                    let _ = Command::new("true").stdin(Stdio::null()).status();
+                    n += 1;
+                }
+                n
+            })
+        })
+        .collect();
+    let mut held_on = Vec::new();
+    for k in 0..400 {
+        let lock = chanmix::study::workspace::try_lock_point(&p)
+            .unwrap()
+            .expect("the lock is free");
+        drop(lock);
+        if chanmix::study::workspace::try_lock_point(&p)
+            .unwrap()
+            .is_none()
+        {
+            held_on.push(k);
+        }
+    }
+    stop.store(true, Ordering::Relaxed);
+    let spawned: u64 = spawners.into_iter().map(|h| h.join().unwrap()).sum();
+    assert!(spawned > 0);
+    assert!(
+        held_on.is_empty(),
+        "a dropped lock was still held (by a child forked meanwhile) in rounds {held_on:?} of 400"
+    );
 }

@@ -219,6 +219,12 @@ fn init(a: InitArgs) -> Result<()> {
     for e in &rep.extra {
         eprintln!("note: point {e} is not in this study; its directory is kept");
     }
+    if !rep.reanalyse.is_empty() {
+        eprintln!(
+            "{} point(s) were analysed with another [analysis] or run.steady_after: their analysis.json moved to analysis.json.old-N; `chanmix study run` (or row's analyze action) analyses their recordings again",
+            rep.reanalyse.len()
+        );
+    }
     eprintln!(
         "next: chanmix study run {0}    (here), or: cd {0} && row submit    (through row)",
         ws.root.display()
@@ -329,6 +335,7 @@ fn status(a: StatusArgs) -> Result<()> {
             "stopped",
             "failed",
             "corrupt",
+            "inconsistent",
             "not started",
         ] {
             totals.insert(w.replace(' ', "_"), count(w).into());
@@ -370,13 +377,20 @@ fn status(a: StatusArgs) -> Result<()> {
             PointState::Corrupt { error } => {
                 format!("CORRUPT recording: {error} (run-point recovers or restarts it)")
             }
-            PointState::Recorded => "recorded, not analysed".into(),
+            PointState::Recorded { note: None } => "recorded, not analysed".into(),
+            PointState::Recorded { note: Some(why) } => {
+                format!("recorded, needs analysis: {why} (run-point analyses it again from the recording)")
+            }
+            PointState::Inconsistent { error } => format!(
+                "INCONSISTENT (not used; run-point refuses it): {error}; repair: restore the file, or `chanmix study init STUDY.toml -w {} --force`",
+                a.workspace.display()
+            ),
             other => other.word().into(),
         };
         println!("| {} | {} | {state} | {} |", &s.id[..8], s.label, s.target);
     }
     println!(
-        "\n{} points: {} complete, {} recorded, {} running, {} stopped, {} failed, {} corrupt, {} not started; about {:.2} core-hours left ({})",
+        "\n{} points: {} complete, {} recorded, {} running, {} stopped, {} failed, {} corrupt, {}{} not started; about {:.2} core-hours left ({})",
         st.len(),
         count("complete"),
         count("recorded"),
@@ -384,6 +398,10 @@ fn status(a: StatusArgs) -> Result<()> {
         count("stopped"),
         count("failed"),
         count("corrupt"),
+        match count("inconsistent") {
+            0 => String::new(),
+            n => format!("{n} inconsistent, "),
+        },
         count("not started"),
         left / 3600.0,
         rate.source
@@ -410,7 +428,10 @@ fn run_points(a: RunPointArgs) -> Result<()> {
         force: a.force,
         record_only: a.record_only,
     };
-    let (mut failed, mut stopped) = (0usize, None);
+    let (mut failed, mut stopped, mut busy) = (0usize, None, Vec::new());
+    // The failures' errors: when all are of one kind (a refused point: 2),
+    // the exit code says that kind.
+    let mut errors: Vec<crate::Error> = Vec::new();
     for dir in &a.dirs {
         if stop.requested().is_some() || opts.deadline.as_ref().is_some_and(|d| d.passed()) {
             eprintln!("{}: not started (stop requested)", dir.display());
@@ -426,6 +447,7 @@ fn run_points(a: RunPointArgs) -> Result<()> {
             Err(e) => {
                 eprintln!("Error: {e}");
                 failed += 1;
+                errors.push(e.into());
                 continue;
             }
         };
@@ -446,10 +468,13 @@ fn run_points(a: RunPointArgs) -> Result<()> {
                     format!("resumed at step {from_step}, ")
                 }
             ),
-            Ok(PointOutcome::Busy) => eprintln!(
-                "{}: skipped: another runner holds its lock (it is being run)",
-                p.point.id
-            ),
+            Ok(PointOutcome::Busy) => {
+                eprintln!(
+                    "{}: skipped: another runner holds its lock (it is being run)",
+                    p.point.id
+                );
+                busy.push(format!("{} ({})", p.point.id, p.label()));
+            }
             Ok(PointOutcome::Completed { from_step, seconds }) => eprintln!(
                 "{}: complete ({} in {seconds:.1} s)",
                 p.point.id,
@@ -469,6 +494,7 @@ fn run_points(a: RunPointArgs) -> Result<()> {
             Err(e) => {
                 eprintln!("{}: FAILED: {}", p.point.id, crate::error::chain(&e));
                 failed += 1;
+                errors.push(e);
             }
         }
     }
@@ -476,10 +502,28 @@ fn run_points(a: RunPointArgs) -> Result<()> {
         return Err(s.into());
     }
     if failed > 0 {
-        anyhow::bail!(
+        let what = format!(
             "{failed} of {} points failed (see their point.log)",
             a.dirs.len()
         );
+        let kind = errors.first().map(|e| e.kind());
+        if failed == errors.len() && errors.iter().all(|e| Some(e.kind()) == kind) {
+            let e = errors.pop().expect("a failure");
+            return Err(anyhow::Error::from(e).context(what));
+        }
+        anyhow::bail!(what);
+    }
+    if !busy.is_empty() {
+        // Not done here: exit 5, so that a runner never counts it as complete.
+        return Err(crate::Error::from(crate::study::StudyError::Busy {
+            what: format!(
+                "{} of {} points not run: another process holds their lock (they are being run elsewhere)",
+                busy.len(),
+                a.dirs.len()
+            ),
+            points: busy,
+        })
+        .into());
     }
     Ok(())
 }
@@ -500,6 +544,9 @@ fn run_all(a: RunArgs) -> Result<()> {
     let (ws, pts) = open_points(&a.workspace)?;
     let mut todo: Vec<(PointDir, f64)> = Vec::new();
     let (mut done, mut total) = (0usize, 0usize);
+    // Points that another process is running (their lock held): neither
+    // run here nor counted as complete.
+    let mut elsewhere: Vec<String> = Vec::new();
     for p in pts {
         if !a.only.is_empty() && !a.only.iter().any(|o| p.point.id.starts_with(o.as_str())) {
             continue;
@@ -508,6 +555,7 @@ fn run_all(a: RunArgs) -> Result<()> {
         let st = crate::study::workspace::point_state(&p);
         match st {
             PointState::Complete => done += 1,
+            PointState::Running { .. } => elsewhere.push(format!("{} ({})", p.point.id, p.label())),
             _ => {
                 let left = p
                     .point
@@ -533,11 +581,20 @@ fn run_all(a: RunArgs) -> Result<()> {
         pb
     };
     pb.set_position(done as u64);
+    // What the runner says reaches stderr whether or not the bar is drawn
+    // (indicatif's `println` prints nothing when the bar is hidden: --quiet,
+    // or stderr not a terminal).
+    let say = |m: String| pb.suspend(|| eprintln!("{m}"));
     eprintln!(
-        "study {}: {} of {total} points to run, {jobs} at a time with {} thread(s) each",
+        "study {}: {} of {total} points to run, {jobs} at a time with {} thread(s) each{}",
         ws.study.name,
         todo.len(),
-        a.threads_per_job
+        a.threads_per_job,
+        if elsewhere.is_empty() {
+            String::new()
+        } else {
+            format!("; {} running elsewhere (left alone)", elsewhere.len())
+        }
     );
     let mut running: Vec<(Child, PointDir, f64)> = Vec::new();
     let mut queue = todo.into_iter();
@@ -547,7 +604,7 @@ fn run_all(a: RunArgs) -> Result<()> {
         let stopping = stop.requested().is_some() || deadline.as_ref().is_some_and(|d| d.passed());
         if stopping && !asked_to_stop {
             asked_to_stop = true;
-            pb.println("stopping: asking the running points to stop at their next step");
+            say("stopping: asking the running points to stop at their next step".into());
             for (c, _, _) in &running {
                 // SAFETY: kill(2) on our own child's pid.
                 unsafe {
@@ -557,11 +614,15 @@ fn run_all(a: RunArgs) -> Result<()> {
         }
         while !asked_to_stop && running.len() < jobs {
             let Some((p, left)) = queue.next() else { break };
-            let log = std::fs::OpenOptions::new()
-                .create(true)
-                .append(true)
-                .open(p.file(LOG_FILE))
-                .map_err(|e| crate::Error::io(p.file(LOG_FILE), e))?;
+            // Never through a link: the point's log is its own file.
+            let log = match crate::study::workspace::open_point_log(&p) {
+                Ok(f) => f,
+                Err(e) => {
+                    say(format!("{}: failed ({e})", p.point.id));
+                    failed.push(p.point.id.clone());
+                    continue;
+                }
+            };
             let mut cmd = Command::new(&exe);
             cmd.args(["study", "run-point"])
                 .arg(&p.dir)
@@ -595,13 +656,16 @@ fn run_all(a: RunArgs) -> Result<()> {
                         pb.inc(1);
                     }
                     Some(75) => stopped.push(p.point.id.clone()),
+                    // Another runner took its lock first.
+                    Some(5) => elsewhere.push(format!("{} ({})", p.point.id, p.label())),
                     _ => {
                         let st = crate::study::workspace::point_state(&p);
-                        pb.println(format!(
+                        say(format!(
                             "{}: failed ({}); see {}",
                             p.point.id,
                             match &st {
-                                PointState::Failed { error, .. } => error.clone(),
+                                PointState::Failed { error, .. }
+                                | PointState::Inconsistent { error } => error.clone(),
                                 s => format!("exit {status}, {}", s.word()),
                             },
                             p.file(LOG_FILE).display()
@@ -631,8 +695,9 @@ fn run_all(a: RunArgs) -> Result<()> {
     pb.finish_and_clear();
     let complete = pb.position() as usize;
     eprintln!(
-        "study {}: {complete} of {total} points complete, {} stopped, {} failed",
+        "study {}: {complete} of {total} points complete, {} running elsewhere, {} stopped, {} failed",
         ws.study.name,
+        elsewhere.len(),
         stopped.len(),
         failed.len()
     );
@@ -648,6 +713,18 @@ fn run_all(a: RunArgs) -> Result<()> {
         return Err(StudyStopped {
             stopped: stopped.len(),
         }
+        .into());
+    }
+    if !elsewhere.is_empty() {
+        return Err(crate::Error::from(crate::study::StudyError::Busy {
+            what: format!(
+                "study {}: {complete} of {total} points complete, {} running elsewhere (another process holds their lock; `chanmix study status {}` shows them, and `chanmix study run` again finishes what they leave)",
+                ws.study.name,
+                elsewhere.len(),
+                a.workspace.display()
+            ),
+            points: elsewhere,
+        })
         .into());
     }
     Ok(())

@@ -80,6 +80,30 @@ pub enum StudyError {
         /// One line per difference.
         differences: Vec<String>,
     },
+    /// A point's files disagree with each other or with the study.
+    #[error("{}: refused: the point is not what its files say:\n{}\nrepair: restore the file, or run `chanmix study init STUDY.toml -w {} --force` with the study file, which rewrites the point's config.toml from the study (its products are moved into superseded-N/, never deleted)", dir.display(), problems.iter().map(|p| format!("  {p}")).collect::<Vec<_>>().join("\n"), root.display())]
+    Inconsistent {
+        /// The point's directory.
+        dir: PathBuf,
+        /// The workspace.
+        root: PathBuf,
+        /// One line per disagreement.
+        problems: Vec<String>,
+    },
+    /// A point file is a symbolic link: never written through.
+    #[error("{}: is a symbolic link; refused (a point's files must be regular files in its directory, so that nothing is written outside the workspace through a link; replace the link by the file)", path.display())]
+    Link {
+        /// The link.
+        path: PathBuf,
+    },
+    /// Points that another process is running (their lock is held).
+    #[error("{what}:\n{}", points.iter().map(|p| format!("  {p}")).collect::<Vec<_>>().join("\n"))]
+    Busy {
+        /// What could not be done, and what to do.
+        what: String,
+        /// The busy points.
+        points: Vec<String>,
+    },
     /// I/O on a named file.
     #[error("{}: {source}", path.display())]
     Io {
@@ -96,6 +120,7 @@ impl StudyError {
         match self {
             StudyError::InFile { source, .. } | StudyError::InPoint { source, .. } => source.kind(),
             StudyError::Io { source, .. } => crate::error::io_kind(source),
+            StudyError::Busy { .. } => ErrorKind::Busy,
             _ => ErrorKind::BadInput,
         }
     }

@@ -6,14 +6,16 @@
 //! node) knows where the point stands.
 
 use super::workspace::{
-    log, now_secs, read_status, write_file, write_status, PointDir, StatusRecord, Workspace,
-    ANALYSIS_FILE, LOCK_FILE, RUN_FILE,
+    analysis_inputs, check_analysis, log, now_secs, read_status, try_lock_point, write_file,
+    write_status, AnalysisCheck, PointDir, StatusRecord, Workspace, ANALYSIS_FILE, INPUTS_KEY,
+    RUN_FILE,
 };
+use super::StudyError;
 use crate::record::{
     Deadline, RecordOptions, Recording, ResumeOptions, RunOutcome, StopFlag, Stopped, Until,
 };
 use crate::{Error, Result};
-use std::fs::File;
+use std::io::Read as _;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -66,32 +68,23 @@ fn partial_of(p: &PointDir) -> PathBuf {
 
 /// Moves a damaged file aside as `NAME.damaged-K` (kept for inspection).
 fn set_aside(path: &Path) -> Result<PathBuf> {
-    let mut k = 1;
-    loop {
-        let mut s = path.as_os_str().to_owned();
-        s.push(format!(".damaged-{k}"));
-        let dest = PathBuf::from(s);
-        if !dest.exists() {
-            std::fs::rename(path, &dest).map_err(|e| Error::io(path, e))?;
-            return Ok(dest);
-        }
-        k += 1;
-    }
+    set_aside_as(path, "damaged")
 }
 
-/// Takes the point's lock, or `None` if another process holds it.
-fn try_lock(p: &PointDir) -> Result<Option<File>> {
-    let path = p.file(LOCK_FILE);
-    let f = std::fs::OpenOptions::new()
-        .create(true)
-        .truncate(false)
-        .write(true)
-        .open(&path)
-        .map_err(|e| Error::io(&path, e))?;
-    match f.try_lock() {
-        Ok(()) => Ok(Some(f)),
-        Err(std::fs::TryLockError::WouldBlock) => Ok(None),
-        Err(std::fs::TryLockError::Error(e)) => Err(Error::io(&path, e)),
+fn set_aside_as(path: &Path, tag: &str) -> Result<PathBuf> {
+    Ok(super::workspace::set_aside_as(path, tag)?)
+}
+
+/// Whether `path` begins with the MCAP magic. A file without it (empty,
+/// or zero-filled by a crash before its data reached the disk) holds
+/// nothing to recover.
+fn has_magic(path: &Path) -> Result<bool> {
+    let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut m = [0u8; 8];
+    match f.read_exact(&mut m) {
+        Ok(()) => Ok(&m == crate::record::reader::MAGIC),
+        Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => Ok(false),
+        Err(e) => Err(Error::io(path, e)),
     }
 }
 
@@ -141,6 +134,16 @@ fn prepare(p: &PointDir) -> Result<Start> {
         log(p, &msg);
     };
     adopt_resume_partial(p)?;
+    for f in [&run, &partial] {
+        if f.exists() && !has_magic(f)? {
+            let aside = set_aside(f)?;
+            say(format!(
+                "{} is not an MCAP file (empty, or no MCAP magic: written only in part before a crash?); nothing of it can be recovered; moved to {}",
+                f.file_name().unwrap_or_default().to_string_lossy(),
+                aside.display()
+            ));
+        }
+    }
     if run.exists() {
         let damage = match crate::record::scan(&run) {
             Ok(s) if s.complete => {
@@ -231,6 +234,17 @@ fn adopt_resume_partial(p: &PointDir) -> Result<()> {
                 a.unwrap_or(0)
             ),
         );
+    } else {
+        // It reaches no further than the partial (or not at all): kept
+        // aside, so that the next resume can write its own.
+        let aside = set_aside(&resumed)?;
+        log(
+            p,
+            &format!(
+                "{RUN_FILE}.resume.partial (an interrupted resume) reaches no further than {RUN_FILE}.partial; moved to {}",
+                aside.display()
+            ),
+        );
     }
     Ok(())
 }
@@ -272,12 +286,36 @@ fn salvage(p: &PointDir, damaged: &Path, partial: &Path) -> Result<()> {
 /// stop: starts it, resumes it from its `.partial`, repairs a damaged
 /// recording (saying so), and leaves a complete point alone. Another
 /// runner's point (its lock held) is skipped. Uses the current rayon pool.
+///
+/// A point whose files disagree with each other or with the study
+/// ([`PointDir::problems`]: its `config.toml` is not what its state point
+/// and the study make, or a file is a symbolic link) is refused before
+/// anything is recorded, naming each difference and the repair.
 pub fn run_point(ws: &Workspace, p: &PointDir, opts: &PointOptions) -> Result<PointOutcome> {
-    let Some(_lock) = try_lock(p)? else {
+    let Some(_lock) = try_lock_point(p)? else {
         return Ok(PointOutcome::Busy);
     };
+    // Read again under the lock: `study init --force` may have changed the
+    // study or the point since it was loaded (it changes a point only
+    // while holding its lock).
+    let ws = &Workspace::open(&ws.root)?;
+    let p = &ws.point_dir(&p.dir)?;
+    if !p.problems.is_empty() {
+        log(
+            p,
+            &format!(
+                "refused: the point is not what its files say: {}",
+                p.problems.join("; ")
+            ),
+        );
+        return Err(StudyError::Inconsistent {
+            dir: p.dir.clone(),
+            root: ws.root.clone(),
+            problems: p.problems.clone(),
+        }
+        .into());
+    }
     let prev = read_status(p).unwrap_or_default();
-    let analysed = p.file(ANALYSIS_FILE).exists();
     let mut status = StatusRecord {
         state: "running".into(),
         step: 0,
@@ -292,7 +330,7 @@ pub fn run_point(ws: &Workspace, p: &PointDir, opts: &PointOptions) -> Result<Po
     let started = Instant::now();
     let result = (|| -> Result<PointOutcome> {
         let start = prepare(p)?;
-        if matches!(start, Start::Recorded) && analysed {
+        if matches!(start, Start::Recorded) && check_analysis(p) == AnalysisCheck::Current {
             return Ok(PointOutcome::AlreadyComplete);
         }
         if matches!(start, Start::Recorded) && opts.record_only {
@@ -406,14 +444,38 @@ pub fn run_point(ws: &Workspace, p: &PointDir, opts: &PointOptions) -> Result<Po
     result
 }
 
+/// `analysis.json`: the analysis and, under [`INPUTS_KEY`], what it was
+/// computed from (so that an analysis of other inputs is never taken for
+/// this one's).
+#[derive(serde::Serialize)]
+struct KeyedAnalysis<'a> {
+    #[serde(flatten)]
+    report: &'a crate::analysis::Report,
+    study_inputs: serde_json::Value,
+}
+
 /// Analyses the point's recording with the study's options into
-/// `analysis.json` (written whole or not at all).
+/// `analysis.json` (written whole or not at all), keyed by its inputs
+/// ([`analysis_inputs`]). An earlier analysis that cannot be used (out of
+/// date, or damaged) is moved aside as `analysis.json.old-K`, saying why.
 fn analyse(ws: &Workspace, p: &PointDir) -> Result<()> {
+    if let AnalysisCheck::Unusable(why) | AnalysisCheck::Stale(why) = check_analysis(p) {
+        let aside = set_aside_as(&p.file(ANALYSIS_FILE), "old")?;
+        let msg = format!("{why}; moved to {}, analysing again", aside.display());
+        eprintln!("{}: {msg}", p.point.id);
+        log(p, &msg);
+    }
     let opts = ws.study.analysis_options(&p.point);
     let mut r = crate::analysis::analyze(&p.file(RUN_FILE), &opts)?;
     // Relative, so that the workspace can move.
     r.file = RUN_FILE.to_string();
-    write_file(&p.file(ANALYSIS_FILE), &crate::analysis::output::json(&r))?;
+    let keyed = KeyedAnalysis {
+        report: &r,
+        study_inputs: analysis_inputs(p),
+    };
+    debug_assert_eq!(INPUTS_KEY, "study_inputs");
+    let text = serde_json::to_string_pretty(&keyed).expect("analysis serialises");
+    write_file(&p.file(ANALYSIS_FILE), &text)?;
     log(p, &format!("analysed into {ANALYSIS_FILE}"));
     Ok(())
 }

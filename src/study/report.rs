@@ -438,6 +438,17 @@ pub fn build(ws: &Workspace) -> Result<StudyReport, StudyError> {
             },
             PointState::Failed { error, .. } => row.excluded = Some(format!("failed: {error}")),
             PointState::Corrupt { error } => row.excluded = Some(format!("corrupt: {error}")),
+            PointState::Inconsistent { error } => {
+                row.excluded = Some(format!(
+                    "inconsistent (its files disagree; not used): {error}"
+                ))
+            }
+            PointState::Recorded { note: Some(why) } => {
+                row.excluded = Some(format!(
+                "its analysis is not used: {why}; `chanmix study run-point {}` analyses it again",
+                p.dir.display()
+            ))
+            }
             s => row.excluded = Some(format!("not finished ({})", s.word())),
         }
         points.push(row);

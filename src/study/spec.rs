@@ -439,7 +439,7 @@ impl StudyFile {
                 })
                 .collect();
             for chosen in product(&axes) {
-                let p = self.point(dir, &chosen, &other_keys)?;
+                let p = self.point(dir, &chosen, &other_keys, None)?;
                 // The same point from two grids is kept once.
                 if !ids.contains_key(&p.id) {
                     ids.insert(p.id.clone(), out.len());
@@ -460,7 +460,7 @@ impl StudyFile {
             .filter(|k| !NAMED.iter().any(|(_, sp, _)| sp == k))
             .collect();
         let d = toml::Value::Integer(dim);
-        self.point(dir, &[("dim", &d)], &other_keys)
+        self.point(dir, &[("dim", &d)], &other_keys, None)
             .ok()
             .map(|p| p.statepoint)
     }
@@ -484,11 +484,52 @@ impl StudyFile {
         }
     }
 
+    /// The point that state point `sp` names, made as [`StudyFile::points`]
+    /// makes it: every value of the state point applied to the study's
+    /// base, with the study's overrides and `[record]` cadences. This is
+    /// what a point's `config.toml` must be, so that a point is what its
+    /// label says (`run-point` refuses one that differs). A `base.config`
+    /// is read relative to `dir`; when it is not found there (the workspace
+    /// keeps a copy of the study file, not of its base), `fallback_base`
+    /// (the point's own `config.toml`) is the base, and only what the study
+    /// itself sets is checked: the state point's values, `base.set` and
+    /// `[record]`.
+    pub fn point_of(
+        &self,
+        dir: &Path,
+        sp: &StatePoint,
+        fallback_base: Option<&str>,
+    ) -> Result<Point, StudyError> {
+        let other_keys: Vec<String> = self
+            .axis_keys()
+            .into_iter()
+            .filter(|k| !NAMED.iter().any(|(_, sp, _)| sp == k))
+            .collect();
+        // `dim` picks the base only where the study has per-dimension bases
+        // or a dim axis (as in `points`).
+        let dim_matters = self.base.two.is_some()
+            || self.base.three.is_some()
+            || self.axes.grids().iter().any(|g| g.contains_key("dim"));
+        let mut values: Vec<(String, toml::Value)> = Vec::new();
+        for (key, v) in sp.flat() {
+            let axis = match NAMED.iter().find(|(_, s, _)| *s == key) {
+                Some(("dim", _, _)) if !dim_matters => continue,
+                Some((axis, _, _)) => axis.to_string(),
+                None => key,
+            };
+            values.push((axis, v.to_toml()));
+        }
+        let chosen: Vec<(&str, &toml::Value)> =
+            values.iter().map(|(k, v)| (k.as_str(), v)).collect();
+        self.point(dir, &chosen, &other_keys, fallback_base)
+    }
+
     fn point(
         &self,
         dir: &Path,
         chosen: &[(&str, &toml::Value)],
         other_keys: &[String],
+        fallback_base: Option<&str>,
     ) -> Result<Point, StudyError> {
         let label = chosen
             .iter()
@@ -533,10 +574,16 @@ impl StudyFile {
         let cfg = match (&base.preset, &base.config) {
             (_, Some(f)) => {
                 let path = dir.join(f);
-                let text = std::fs::read_to_string(&path).map_err(|e| StudyError::Io {
-                    path: path.clone(),
-                    source: e,
-                })?;
+                let text = match (std::fs::read_to_string(&path), fallback_base) {
+                    (Ok(t), _) => t,
+                    (Err(e), Some(t)) if e.kind() == std::io::ErrorKind::NotFound => t.to_string(),
+                    (Err(e), _) => {
+                        return Err(StudyError::Io {
+                            path: path.clone(),
+                            source: e,
+                        })
+                    }
+                };
                 RunConfig::from_toml_with(&text, &overrides)
             }
             (p, None) => RunConfig::preset(p.as_deref().unwrap_or("quick-2d"), &overrides),

@@ -42,6 +42,88 @@ pub const STATUS_FILE: &str = "status.json";
 pub const LOG_FILE: &str = "point.log";
 /// The lock a runner holds on a point.
 pub const LOCK_FILE: &str = ".lock";
+/// The key of `analysis.json` that records what it was computed from.
+pub const INPUTS_KEY: &str = "study_inputs";
+
+/// Every file name a point's directory holds or a runner writes in it
+/// (checked not to be a symbolic link: a point's files must be its own).
+pub const POINT_FILES: [&str; 10] = [
+    STATEPOINT_FILE,
+    CONFIG_FILE,
+    RUN_FILE,
+    "run.mcap.partial",
+    "run.mcap.resume.partial",
+    "recovered.mcap",
+    ANALYSIS_FILE,
+    STATUS_FILE,
+    LOG_FILE,
+    LOCK_FILE,
+];
+
+/// Opens `path` without following a symbolic link at its last component
+/// (`O_NOFOLLOW`): a point's files are written only inside its directory,
+/// never through a link planted there to a file elsewhere. A link is
+/// refused with [`StudyError::Link`], naming the file.
+pub(crate) fn open_nofollow(
+    path: &Path,
+    opts: &mut std::fs::OpenOptions,
+) -> Result<File, StudyError> {
+    use std::os::unix::fs::OpenOptionsExt as _;
+    opts.custom_flags(libc::O_NOFOLLOW)
+        .open(path)
+        .map_err(|e| link_or_io(path, e))
+}
+
+/// ELOOP from an `O_NOFOLLOW` open (or a link found by `symlink_metadata`)
+/// as the error that says so; any other error as I/O on the file.
+fn link_or_io(path: &Path, e: std::io::Error) -> StudyError {
+    if e.raw_os_error() == Some(libc::ELOOP) || is_link(path) {
+        StudyError::Link {
+            path: path.to_path_buf(),
+        }
+    } else {
+        StudyError::io(path, e)
+    }
+}
+
+/// Whether `path` itself is a symbolic link (not what it points to).
+pub fn is_link(path: &Path) -> bool {
+    std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_symlink())
+}
+
+/// A point's lock, held: `flock` on its `.lock` file, released explicitly
+/// with [`File::unlock`] when dropped. Closing the descriptor is not enough:
+/// a child process that another thread forks in the meantime holds a
+/// duplicate of it until its `exec`, and the lock (which belongs to the
+/// open file, not to the descriptor) would outlive this guard.
+#[derive(Debug)]
+pub struct PointLock {
+    file: File,
+}
+
+impl Drop for PointLock {
+    fn drop(&mut self) {
+        let _ = self.file.unlock();
+    }
+}
+
+/// Takes the point's lock, or `None` if another process holds it. The lock
+/// file is opened without following a link ([`open_nofollow`]).
+pub fn try_lock_point(p: &PointDir) -> Result<Option<PointLock>, StudyError> {
+    let path = p.file(LOCK_FILE);
+    let file = open_nofollow(
+        &path,
+        std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true),
+    )?;
+    match file.try_lock() {
+        Ok(()) => Ok(Some(PointLock { file })),
+        Err(std::fs::TryLockError::WouldBlock) => Ok(None),
+        Err(std::fs::TryLockError::Error(e)) => Err(StudyError::io(&path, e)),
+    }
+}
 
 /// A study workspace.
 #[derive(Clone, Debug)]
@@ -61,6 +143,17 @@ pub struct PointDir {
     pub point: Point,
     /// The study's axis keys (the order of labels).
     pub keys: Vec<String>,
+    /// Where the point's files disagree with each other or with the study
+    /// (`config.toml` against its state point and the study file; a point
+    /// file that is a symbolic link), one line each: such a point is
+    /// [`PointState::Inconsistent`], and `run-point` refuses it.
+    pub problems: Vec<String>,
+    /// What an analysis of this point is computed from, but for the
+    /// recording itself (the study's `[analysis]`, the step it starts
+    /// after, the configuration and run length): `analysis.json` keeps it
+    /// under [`INPUTS_KEY`], and an analysis made from other inputs is out
+    /// of date.
+    pub analysis_key: serde_json::Value,
 }
 
 impl PointDir {
@@ -87,6 +180,11 @@ pub struct InitReport {
     pub changed: Vec<String>,
     /// Directories of the workspace that are not points of the study (kept).
     pub extra: Vec<String>,
+    /// Points whose analysis was made from other inputs than the study now
+    /// asks for (its `[analysis]` or `run.steady_after` changed): the
+    /// analysis was moved aside (`analysis.json.old-K`), to be redone from
+    /// the recording.
+    pub reanalyse: Vec<String>,
 }
 
 /// The last state a runner wrote into a point's `status.json`.
@@ -157,9 +255,22 @@ pub enum PointState {
         /// The damage.
         error: String,
     },
-    /// Recorded, not analysed yet.
-    Recorded,
-    /// Recorded and analysed.
+    /// Recorded, not analysed yet, or its analysis is out of date or
+    /// unreadable (`note` says which; `run-point` redoes it from the
+    /// recording).
+    Recorded {
+        /// Why the analysis there is not used, if there is one.
+        #[serde(skip_serializing_if = "Option::is_none")]
+        note: Option<String>,
+    },
+    /// The point's files disagree with each other or with the study (its
+    /// `config.toml` is not what its state point and the study make, or a
+    /// file is a symbolic link): nothing of it is used until repaired.
+    Inconsistent {
+        /// What disagrees, and how to repair it.
+        error: String,
+    },
+    /// Recorded and analysed, from the inputs the study now asks for.
     Complete,
 }
 
@@ -172,7 +283,8 @@ impl PointState {
             PointState::Stopped { .. } => "stopped",
             PointState::Failed { .. } => "failed",
             PointState::Corrupt { .. } => "corrupt",
-            PointState::Recorded => "recorded",
+            PointState::Recorded { .. } => "recorded",
+            PointState::Inconsistent { .. } => "inconsistent",
             PointState::Complete => "complete",
         }
     }
@@ -182,7 +294,7 @@ impl PointState {
         match self {
             PointState::Running { step } | PointState::Stopped { step, .. } => *step,
             PointState::Failed { step, .. } => step.unwrap_or(0),
-            PointState::Recorded | PointState::Complete => target,
+            PointState::Recorded { .. } | PointState::Complete => target,
             _ => 0,
         }
     }
@@ -212,7 +324,16 @@ fn write_atomic(path: &Path, text: &str) -> Result<(), StudyError> {
         s.push(".tmp");
         PathBuf::from(s)
     };
-    let mut f = File::create(&tmp).map_err(|e| StudyError::io(&tmp, e))?;
+    // A temporary left by a crash (or a link planted in its place) is
+    // removed first; the new one is created exclusively (O_EXCL does not
+    // follow a link), so nothing is written through a link.
+    if std::fs::symlink_metadata(&tmp).is_ok() {
+        std::fs::remove_file(&tmp).map_err(|e| StudyError::io(&tmp, e))?;
+    }
+    let mut f = open_nofollow(
+        &tmp,
+        std::fs::OpenOptions::new().write(true).create_new(true),
+    )?;
     f.write_all(text.as_bytes())
         .and_then(|_| f.sync_all())
         .map_err(|e| StudyError::io(&tmp, e))?;
@@ -289,16 +410,60 @@ impl Workspace {
         let cfg = RunConfig::from_toml_with(&cfg_text, &[])
             .map_err(|e| not(format!("{CONFIG_FILE}: {e}")))?;
         let (target, steady_from) = self.study.lengths(&cfg);
+        let mut problems: Vec<String> = POINT_FILES
+            .iter()
+            .filter(|n| is_link(&dir.join(n)))
+            .map(|n| {
+                format!(
+                    "{n} is a symbolic link{}: a point's files must be regular files in its directory (replace the link by the file)",
+                    std::fs::read_link(dir.join(n))
+                        .map(|t| format!(" (to {})", t.display()))
+                        .unwrap_or_default()
+                )
+            })
+            .collect();
+        // What the study and the state point make of this point.
+        match self.study.point_of(&self.root, &sp, Some(&cfg_text)) {
+            Ok(want) => {
+                let (have, want_v) = (
+                    toml::Value::try_from(&cfg).expect("config to toml"),
+                    toml::Value::try_from(&want.cfg).expect("config to toml"),
+                );
+                problems.extend(crate::config::toml_diff(&have, &want_v, &|key, x, y| {
+                    let word = |v: Option<&toml::Value>| {
+                        v.map_or("nothing".to_string(), |v| v.to_string())
+                    };
+                    format!(
+                        "{CONFIG_FILE} has {key} = {}, but the study and the state point ({}) make it {}",
+                        word(x),
+                        sp.label_in(&self.study.axis_keys()),
+                        word(y)
+                    )
+                }));
+            }
+            Err(e) => problems.push(format!(
+                "the study cannot make this point's configuration from its state point: {e}"
+            )),
+        }
+        let point = Point {
+            statepoint: sp,
+            id,
+            cfg,
+            target,
+            steady_from,
+        };
+        let analysis_key = serde_json::json!({
+            "analysis": serde_json::to_value(&self.study.analysis).expect("analysis spec to json"),
+            "from_step": steady_from,
+            "config_hash": point.cfg.hash_hex(),
+            "target_steps": target,
+        });
         Ok(PointDir {
             dir: dir.to_path_buf(),
-            point: Point {
-                statepoint: sp,
-                id,
-                cfg,
-                target,
-                steady_from,
-            },
+            point,
             keys: self.study.axis_keys(),
+            problems,
+            analysis_key,
         })
     }
 
@@ -426,6 +591,32 @@ impl Workspace {
                 });
             }
         }
+        // The points whose products are moved aside are locked first, all of
+        // them, so that no runner writes one while it is moved (and none
+        // starts on one until its new configuration is there); if a runner
+        // holds one, nothing is changed.
+        let mut locks = Vec::new();
+        let mut busy = Vec::new();
+        for o in &old_points {
+            if let Some(p) = points.iter().find(|p| p.id == o.point.id) {
+                if o.point.cfg != p.cfg || o.point.target != p.target {
+                    match try_lock_point(o)? {
+                        Some(l) => locks.push(l),
+                        None => busy.push(format!("{} ({})", o.point.id, o.label())),
+                    }
+                }
+            }
+        }
+        if !busy.is_empty() {
+            return Err(StudyError::Busy {
+                what: format!(
+                    "{}: not changed: {} point(s) whose configuration changes are being run (a runner holds their lock); their products cannot be moved aside while they are written. Stop or wait for the runner, then run `chanmix study init --force` again",
+                    root.display(),
+                    busy.len()
+                ),
+                points: busy,
+            });
+        }
         let pd = ws.points_dir();
         std::fs::create_dir_all(root.join(".signac")).map_err(|e| StudyError::io(root, e))?;
         std::fs::create_dir_all(&pd).map_err(|e| StudyError::io(&pd, e))?;
@@ -453,7 +644,26 @@ impl Workspace {
             write_atomic(&d.join(CONFIG_FILE), &cfg_text)?;
         }
         write_atomic(&sf, &text)?;
+        drop(locks);
         let pdirs = ws.points()?;
+        // Analyses of other inputs are moved aside now, so that nothing
+        // (row's `analyze` action judges by the file's presence, the report
+        // by its content) takes them for the study's; a point a runner holds
+        // is left to it (its own analysis is keyed by what it used).
+        if existing.is_some() {
+            for d in &pdirs {
+                if let AnalysisCheck::Stale(why) = check_analysis(d) {
+                    if let Some(_lock) = try_lock_point(d)? {
+                        let aside = set_aside_as(&d.file(ANALYSIS_FILE), "old")?;
+                        log(
+                            d,
+                            &format!("{why} (`study init --force`); moved to {}", aside.display()),
+                        );
+                        report.reanalyse.push(d.label());
+                    }
+                }
+            }
+        }
         let current: Vec<&PointDir> = pdirs
             .iter()
             .filter(|d| points.iter().any(|p| p.id == d.point.id))
@@ -472,7 +682,7 @@ impl Workspace {
                 let state = point_state(p);
                 let done = state.steps_done(p.point.target);
                 let left = match state {
-                    PointState::Complete | PointState::Recorded => 0.0,
+                    PointState::Complete | PointState::Recorded { .. } => 0.0,
                     _ => p.point.particle_steps_between(done, p.point.target),
                 };
                 PointStatus {
@@ -553,12 +763,12 @@ pub fn write_status(p: &PointDir, s: &StatusRecord) -> Result<(), StudyError> {
 
 /// Appends one line to a point's log (best effort: a log that cannot be
 /// written must not stop a run).
+/// The log is never opened through a link ([`open_nofollow`]).
 pub fn log(p: &PointDir, line: &str) {
-    if let Ok(mut f) = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(p.file(LOG_FILE))
-    {
+    if let Ok(mut f) = open_nofollow(
+        &p.file(LOG_FILE),
+        std::fs::OpenOptions::new().create(true).append(true),
+    ) {
         let _ = writeln!(
             f,
             "{} [{} pid {}] {line}",
@@ -567,6 +777,31 @@ pub fn log(p: &PointDir, line: &str) {
             std::process::id()
         );
     }
+}
+
+/// Moves a file aside as `NAME.TAG-K`, the first K free (nothing is
+/// deleted or replaced, a dangling link included).
+pub(crate) fn set_aside_as(path: &Path, tag: &str) -> Result<PathBuf, StudyError> {
+    let mut k = 1;
+    loop {
+        let mut s = path.as_os_str().to_owned();
+        s.push(format!(".{tag}-{k}"));
+        let dest = PathBuf::from(s);
+        if std::fs::symlink_metadata(&dest).is_err() {
+            std::fs::rename(path, &dest).map_err(|e| StudyError::io(path, e))?;
+            return Ok(dest);
+        }
+        k += 1;
+    }
+}
+
+/// Opens the point's log for appending (the output of `study run`'s
+/// child), never through a link ([`open_nofollow`]).
+pub fn open_point_log(p: &PointDir) -> Result<File, StudyError> {
+    open_nofollow(
+        &p.file(LOG_FILE),
+        std::fs::OpenOptions::new().create(true).append(true),
+    )
 }
 
 /// This machine's host name.
@@ -606,12 +841,141 @@ pub fn utc_now() -> String {
     )
 }
 
-/// Whether another process holds the point's lock.
+/// Whether another process holds the point's lock. The probe's own shared
+/// lock is released explicitly (see [`PointLock`]), so that it never
+/// outlives the probe in a process forked meanwhile; the lock file is not
+/// followed through a link.
 pub fn is_locked(p: &PointDir) -> bool {
-    match File::open(p.file(LOCK_FILE)) {
-        Ok(f) => matches!(f.try_lock_shared(), Err(std::fs::TryLockError::WouldBlock)),
+    match open_nofollow(&p.file(LOCK_FILE), std::fs::OpenOptions::new().read(true)) {
+        Ok(f) => match f.try_lock_shared() {
+            Ok(()) => {
+                let _ = f.unlock();
+                false
+            }
+            Err(std::fs::TryLockError::WouldBlock) => true,
+            Err(std::fs::TryLockError::Error(_)) => false,
+        },
         Err(_) => false,
     }
+}
+
+/// What an analysis of the point's recording, as it is now, is computed
+/// from: [`PointDir::analysis_key`] and the recording's length (a run is
+/// deterministic, so a recording of the same configuration and length is
+/// the same recording, byte for byte; a different one has another length
+/// or another configuration).
+pub fn analysis_inputs(p: &PointDir) -> serde_json::Value {
+    let mut k = p.analysis_key.clone();
+    k["recording_bytes"] = std::fs::symlink_metadata(p.file(RUN_FILE))
+        .map(|m| m.len())
+        .ok()
+        .into();
+    k
+}
+
+/// Whether a point's `analysis.json` can be used.
+#[derive(Clone, Debug, PartialEq)]
+pub enum AnalysisCheck {
+    /// There, readable, and computed from [`analysis_inputs`].
+    Current,
+    /// Not there.
+    Missing,
+    /// There but unreadable, or not saying what it was computed from (why).
+    Unusable(String),
+    /// Computed from other inputs than the study asks for now (which).
+    Stale(String),
+}
+
+/// Checks the point's `analysis.json`: it must parse as a chanmix analysis
+/// and carry, under [`INPUTS_KEY`], the inputs the study asks for now
+/// (otherwise the report would show an analysis of another geometry, start
+/// or recording beside the study file).
+pub fn check_analysis(p: &PointDir) -> AnalysisCheck {
+    let path = p.file(ANALYSIS_FILE);
+    if std::fs::symlink_metadata(&path).is_err() {
+        return AnalysisCheck::Missing;
+    }
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) => return AnalysisCheck::Unusable(format!("{ANALYSIS_FILE} cannot be read: {e}")),
+    };
+    let v: serde_json::Value = match serde_json::from_str(&text) {
+        Ok(v) => v,
+        Err(e) => {
+            return AnalysisCheck::Unusable(format!(
+                "{ANALYSIS_FILE} cannot be used: {e} (truncated or damaged)"
+            ))
+        }
+    };
+    if let Err(e) = serde_json::from_value::<crate::analysis::Report>(v.clone()) {
+        return AnalysisCheck::Unusable(format!(
+            "{ANALYSIS_FILE} cannot be used: {e} (not an analysis of this chanmix)"
+        ));
+    }
+    let Some(had) = v.get(INPUTS_KEY) else {
+        return AnalysisCheck::Unusable(format!(
+            "{ANALYSIS_FILE} does not say what it was computed from (made by an older chanmix)"
+        ));
+    };
+    let want = analysis_inputs(p);
+    if *had == want {
+        return AnalysisCheck::Current;
+    }
+    let get = |v: &serde_json::Value, k: &str| v.get(k).cloned().unwrap_or_default();
+    let mut why = Vec::new();
+    let (ha, wa) = (get(had, "analysis"), get(&want, "analysis"));
+    if ha != wa {
+        let mut keys: Vec<String> = [&ha, &wa]
+            .iter()
+            .filter_map(|v| v.as_object())
+            .flat_map(|m| m.keys().cloned())
+            .collect();
+        keys.sort();
+        keys.dedup();
+        for k in keys {
+            let (x, y) = (get(&ha, &k), get(&wa, &k));
+            if x != y {
+                let word = |v: &serde_json::Value| {
+                    if v.is_null() {
+                        "unset".to_string()
+                    } else {
+                        v.to_string()
+                    }
+                };
+                why.push(format!(
+                    "made with [analysis] {k} = {}, the study now has {}",
+                    word(&x),
+                    word(&y)
+                ));
+            }
+        }
+    }
+    let (hf, wf) = (get(had, "from_step"), get(&want, "from_step"));
+    if hf != wf {
+        why.push(format!(
+            "made from step {hf}, the study now starts the analysis at step {wf} (run.steady_after)"
+        ));
+    }
+    for (k, what) in [
+        ("config_hash", "another configuration"),
+        ("target_steps", "another run length"),
+        ("recording_bytes", "another recording (of another length)"),
+    ] {
+        if get(had, k) != get(&want, k) {
+            why.push(format!(
+                "made from {what}: {k} was {}, now {}",
+                get(had, k),
+                get(&want, k)
+            ));
+        }
+    }
+    if why.is_empty() {
+        why.push("made from other inputs".into());
+    }
+    AnalysisCheck::Stale(format!(
+        "{ANALYSIS_FILE} is out of date: {}",
+        why.join("; ")
+    ))
 }
 
 fn first_line(s: &str) -> String {
@@ -624,6 +988,11 @@ pub fn point_state(p: &PointDir) -> PointState {
     if is_locked(p) {
         return PointState::Running {
             step: rec.as_ref().map_or(0, |r| r.step),
+        };
+    }
+    if !p.problems.is_empty() {
+        return PointState::Inconsistent {
+            error: p.problems.join("; "),
         };
     }
     let failed = rec.as_ref().filter(|r| r.state == "failed");
@@ -648,10 +1017,12 @@ pub fn point_state(p: &PointDir) -> PointState {
                 error: first_line(f.error.as_deref().unwrap_or("")),
             };
         }
-        return if p.file(ANALYSIS_FILE).exists() {
-            PointState::Complete
-        } else {
-            PointState::Recorded
+        return match check_analysis(p) {
+            AnalysisCheck::Current => PointState::Complete,
+            AnalysisCheck::Missing => PointState::Recorded { note: None },
+            AnalysisCheck::Unusable(why) | AnalysisCheck::Stale(why) => {
+                PointState::Recorded { note: Some(why) }
+            }
         };
     }
     let partial = p.file(&format!("{RUN_FILE}.partial"));
