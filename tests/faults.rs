@@ -594,7 +594,17 @@ fn forced_resumes_keep_every_configuration_so_the_result_verifies_extends_and_re
         info_json(&c)["earlier_configs"].as_array().unwrap().len(),
         1
     );
-    chanmix([os("analyze"), b.as_os_str(), os("--resimulate")]).ok();
+    // Across the forces only when asked (each configuration's steps
+    // re-simulated with it, the last one's parameters labelling them).
+    chanmix([os("analyze"), b.as_os_str(), os("--resimulate")])
+        .fails(2, &["more than one configuration", "--mixed-configs"]);
+    chanmix([
+        os("analyze"),
+        b.as_os_str(),
+        os("--resimulate"),
+        os("--mixed-configs"),
+    ])
+    .ok();
 
     // Resumed from before the force point without --set: the steps there
     // were made with the recorded config, which the resume takes back, so

@@ -76,6 +76,32 @@ pub enum AnalysisError {
         /// Range end.
         until: u64,
     },
+    /// The range spans a forced resume with another configuration: one set
+    /// of parameters (R_lambda, <u_s>, D_E) would label steps made with
+    /// another.
+    #[error("steps ({from}, {until}] were made with more than one configuration (the recording was resumed with --force): {changes}; analyse one configuration at a time, with --until-step {first_change} for the steps up to the first change or --from-step {last_change} for those after the last (or between two of these steps), or pass --mixed-configs to analyse across them with the last configuration's parameters")]
+    MixedConfigs {
+        /// Range start.
+        from: u64,
+        /// Range end.
+        until: u64,
+        /// Where and how the configuration changes, in words.
+        changes: String,
+        /// The first step after which it changes.
+        first_change: u64,
+        /// The last such step.
+        last_change: u64,
+    },
+    /// The range holds steps whose configuration the recording lacks.
+    #[error("steps ({from}, {until}] cannot be analysed with their own parameters: {why}; pick a window after them with --from-step, or pass --mixed-configs to use the recording's configuration")]
+    UnknownConfig {
+        /// Range start.
+        from: u64,
+        /// Range end.
+        until: u64,
+        /// Why.
+        why: String,
+    },
 }
 
 /// What to analyse and how.
@@ -97,6 +123,10 @@ pub struct Options {
     /// Reference position for D(x)/D(x_ref) [m] (default
     /// [`X_REF_FRACTION`] L_x).
     pub x_ref: Option<f64>,
+    /// Analyse a range whose steps were made with more than one
+    /// configuration (a recording resumed with `--force` and, say, another
+    /// R_lambda) with the last one's parameters, instead of refusing it.
+    pub mixed_configs: bool,
 }
 
 /// The result of an analysis.
@@ -475,19 +505,91 @@ fn measure_notes(m: &Measures, dim: usize, notes: &mut Vec<String>) {
     );
 }
 
+/// The configuration whose parameters label the steps (from, until]: the
+/// one that made them. A recording resumed with `--force` and another
+/// configuration holds steps of several (see `Identity::config_for`); a
+/// range across a change of anything but the recording cadences is refused
+/// unless `mixed`, and then analysed with the last one's, said in a note.
+fn window_config(
+    info: &RecordingInfo,
+    (from, until): (u64, u64),
+    mixed: bool,
+    notes: &mut Vec<String>,
+) -> Result<crate::config::RunConfig> {
+    let id = &info.identity;
+    if id.eras.is_empty() {
+        return Ok(info.cfg.clone());
+    }
+    let pieces = match id.config_for(from + 1, until) {
+        Ok(p) => p,
+        Err(why) if mixed => {
+            notes.push(format!(
+                "--mixed-configs: {why}; the recording's configuration (hash {}) labels all of steps ({from}, {until}]",
+                info.cfg.hash_hex()
+            ));
+            return Ok(info.cfg.clone());
+        }
+        Err(why) => return Err(AnalysisError::UnknownConfig { from, until, why }.into()),
+    };
+    let mut changes = Vec::new();
+    for w in pieces.windows(2) {
+        let physics: Vec<String> = w[0]
+            .1
+            .diff(&w[1].1)
+            .into_iter()
+            .filter(|d| !d.starts_with("record."))
+            .collect();
+        if !physics.is_empty() {
+            changes.push((w[0].0, physics.join(", ")));
+        }
+    }
+    let last = pieces.last().map(|p| p.1.as_ref().clone());
+    let cfg = last.unwrap_or_else(|| info.cfg.clone());
+    let said = changes
+        .iter()
+        .map(|(s, d)| format!("after step {s} ({d})"))
+        .collect::<Vec<_>>()
+        .join("; ");
+    match (changes.first(), changes.last()) {
+        (Some(first), Some(last)) if !mixed => {
+            return Err(AnalysisError::MixedConfigs {
+                from,
+                until,
+                changes: said,
+                first_change: first.0,
+                last_change: last.0,
+            }
+            .into())
+        }
+        (Some(_), _) => notes.push(format!(
+            "--mixed-configs: steps ({from}, {until}] were made with more than one configuration, changed {said}; all of them are analysed with the parameters (R_lambda, <u_s>, D_E) of the last (hash {})",
+            cfg.hash_hex()
+        )),
+        _ => {}
+    }
+    if cfg.hash_hex() != info.cfg.hash_hex() && changes.is_empty() {
+        notes.push(format!(
+            "steps ({from}, {until}] were made with an earlier configuration of this recording (hash {}; its config.toml, hash {}, was forced in after them): its parameters are used",
+            cfg.hash_hex(),
+            info.cfg.hash_hex()
+        ));
+    }
+    Ok(cfg)
+}
+
 /// As `analyze`, with the first pass already done.
 pub fn analyze_with(path: &Path, info: &RecordingInfo, opt: &Options) -> Result<Report> {
-    let cfg = &info.cfg;
     let g = resolve(&opt.geometry, &info.base)?;
-    check_options(opt, cfg.domain.lx)?;
+    check_options(opt, info.cfg.domain.lx)?;
     let (from, until, start_rule, steady) = range(info, opt)?;
-    let d = cfg.derived();
-    let cad = cfg.cadences()?;
     let mut notes: Vec<String> = info
         .missing
         .iter()
         .map(|m| format!("incomplete recording: {m}"))
         .collect();
+    let cfg = &window_config(info, (from, until), opt.mixed_configs, &mut notes)?;
+    let d = cfg.derived();
+    let cad = cfg.cadences()?;
     let src = gather(path, info, &g, opt, (from, until), &mut notes)?;
     let (from, until) = (src.from, src.until);
     if src.counts.samples == 0 {

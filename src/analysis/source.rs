@@ -129,11 +129,14 @@ pub struct RecordingInfo {
     pub last_step: u64,
     /// What keeps the recording from being complete (empty if it is).
     pub missing: Vec<String>,
+    /// The recording's checked identity: which configuration made which
+    /// steps (a recording resumed with `--force` holds several).
+    pub identity: crate::record::Identity,
 }
 
 /// Reads the identity, cadences, checkpoints and diagnostics of a recording
 /// in one streaming pass that checks it whole: every CRC, the order of the
-/// messages, the invariants of every message it decodes, and the summary.
+/// messages, the invariants of every message, and the summary.
 pub fn scan_recording(path: &Path) -> Result<RecordingInfo> {
     let mut st = MessageStream::open(path)?;
     let id = st.identity().clone();
@@ -153,6 +156,7 @@ pub fn scan_recording(path: &Path) -> Result<RecordingInfo> {
         first_step: u64::MAX,
         last_step: 0,
         missing: Vec::new(),
+        identity: id.clone(),
     };
     let mut stopped = None;
     while let Some(m) = st.next_message()? {

@@ -54,6 +54,10 @@ pub struct AnalysisArgs {
     /// Worker threads for re-simulation (default: all cores).
     #[arg(long, allow_hyphen_values = true, value_parser = super::count_usize)]
     pub threads: Option<usize>,
+    /// Analyse a range that spans a forced resume with another
+    /// configuration, with the last one's parameters (refused otherwise).
+    #[arg(long)]
+    pub mixed_configs: bool,
 }
 
 impl AnalysisArgs {
@@ -73,6 +77,7 @@ impl AnalysisArgs {
             base_only: self.base_only,
             sample_every: self.sample_every,
             x_ref: self.x_ref,
+            mixed_configs: self.mixed_configs,
         }
     }
 

@@ -412,6 +412,7 @@ impl StudyFile {
             base_only: false,
             sample_every: None,
             x_ref: a.x_ref,
+            mixed_configs: false,
         }
     }
 
