@@ -663,3 +663,510 @@ fn rough_edges_are_clean_errors() {
     assert!(child.wait().unwrap().success());
     assert_eq!(std::fs::read(&w).unwrap(), std::fs::read(&r).unwrap());
 }
+
+// ------------------------------------------------- issue 21, part A
+//
+// `replay --verify` checks every message in the file, or says what it did
+// not check; every reader refuses what verify would not vouch for.
+
+/// Writes `msgs` as a recording with the identity records of `like`
+/// (every CRC valid, as a re-encoding by another tool would be).
+fn write_messages(like: &Path, dst: &Path, msgs: impl IntoIterator<Item = Msg>) {
+    let (meta, toml) = identity(like);
+    let file = std::fs::File::create(dst).unwrap();
+    let mut rec = chanmix::record::writer::Recorder::create(
+        chanmix::record::writer::SyncFile::new(file),
+        &chanmix::record::writer::RunMeta { fields: meta },
+        &toml,
+    )
+    .unwrap();
+    for m in msgs {
+        rec.write(&chanmix::record::observer::Message {
+            topic: topic_of(&m.topic),
+            step: step_of(&m),
+            log_time: m.log_time,
+            data: m.data.clone(),
+        })
+        .unwrap();
+    }
+    rec.finish().unwrap();
+}
+
+/// A quick-2d run of `STEPS` steps stopped on request at step `at` (a
+/// `/stop` there): its `.partial`, recorded through the library.
+fn stopped_at(dir: &TmpDir, at: u64) -> std::path::PathBuf {
+    use chanmix::record::{RecordOptions, Recording, StopReason};
+    let cfg = chanmix::config::RunConfig::preset("quick-2d", &[]).unwrap();
+    cfg.validate(false).unwrap();
+    let out = dir.join("stopped.mcap");
+    let mut rec = Recording::create(&out, &cfg, STEPS, RecordOptions::default()).unwrap();
+    rec.run_until(at, &mut |_| {}).unwrap();
+    let s = rec.suspend(StopReason::Requested).unwrap();
+    assert_eq!(s.step, at);
+    s.partial
+}
+
+/// `info --format json`'s `error`, which must name `needle` (and the
+/// file must not be complete).
+fn info_refuses(p: &Path, needle: &str) {
+    let v = info_json(p);
+    assert_eq!(v["complete"], false, "{v}");
+    let e = v["error"].as_str().unwrap_or_default();
+    assert!(e.contains(needle), "info's error lacks {needle:?}: {v}");
+}
+
+// ------------------------------------------------------------ F01
+
+#[test]
+fn f01_steps_before_the_first_checkpoint_are_refused_as_unverifiable() {
+    let r = reference(STEPS);
+    let dir = TmpDir::new("i21-f01");
+    // The step-0 checkpoint dropped, a frame and a /slices count changed
+    // before the next one (every invariant kept).
+    let no_ck0 = dir.join("no-ck0.mcap");
+    rewrite(
+        &r,
+        &no_ck0,
+        |m| {
+            let step = step_of(m);
+            if m.topic == "/checkpoint" && step == 0 {
+                return false;
+            }
+            if m.topic == "/slices" && step == 3_000 {
+                let mut s: SlicesMsg = decode(&m.data).unwrap();
+                s.counts1[100] += 40;
+                m.data = encode(&s);
+            }
+            if m.topic == "/particles" && step == 5_000 {
+                let mut p: ParticlesMsg = decode(&m.data).unwrap();
+                p.pos[0] *= 1.001;
+                m.data = encode(&p);
+            }
+            true
+        },
+        |_| false,
+    );
+    // All of step 0 dropped: the recording starts at step 1000.
+    let no_step0 = dir.join("no-step0.mcap");
+    rewrite(&r, &no_step0, |m| step_of(m) > 0, |_| false);
+    for p in [&no_ck0, &no_step0] {
+        let needles = ["before any checkpoint", "checkpoint at step 0"];
+        info_refuses(p, needles[0]);
+        chanmix([os("replay"), p.as_os_str(), os("--verify")]).fails(3, &needles);
+        chanmix([os("analyze"), p.as_os_str(), os("--from-step"), os("0")]).fails(3, &needles);
+    }
+    // Named with the first step that no checkpoint before it covers.
+    chanmix([os("replay"), no_step0.as_os_str(), os("--verify")]).fails(
+        3,
+        &["at step 1000:", "steps from 0 up to its first checkpoint"],
+    );
+}
+
+// ------------------------------------------------------------ F02
+
+#[test]
+fn f02_nothing_may_follow_a_stop() {
+    let r = reference(STEPS);
+    let dir = TmpDir::new("i21-f02");
+    let partial = stopped_at(&dir, 15_000);
+    // Messages of the uninterrupted run appended after the stop, one
+    // /slices count changed.
+    let mut msgs = messages(&partial);
+    assert_eq!(msgs.last().unwrap().topic, "/stop");
+    for mut m in stream(&r) {
+        let step = step_of(&m);
+        if step <= 15_000 || step > 25_000 {
+            continue;
+        }
+        if m.topic == "/slices" && step == 16_000 {
+            let mut s: SlicesMsg = decode(&m.data).unwrap();
+            s.counts1[100] += 50;
+            m.data = encode(&s);
+        }
+        msgs.push(m);
+    }
+    let forged = dir.join("forged.mcap.partial");
+    write_messages(&partial, &forged, msgs);
+    let needles = ["after the /stop", "nothing may follow it"];
+    info_refuses(&forged, needles[0]);
+    chanmix([os("replay"), forged.as_os_str(), os("--verify")]).fails(3, &needles);
+    chanmix([
+        os("analyze"),
+        forged.as_os_str(),
+        os("--from-step"),
+        os("0"),
+    ])
+    .fails(3, &needles);
+    let rec = dir.join("rec.mcap");
+    let o = chanmix([os("recover"), forged.as_os_str(), os("-o"), rec.as_os_str()]).ok();
+    assert!(
+        o.stdout.contains("dropped everything from byte"),
+        "{}",
+        o.stdout
+    );
+    assert!(o.stdout.contains(needles[0]), "{}", o.stdout);
+    assert!(!o.stdout.contains("intact"), "{}", o.stdout);
+    assert_eq!(step_of(messages(&rec).last().unwrap()), 15_000);
+    // resume continues from the stop, says what it left out, and carries
+    // nothing appended: the result is the uninterrupted run.
+    let out = dir.join("resumed.mcap");
+    let o = chanmix([
+        os("resume"),
+        forged.as_os_str(),
+        os("--quiet"),
+        os("-o"),
+        out.as_os_str(),
+    ])
+    .ok();
+    assert!(
+        o.stderr.contains("readable only up to byte"),
+        "{}",
+        o.stderr
+    );
+    assert!(o.stderr.contains("from step 15000"), "{}", o.stderr);
+    assert_same_messages(&r, &out);
+    // A stop inserted into a complete recording: the same.
+    let stop = messages(&partial).pop().unwrap();
+    let mut with_stop = Vec::new();
+    for m in stream(&r) {
+        let after = step_of(&m) > 15_000;
+        if after && with_stop.last().is_some_and(|l: &Msg| step_of(l) <= 15_000) {
+            with_stop.push(stop.clone());
+        }
+        with_stop.push(m);
+    }
+    let inserted = dir.join("inserted.mcap");
+    write_messages(&r, &inserted, with_stop);
+    info_refuses(&inserted, needles[0]);
+    chanmix([os("replay"), inserted.as_os_str(), os("--verify")]).fails(3, &needles);
+}
+
+// ------------------------------------------------------------ F03
+
+#[test]
+fn f03_a_stops_state_is_hashed_wherever_it_is_read() {
+    use chanmix::record::wire::StopMsg;
+    let dir = TmpDir::new("i21-f03");
+    let partial = stopped_at(&dir, 15_000);
+    let forged = dir.join("forged.mcap.partial");
+    rewrite(
+        &partial,
+        &forged,
+        |m| {
+            if m.topic == "/stop" {
+                let mut s: StopMsg = decode(&m.data).unwrap();
+                s.checkpoint.tracer_vel[0] = -3.97e307;
+                m.data = encode(&s);
+            }
+            true
+        },
+        |_| false,
+    );
+    let needles = ["/stop at step 15000", "the state is damaged", "hashes to"];
+    info_refuses(&forged, needles[1]);
+    chanmix([os("replay"), forged.as_os_str(), os("--verify")]).fails(3, &needles);
+    // resume continues from the last intact resume point, and says why.
+    let out = dir.join("out.mcap");
+    let o = chanmix([
+        os("resume"),
+        forged.as_os_str(),
+        os("--quiet"),
+        os("-o"),
+        out.as_os_str(),
+    ])
+    .ok();
+    for n in needles
+        .iter()
+        .chain(&["readable only up to byte", "from step 10000"])
+    {
+        assert!(o.stderr.contains(n), "{n}: {}", o.stderr);
+    }
+    assert_same_messages(&reference(STEPS), &out);
+    // The genuine stop verifies, its state included.
+    let o = chanmix([os("replay"), partial.as_os_str(), os("--verify")]).ok();
+    assert!(
+        o.stdout.contains("stopped early at step 15000"),
+        "{}",
+        o.stdout
+    );
+}
+
+// ------------------------------------------------------------ F17
+
+#[test]
+fn f17_complete_includes_every_messages_invariants() {
+    use chanmix::record::wire::{CheckpointMsg, TracersMsg};
+    let r = reference(STEPS);
+    let dir = TmpDir::new("i21-f17");
+    type Edit = Box<dyn Fn(&mut Msg)>;
+    let cases: Vec<(&str, u64, Edit, &str)> = vec![
+        (
+            "/particles",
+            5_000,
+            Box::new(|m: &mut Msg| {
+                let mut p: ParticlesMsg = decode(&m.data).unwrap();
+                p.pos.pop();
+                m.data = encode(&p);
+            }),
+            "pos has",
+        ),
+        (
+            "/particles",
+            5_000,
+            Box::new(|m: &mut Msg| {
+                let mut p: ParticlesMsg = decode(&m.data).unwrap();
+                p.species[3] = 7;
+                m.data = encode(&p);
+            }),
+            "species[3] = 7, must be 1 or 2",
+        ),
+        (
+            "/slices",
+            5_000,
+            Box::new(|m: &mut Msg| {
+                let mut s: SlicesMsg = decode(&m.data).unwrap();
+                s.counts1.pop();
+                m.data = encode(&s);
+            }),
+            "counts1 has 799 entries, expected 800",
+        ),
+        (
+            "/tracers",
+            10_000,
+            Box::new(|m: &mut Msg| {
+                let mut t: TracersMsg = decode(&m.data).unwrap();
+                t.chi[0] = f64::NAN;
+                m.data = encode(&t);
+            }),
+            "chi[0] = NaN is not finite",
+        ),
+        (
+            "/checkpoint",
+            20_000,
+            Box::new(|m: &mut Msg| {
+                let mut c: CheckpointMsg = decode(&m.data).unwrap();
+                c.tracer_chi[1] = f64::INFINITY;
+                m.data = encode(&c);
+            }),
+            "tracer_chi[1] = inf is not finite",
+        ),
+    ];
+    for (k, (topic, step, edit, needle)) in cases.iter().enumerate() {
+        let bad = dir.join(&format!("bad{k}.mcap"));
+        rewrite(
+            &r,
+            &bad,
+            |m| {
+                if m.topic == *topic && step_of(m) == *step {
+                    edit(m);
+                }
+                true
+            },
+            |_| false,
+        );
+        let at = format!("{topic} at step {step}");
+        info_refuses(&bad, needle);
+        info_refuses(&bad, &at);
+        // The study's view of a point comes from the same scan.
+        let s = chanmix::record::scan(&bad).unwrap();
+        assert!(!s.complete && s.missing[0].contains(needle), "{s:?}");
+        chanmix([os("analyze"), bad.as_os_str(), os("--from-step"), os("0")])
+            .fails(3, &[&at, needle]);
+    }
+}
+
+// ------------------------------------------------------------ F16
+
+/// A `/particles` payload whose `pos` is `n` msgpack zeros (one byte each,
+/// eight once decoded as f64), the rest as recorded.
+fn pos_of_zeros(data: &[u8], n: usize) -> Vec<u8> {
+    use serde::ser::{SerializeSeq, Serializer};
+    struct Zeros(usize);
+    impl serde::Serialize for Zeros {
+        fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+            let mut q = s.serialize_seq(Some(self.0))?;
+            for _ in 0..self.0 {
+                q.serialize_element(&0u8)?;
+            }
+            q.end()
+        }
+    }
+    #[derive(serde::Serialize)]
+    struct Bomb<'a> {
+        step: u64,
+        time: f64,
+        id: &'a [u64],
+        species: &'a [u8],
+        tracer: &'a [u32],
+        pos: Zeros,
+        vel: &'a [f64],
+        entry_step: &'a [u64],
+        entry_pos: &'a [f64],
+        reflections: &'a [u32],
+    }
+    let p: ParticlesMsg = decode(data).unwrap();
+    rmp_serde::to_vec_named(&Bomb {
+        step: p.step,
+        time: p.time,
+        id: &p.id,
+        species: &p.species,
+        tracer: &p.tracer,
+        pos: Zeros(n),
+        vel: &p.vel,
+        entry_step: &p.entry_step,
+        entry_pos: &p.entry_pos,
+        reflections: &p.reflections,
+    })
+    .unwrap()
+}
+
+#[test]
+fn f16_decoded_arrays_are_bounded_by_the_channels_invariants() {
+    let r = reference(STEPS);
+    let dir = TmpDir::new("i21-f16");
+    let bomb = |n: usize, name: &str| {
+        let p = dir.join(name);
+        rewrite(
+            &r,
+            &p,
+            |m| {
+                if m.topic == "/particles" && step_of(m) == 5_000 {
+                    m.data = pos_of_zeros(&m.data, n);
+                }
+                true
+            },
+            |_| false,
+        );
+        p
+    };
+    // 2.5e8 zeros: a few hundred kB on disk, 2 GB once decoded.
+    let big = bomb(250_000_000, "bomb.mcap");
+    assert!(std::fs::metadata(&big).unwrap().len() < 2_000_000);
+    let rec = dir.join("rec.mcap");
+    let xyz = dir.join("xyz");
+    for args in [
+        vec![os("info"), big.as_os_str()],
+        vec![os("replay"), big.as_os_str(), os("--verify")],
+        vec![os("analyze"), big.as_os_str(), os("--from-step"), os("0")],
+        vec![os("recover"), big.as_os_str(), os("-o"), rec.as_os_str()],
+        vec![
+            os("export"),
+            big.as_os_str(),
+            os("--format"),
+            os("xyz"),
+            os("-o"),
+            xyz.as_os_str(),
+        ],
+    ] {
+        let o = limited(&["--as=2000000000"], &args);
+        let cmd = args[0].to_str().unwrap();
+        let out = format!("{}{}", o.stdout, o.stderr);
+        let ok = match o.code {
+            Some(0) => matches!(cmd, "info" | "recover"),
+            Some(3) => true,
+            _ => false,
+        };
+        assert!(ok, "{cmd}: {o:#?}");
+        assert!(!out.contains("memory allocation"), "{cmd}: {o:#?}");
+        assert!(
+            out.contains("the limit for a decompressed chunk"),
+            "{cmd}: {o:#?}"
+        );
+    }
+    assert_eq!(info_json(&big)["complete"], false);
+    // An array just longer than the channel allows, in a chunk of a size
+    // the recording may have: refused at its header, before decoding.
+    let cfg = chanmix::config::RunConfig::preset("quick-2d", &[]).unwrap();
+    let n = 2 * chanmix::record::check::max_particles(&cfg) + 1;
+    let long = bomb(n, "long.mcap");
+    let needles = ["/particles at step 5000", "refused before decoding"];
+    info_refuses(&long, needles[1]);
+    chanmix([os("analyze"), long.as_os_str(), os("--from-step"), os("0")]).fails(3, &needles);
+    // verify names the difference without decoding the forged array.
+    chanmix([os("replay"), long.as_os_str(), os("--verify")]).fails(
+        4,
+        &[
+            "MISMATCH at step 5000",
+            &format!("holds an array of {n} entries"),
+        ],
+    );
+}
+
+// ------------------------------------------------------------ F04
+
+#[test]
+fn f04_analysis_refuses_a_range_made_with_two_configurations() {
+    let r = reference(STEPS);
+    let dir = TmpDir::new("i21-f04");
+    let forced = dir.join("forced.mcap");
+    chanmix([
+        os("resume"),
+        r.as_os_str(),
+        os("--from-step"),
+        os("10000"),
+        os("--set"),
+        os("turbulence.reynolds=350"),
+        os("--force"),
+        os("--quiet"),
+        os("-o"),
+        forced.as_os_str(),
+    ])
+    .ok();
+    let analyze = |p: &Path, extra: &[&str]| {
+        let mut a = vec![os("analyze"), p.as_os_str(), os("--format"), os("json")];
+        a.extend(extra.iter().map(|x| os(x)));
+        chanmix(a)
+    };
+    let json = |o: Run| -> serde_json::Value { serde_json::from_str(&o.ok().stdout).unwrap() };
+    analyze(&forced, &["--from-step", "0"]).fails(
+        2,
+        &[
+            "more than one configuration",
+            "after step 10000",
+            "turbulence.reynolds",
+            "--until-step 10000",
+            "--from-step 10000",
+            "--mixed-configs",
+        ],
+    );
+    // Within one configuration: that configuration's parameters.
+    let before = json(analyze(
+        &forced,
+        &["--from-step", "0", "--until-step", "10000"],
+    ));
+    assert_eq!(before["reynolds"], 300.0, "{}", before["notes"]);
+    let after = json(analyze(&forced, &["--from-step", "10000"]));
+    assert_eq!(after["reynolds"], 350.0);
+    let base = json(analyze(&r, &["--from-step", "0", "--until-step", "10000"]));
+    assert_eq!(before["mean_velocity"], base["mean_velocity"]);
+    assert_eq!(before["taylor_diffusivity"], base["taylor_diffusivity"]);
+    // Asked for: analysed across, and said so.
+    let mixed = json(analyze(&forced, &["--from-step", "0", "--mixed-configs"]));
+    let notes = mixed["notes"].to_string();
+    assert!(
+        notes.contains("--mixed-configs") && notes.contains("after step 10000"),
+        "{notes}"
+    );
+    // A force at the target step relabels nothing.
+    let relabelled = dir.join("relabelled.mcap");
+    chanmix([
+        os("resume"),
+        r.as_os_str(),
+        os("--from-step"),
+        os("30000"),
+        os("--set"),
+        os("turbulence.reynolds=350"),
+        os("--force"),
+        os("--quiet"),
+        os("-o"),
+        relabelled.as_os_str(),
+    ])
+    .ok();
+    let v = json(analyze(&relabelled, &["--from-step", "0"]));
+    assert_eq!(v["reynolds"], 300.0);
+    assert!(
+        v["notes"].to_string().contains("earlier configuration"),
+        "{}",
+        v["notes"]
+    );
+}

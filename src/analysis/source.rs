@@ -177,6 +177,12 @@ pub fn scan_recording(path: &Path) -> Result<RecordingInfo> {
             Topic::Stop => stopped = Some(step),
             Topic::Tracers | Topic::Foxglove => {}
         }
+        // Every message's content (slices and diagnostics were checked as
+        // they were decoded): nothing the analysis reads later, or that
+        // makes the recording what it is, breaks its channel's invariants.
+        if !matches!(m.topic, Topic::Slices | Topic::Diagnostics) {
+            m.check(&id.expect)?;
+        }
     }
     if info.first_step == u64::MAX {
         return Err(Error::NotResumable {

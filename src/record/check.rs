@@ -12,6 +12,7 @@
 use super::wire::{
     CheckpointMsg, DiagnosticsMsg, ParticlesMsg, SlicesMsg, StopMsg, Topic, TracersMsg, WindowWire,
 };
+use super::Recorded;
 use crate::config::{Cadences, RunConfig};
 use crate::error::MessageError;
 
@@ -34,7 +35,44 @@ pub struct Expect {
     pub cadences: Cadences,
     /// Hash of the configuration.
     pub config_hash: String,
+    /// The most particles a state of this box may hold (see
+    /// [`max_particles`]): what bounds a decoded array before it is
+    /// allocated.
+    pub max_particles: usize,
 }
+
+/// How many times the particles that would fill the box entirely (box
+/// measure / particle measure) a state may hold. Contacts keep a real
+/// state below about one such filling, and a contact-free run's count
+/// fluctuates about rho_v <= 0.55 of it; 8 leaves room for any real run
+/// while keeping a forged array length from allocating more than a few
+/// times the largest real frame.
+pub const FILLINGS: f64 = 8.0;
+
+/// The most particles a state of `cfg` may hold: [`FILLINGS`] times the
+/// box measure over the particle measure, plus a margin for tiny boxes.
+pub fn max_particles(cfg: &RunConfig) -> usize {
+    let fill =
+        cfg.box_measure() / crate::math::particle_measure(cfg.dim().n(), cfg.material.radius);
+    // `as` saturates: a box too large to count in usize is bounded by the
+    // chunk limit instead.
+    ((FILLINGS * fill).ceil() as usize).saturating_add(1024)
+}
+
+/// Arrays a message may hold beside its per-particle, per-tracer and
+/// per-box ones (species counts, grid, lengths, the overlap sum's words).
+const SMALL_ARRAY: usize = 16;
+
+/// Entries a msgpack map may have: every wire type has fewer than 32 fields.
+const MAP_LIMIT: usize = 64;
+
+/// Nesting a msgpack payload may have: a `/stop` holds a checkpoint that
+/// holds the counters (depth 3).
+const DEPTH_LIMIT: usize = 8;
+
+/// The writer's target chunk size (see `writer`): a chunk ends once it
+/// passes it, so it holds at most this plus one message.
+pub const WRITER_CHUNK: u64 = 8 * 1024 * 1024;
 
 impl Expect {
     /// The expectations of a validated configuration.
@@ -54,7 +92,174 @@ impl Expect {
             },
             cadences: cfg.cadences()?,
             config_hash: cfg.hash_hex(),
+            max_particles: max_particles(cfg),
         })
+    }
+
+    /// The longest array a message of `t` may hold: N x D for particle
+    /// arrays, the pool x D for tracer arrays, the boxes of the base grid
+    /// for counts. Checked on the encoded payload before decoding
+    /// ([`bounded`]), so that a forged length cannot make the decoder
+    /// allocate what no real message holds.
+    pub fn array_limit(&self, t: Topic) -> usize {
+        let particles = self.max_particles.saturating_mul(self.dim);
+        let tracers = self.pool.saturating_mul(self.dim);
+        let longest = match t {
+            Topic::Particles => particles,
+            Topic::Tracers => tracers,
+            Topic::Slices => self.boxes,
+            Topic::Diagnostics => 0,
+            Topic::Checkpoint => particles.max(tracers),
+            Topic::Stop => particles.max(tracers).max(self.boxes),
+            // JSON, checked by `foxglove::check`, whose arrays are strings.
+            Topic::Foxglove => usize::MAX,
+        };
+        longest.max(SMALL_ARRAY)
+    }
+
+    /// The most bytes one message may take: a checkpoint's per-particle
+    /// and per-tracer arrays at their widest msgpack encoding (9 bytes an
+    /// f64 or u64), a `/stop`'s window, and room for the rest.
+    pub fn message_limit(&self) -> u64 {
+        let d = self.dim as u64;
+        let per_particle = 9 + 2 + 5 + 9 + 5 + 4 * d * 9;
+        let per_tracer = 9 + 2 * d * 9;
+        (self.max_particles as u64)
+            .saturating_mul(per_particle)
+            .saturating_add((self.pool as u64).saturating_mul(per_tracer))
+            .saturating_add((self.boxes as u64).saturating_mul(2 * 5))
+            .saturating_add(1 << 16)
+    }
+
+    /// The largest decompressed chunk a recording of this configuration
+    /// may have: the writer's chunk size plus one message (doubled, and a
+    /// MiB for schemas and channels). A chunk that claims more is refused
+    /// before it is decompressed.
+    pub fn chunk_limit(&self) -> u64 {
+        let limit =
+            (2 * WRITER_CHUNK + (1 << 20)).saturating_add(self.message_limit().saturating_mul(2));
+        limit.min(super::reader::RECORD_LIMIT)
+    }
+}
+
+/// Checks a msgpack payload's container headers before it is decoded:
+/// no array longer than `max_array`, no map with more than a wire type's
+/// fields, no deeper nesting than a wire type's. Walks the headers without
+/// allocating, so a payload of a billion one-byte zeros claimed as one
+/// array is refused at its header. The first violation, in words.
+pub fn bounded(data: &[u8], max_array: usize) -> Result<(), String> {
+    walk(data, max_array).map(drop)
+}
+
+/// The longest array of a msgpack payload (after [`bounded`]'s checks with
+/// `max_array`).
+pub fn longest_array(data: &[u8], max_array: usize) -> Result<usize, String> {
+    walk(data, max_array)
+}
+
+fn walk(data: &[u8], max_array: usize) -> Result<usize, String> {
+    /// What a value's header says: entries of an array or map that
+    /// follow, and bytes to skip after the header.
+    enum Head {
+        Array(u64),
+        Map(u64),
+        Skip(u64),
+    }
+    let short = || "the payload ends inside a value".to_string();
+    // A big-endian length of `n` bytes at `p`.
+    let be = |p: usize, n: usize| -> Result<u64, String> {
+        let b = data.get(p..p + n).ok_or_else(short)?;
+        Ok(b.iter().fold(0u64, |a, &x| (a << 8) | x as u64))
+    };
+    let mut p = 0usize;
+    // Values still to read at each open level.
+    let mut open: Vec<u64> = vec![1];
+    let mut longest = 0usize;
+    while let Some(left) = open.last_mut() {
+        if *left == 0 {
+            open.pop();
+            continue;
+        }
+        *left -= 1;
+        let b = *data.get(p).ok_or_else(short)?;
+        p += 1;
+        let head = match b {
+            0x00..=0x7f | 0xe0..=0xff | 0xc0 | 0xc2 | 0xc3 => Head::Skip(0),
+            0x80..=0x8f => Head::Map((b & 0x0f) as u64),
+            0x90..=0x9f => Head::Array((b & 0x0f) as u64),
+            0xa0..=0xbf => Head::Skip((b & 0x1f) as u64),
+            0xc4 | 0xd9 => Head::Skip(be(p, 1)? + 1),
+            0xc5 | 0xda => Head::Skip(be(p, 2)? + 2),
+            0xc6 | 0xdb => Head::Skip(be(p, 4)? + 4),
+            0xc7 => Head::Skip(be(p, 1)? + 2),
+            0xc8 => Head::Skip(be(p, 2)? + 3),
+            0xc9 => Head::Skip(be(p, 4)? + 5),
+            0xcc | 0xd0 => Head::Skip(1),
+            0xcd | 0xd1 => Head::Skip(2),
+            0xca | 0xce | 0xd2 => Head::Skip(4),
+            0xcb | 0xcf | 0xd3 => Head::Skip(8),
+            0xd4 => Head::Skip(2),
+            0xd5 => Head::Skip(3),
+            0xd6 => Head::Skip(5),
+            0xd7 => Head::Skip(9),
+            0xd8 => Head::Skip(17),
+            0xdc => Head::Array(be(p, 2)?),
+            0xdd => Head::Array(be(p, 4)?),
+            0xde => Head::Map(be(p, 2)?),
+            0xdf => Head::Map(be(p, 4)?),
+            0xc1 => return Err("byte 0xc1 at the start of a value is no msgpack".into()),
+        };
+        let entries = match head {
+            Head::Skip(n) => {
+                if n > (data.len() - p) as u64 {
+                    return Err(short());
+                }
+                p += n as usize;
+                continue;
+            }
+            Head::Array(n) => {
+                p += if b >= 0xdc { 2 << (b - 0xdc) } else { 0 };
+                if n > max_array as u64 {
+                    return Err(format!(
+                        "an array of {n} entries, more than the {max_array} allowed"
+                    ));
+                }
+                longest = longest.max(n as usize);
+                n
+            }
+            Head::Map(n) => {
+                p += if b >= 0xde { 2 << (b - 0xde) } else { 0 };
+                if n > MAP_LIMIT as u64 {
+                    return Err(format!(
+                        "a map of {n} entries, more than any message has fields ({MAP_LIMIT})"
+                    ));
+                }
+                2 * n
+            }
+        };
+        if open.len() > DEPTH_LIMIT {
+            return Err(format!(
+                "values nested deeper than in any message ({DEPTH_LIMIT} levels)"
+            ));
+        }
+        open.push(entries);
+    }
+    Ok(longest)
+}
+
+/// Checks a message's content against its channel's invariants, whatever
+/// its channel: the one check that every reader which calls a file whole
+/// (`info` and the study's scan, `analyze`'s first pass, `recover`) makes
+/// on every message.
+pub fn check_message(m: &Recorded, e: &Expect) -> Result<(), MessageError> {
+    match m.topic {
+        Topic::Particles => m.decode_checked::<ParticlesMsg>(e).map(drop),
+        Topic::Tracers => m.decode_checked::<TracersMsg>(e).map(drop),
+        Topic::Slices => m.decode_checked::<SlicesMsg>(e).map(drop),
+        Topic::Diagnostics => m.decode_checked::<DiagnosticsMsg>(e).map(drop),
+        Topic::Checkpoint => m.decode_checked::<CheckpointMsg>(e).map(drop),
+        Topic::Stop => m.decode_checked::<StopMsg>(e).map(drop),
+        Topic::Foxglove => super::foxglove::check(&m.data, e),
     }
 }
 
@@ -368,11 +573,40 @@ impl Invariants for CheckpointMsg {
         })
         .or_else(|| finite("inflow_debt", &[self.inflow_debt]))
         .or_else(|| {
+            finite(
+                "counters.overlap_max_bits",
+                &[f64::from_bits(self.counters.overlap_max_bits)],
+            )
+        })
+        .or_else(|| {
+            len_is(
+                "counters.overlap_sum_fixed",
+                self.counters.overlap_sum_fixed.len(),
+                2,
+            )
+        })
+        .or_else(|| {
             self.id
                 .last()
                 .filter(|&&last| last >= self.next_id)
                 .map(|last| format!("next_id = {} is not above the last id {last}", self.next_id))
         })
+        .or_else(|| self.hash_violation())
+    }
+}
+
+impl CheckpointMsg {
+    /// The state's arrays against its recorded `state_hash` (after the
+    /// lengths were checked): part of a checkpoint's invariants, so that
+    /// every checked read of a checkpoint or of a `/stop`'s state (which
+    /// resume continues from) refuses a damaged state, not only a resume.
+    fn hash_violation(&self) -> Option<String> {
+        let state = match self.dim {
+            2 => self.to_state::<2>().map(drop),
+            3 => self.to_state::<3>().map(drop),
+            d => return Some(format!("dim = {d}, must be 2 or 3")),
+        };
+        state.err().map(|e| e.detail)
     }
 }
 

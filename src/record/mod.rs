@@ -107,7 +107,6 @@ impl Recorded {
     where
         T: serde::Deserialize<'a> + check::Invariants,
     {
-        let m: T = self.decode()?;
         if T::TOPIC != self.topic {
             return Err(MessageError::new(
                 self.topic.name(),
@@ -115,8 +114,24 @@ impl Recorded {
                 format!("decoded as {}", T::TOPIC),
             ));
         }
+        // Every array's length against what the channel may hold, before
+        // the decoder allocates it.
+        check::bounded(&self.data, e.array_limit(T::TOPIC)).map_err(|d| {
+            MessageError::new(
+                self.topic.name(),
+                Some(self.step),
+                format!("{d} (no array of this channel can be longer in this recording: the most particles a state of its box may hold, or its tracer pool, times D, or its base grid's boxes); refused before decoding"),
+            )
+        })?;
+        let m: T = self.decode()?;
         m.check(e)?;
         Ok(m)
+    }
+
+    /// Checks the content against the channel's invariants
+    /// ([`check::check_message`]), whatever the channel.
+    pub fn check(&self, e: &check::Expect) -> Result<(), MessageError> {
+        check::check_message(self, e)
     }
 }
 
@@ -169,9 +184,18 @@ impl RawMessage {
 /// A duplicated, dropped, dropped-in or reordered chunk breaks it. Checked
 /// on the message headers (log_time in ns), so a pass that skips most
 /// payloads still checks every message.
+///
+/// And the shape of a run, so that every message lies in a part that can be
+/// re-simulated: a recording starts with step 0, whose last message is the
+/// checkpoint there (nothing after step 0 comes before a checkpoint: such
+/// steps have no state to re-simulate them from), and a `/stop` is its last
+/// message (a resume drops it, so nothing may follow it).
 #[derive(Clone, Debug)]
 struct Order {
     last: Option<(u64, Topic)>,
+    /// Whether a checkpoint was read (or the stream starts after a seek,
+    /// which goes to a checkpoint's chunk).
+    checkpointed: bool,
     /// Per topic: the last log_time (unknown after a seek) and the largest
     /// gap allowed [ns].
     per_topic: Vec<(Topic, Option<u64>, u64)>,
@@ -202,6 +226,7 @@ impl Order {
         }
         Order {
             last: None,
+            checkpointed: !from_start,
             per_topic,
             end: observer::log_time(id.target, dt) + 1,
             relaxed_until: id
@@ -214,6 +239,20 @@ impl Order {
 
     fn next(&mut self, t: Topic, log_time: u64) -> Result<(), MessageError> {
         let err = |detail: String| Err(MessageError::new(t.name(), None, detail));
+        if let Some((lt, Topic::Stop)) = self.last {
+            return err(format!(
+                "a message after the /stop at log_time {lt} ns: a stop is a run's last message (a resume drops it), so nothing may follow it but the file's end; the messages after it were appended and cannot be verified"
+            ));
+        }
+        if !self.checkpointed && log_time > 0 {
+            return err(
+                "comes before any checkpoint: a recording starts with its checkpoint at step 0, and without it the steps from 0 up to its first checkpoint have no state to re-simulate them from, so nothing can verify them"
+                    .into(),
+            );
+        }
+        if t == Topic::Checkpoint {
+            self.checkpointed = true;
+        }
         if let Some((lt, lk)) = self.last {
             if (log_time, t) <= (lt, lk) {
                 return err(format!(
@@ -277,7 +316,8 @@ impl MessageStream {
 
     /// A stream over a reader of a recording of identity `id`, opened at
     /// the start of its data (after its identity records).
-    pub fn with(reader: Reader, id: Identity) -> Self {
+    pub fn with(mut reader: Reader, id: Identity) -> Self {
+        reader.limit_chunks(id.expect.chunk_limit());
         MessageStream {
             good_until: reader.offset(),
             order: Order::new(&id, true),
@@ -288,7 +328,8 @@ impl MessageStream {
 
     /// A stream over a reader that was moved to a chunk further on
     /// ([`Reader::seek_to`]): the order is checked from there on.
-    pub fn after_seek(reader: Reader, id: Identity) -> Self {
+    pub fn after_seek(mut reader: Reader, id: Identity) -> Self {
+        reader.limit_chunks(id.expect.chunk_limit());
         MessageStream {
             good_until: reader.offset(),
             order: Order::new(&id, false),

@@ -203,6 +203,9 @@ pub struct Reader {
     crc: Option<crc32fast::Hasher>,
     /// That CRC just before the data end record.
     data_crc: Option<u32>,
+    /// Largest decompressed chunk accepted ([`RECORD_LIMIT`] unless
+    /// [`Reader::limit_chunks`] narrowed it).
+    chunk_limit: u64,
     /// Profile string from the header.
     pub profile: String,
     /// Library string from the header.
@@ -266,6 +269,7 @@ impl Reader {
             chunk_at: 0,
             crc: Some(crc),
             data_crc: None,
+            chunk_limit: RECORD_LIMIT,
             profile: String::new(),
             library: String::new(),
         };
@@ -314,6 +318,15 @@ impl Reader {
     /// out (where a reader must seek to read them again).
     pub fn chunk_offset(&self) -> u64 {
         self.chunk_at
+    }
+
+    /// Refuses, from here on, a chunk whose decompressed size is above
+    /// `limit` (at most [`RECORD_LIMIT`]) before decompressing it: a
+    /// reader that knows the recording's configuration knows how large its
+    /// chunks can be (see `check::Expect::chunk_limit`), so a few hundred
+    /// kB that decompress to a GB are refused at the chunk's header.
+    pub fn limit_chunks(&mut self, limit: u64) {
+        self.chunk_limit = limit.min(RECORD_LIMIT);
     }
 
     /// The channels seen so far (id to topic).
@@ -534,12 +547,20 @@ impl Reader {
             offset: at,
             detail,
         };
-        if h.uncompressed_size > RECORD_LIMIT {
+        if h.uncompressed_size > self.chunk_limit {
+            let why = if self.chunk_limit < RECORD_LIMIT {
+                " (for this recording's configuration: the writer's 8 MiB chunks plus its largest possible message, twice)"
+            } else {
+                ""
+            };
             return Err(ReadError::BadLength {
                 path: self.path.clone(),
                 offset: at,
                 claimed: h.uncompressed_size,
-                limit: format!("the limit for a decompressed chunk is {RECORD_LIMIT} bytes"),
+                limit: format!(
+                    "the limit for a decompressed chunk is {} bytes{why}",
+                    self.chunk_limit
+                ),
             });
         }
         let raw: Vec<u8> = match h.compression.as_str() {

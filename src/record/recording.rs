@@ -236,6 +236,16 @@ impl Recording {
             None => (id.config_toml.clone(), id.cfg.clone()),
         };
         let mut warnings = Vec::new();
+        if let Some(e) = &s.error {
+            // What the reader refused (damage, messages after a /stop) is
+            // not carried over: the run continues from before it.
+            warnings.push(format!(
+                "note: {} is readable only up to byte {} ({}); nothing after that is copied, and the run continues from step {from}",
+                input.display(),
+                s.good_until,
+                e.lines().next().unwrap_or("")
+            ));
+        }
         if recorded.hash_hex() != id.cfg.hash_hex() {
             warnings.push(format!(
                 "note: step {from} was made with an earlier configuration of this recording (hash {}; its config.toml, hash {}, was forced in after it), so the run continues with that one{}, as the run that checkpoint belongs to",

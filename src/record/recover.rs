@@ -10,16 +10,13 @@
 //! clean. The output follows the `.partial` protocol; if nothing can be
 //! kept, or writing fails, no output is left behind.
 
-use super::check::Expect;
 use super::identity::Identity;
 use super::observer::Message;
 use super::output::{partial_path, Claim, Output};
-use super::wire::{
-    CheckpointMsg, DiagnosticsMsg, ParticlesMsg, SlicesMsg, StopMsg, Topic, TracersMsg,
-};
+use super::wire::Topic;
 use super::writer::{Recorder, RunMeta, SyncFile};
-use super::{MessageStream, Recorded};
-use crate::error::{Error, MessageError, Result};
+use super::MessageStream;
+use crate::error::{Error, Result};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -74,19 +71,6 @@ impl RecoverReport {
             (None, None) => s += "nothing dropped: the file was intact",
         }
         s
-    }
-}
-
-/// Checks a message's content against its channel's invariants.
-fn check_message(m: &Recorded, e: &Expect) -> std::result::Result<(), MessageError> {
-    match m.topic {
-        Topic::Particles => m.decode_checked::<ParticlesMsg>(e).map(drop),
-        Topic::Tracers => m.decode_checked::<TracersMsg>(e).map(drop),
-        Topic::Slices => m.decode_checked::<SlicesMsg>(e).map(drop),
-        Topic::Diagnostics => m.decode_checked::<DiagnosticsMsg>(e).map(drop),
-        Topic::Checkpoint => m.decode_checked::<CheckpointMsg>(e).map(drop),
-        Topic::Stop => m.decode_checked::<StopMsg>(e).map(drop),
-        Topic::Foxglove => super::foxglove::check(&m.data, e),
     }
 }
 
@@ -146,9 +130,7 @@ fn rewrite(
     let (mut chunk, mut in_chunk) = (st.good_until(), 0u64);
     loop {
         let next = st.next_message().and_then(|m| match m {
-            Some(m) => check_message(&m, &expect)
-                .map(|()| Some(m))
-                .map_err(Error::from),
+            Some(m) => m.check(&expect).map(|()| Some(m)).map_err(Error::from),
             None => Ok(None),
         });
         match next {

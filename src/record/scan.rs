@@ -45,7 +45,9 @@ pub struct Scan {
     pub last_step: Option<u64>,
     /// Whether the file is a complete recording: every CRC matches (chunks,
     /// data section, summary), the summary and footer are whole, every
-    /// message is in order, the run was not stopped early, and its
+    /// message is in order (from the checkpoint at step 0, nothing after a
+    /// stop) and keeps its channel's invariants (a checkpoint's and a
+    /// stop's state its hash), the run was not stopped early, and its
     /// checkpoints reach the target step of its metadata.
     pub complete: bool,
     /// What keeps it from being complete (empty if it is).
@@ -198,18 +200,9 @@ impl Scan {
         self.first_step = Some(self.first_step.map_or(st, |f| f.min(st)));
         self.last_step = Some(self.last_step.map_or(st, |l| l.max(st)));
         match m.topic {
-            Topic::Checkpoint => {
-                self.checkpoints.push(st);
-                self.checkpoint_chunks.push(chunk);
-            }
             Topic::Diagnostics => self.last_diagnostics = Some(m.decode_checked(e)?),
             Topic::Stop => {
-                #[derive(serde::Deserialize)]
-                struct Head {
-                    step: u64,
-                    reason: String,
-                }
-                let h: Head = m.decode()?;
+                let h: StopMsg = m.decode_checked(e)?;
                 self.stopped = Some(StopPoint {
                     step: h.step,
                     reason: h.reason,
@@ -217,6 +210,15 @@ impl Scan {
                 });
             }
             _ => {}
+        }
+        // Every message's content, so that "complete" covers it (the
+        // diagnostics and the stop were checked as they were decoded).
+        if !matches!(m.topic, Topic::Diagnostics | Topic::Stop) {
+            m.check(e)?;
+        }
+        if m.topic == Topic::Checkpoint {
+            self.checkpoints.push(st);
+            self.checkpoint_chunks.push(chunk);
         }
         Ok(())
     }

@@ -93,6 +93,12 @@ pub fn describe(t: Topic, recorded: &[u8], replayed: &[u8]) -> String {
             replayed.len()
         )
     };
+    // The recorded payload may be forged: no array of it is decoded that is
+    // longer than the longest the replay produced.
+    let longest = crate::record::check::longest_array(replayed, usize::MAX).unwrap_or(0);
+    if let Err(e) = crate::record::check::bounded(recorded, longest) {
+        return format!("the recorded payload holds {e} (the longest array the replay produced)");
+    }
     match t {
         Topic::Particles => match (
             decode::<ParticlesMsg>(recorded),

@@ -361,7 +361,8 @@ impl Segments {
                     }
                 }
                 Topic::Stop => {
-                    self.done = true;
+                    // Read on to the end: the stream refuses anything after
+                    // a stop, and the data section's CRC is checked there.
                     let Some((start, msgs)) = self.open.take() else {
                         continue;
                     };
@@ -643,7 +644,8 @@ fn verify_job(job: &Job) -> Result<Verdict> {
 fn verify_initial(cfg: &RunConfig, recorded: &[Recorded]) -> Result<Verdict> {
     let mut sim = AnySim::new(cfg)?;
     let mut obs = Observer::of(cfg)?;
-    for (k, m) in obs.observe(&mut sim, true, false).iter().enumerate() {
+    let produced = obs.observe(&mut sim, true, false);
+    for (k, m) in produced.iter().enumerate() {
         let Some(r) = recorded.get(k) else {
             return Ok(Verdict::Mismatch {
                 step: 0,
@@ -653,6 +655,15 @@ fn verify_initial(cfg: &RunConfig, recorded: &[Recorded]) -> Result<Verdict> {
         if let Some(what) = compare(m, r) {
             return Ok(Verdict::Mismatch { step: 0, what });
         }
+    }
+    if let Some(r) = recorded.get(produced.len()) {
+        return Ok(Verdict::Mismatch {
+            step: 0,
+            what: format!(
+                "the recording has {} at step {} that a fresh start does not produce",
+                r.topic, r.step
+            ),
+        });
     }
     Ok(Verdict::Match { messages: 0 })
 }
