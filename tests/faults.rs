@@ -594,17 +594,20 @@ fn forced_resumes_keep_every_configuration_so_the_result_verifies_extends_and_re
         info_json(&c)["earlier_configs"].as_array().unwrap().len(),
         1
     );
+    chanmix([os("analyze"), b.as_os_str(), os("--resimulate")]).ok();
     // Across the forces only when asked (each configuration's steps
     // re-simulated with it, the last one's parameters labelling them).
-    chanmix([os("analyze"), b.as_os_str(), os("--resimulate")])
-        .fails(2, &["more than one configuration", "--mixed-configs"]);
-    chanmix([
+    let all = [
         os("analyze"),
         b.as_os_str(),
         os("--resimulate"),
-        os("--mixed-configs"),
-    ])
-    .ok();
+        os("--from-step"),
+        os("0"),
+    ];
+    chanmix(all).fails(2, &["more than one configuration", "--mixed-configs"]);
+    let mut mixed = all.to_vec();
+    mixed.push(os("--mixed-configs"));
+    chanmix(mixed).ok();
 
     // Resumed from before the force point without --set: the steps there
     // were made with the recorded config, which the resume takes back, so
@@ -750,10 +753,35 @@ fn checkpoint_of_another_format_version_or_damaged_state() {
         },
         |_| false,
     );
+    // Every reader refuses it (its hash is one of a checkpoint's
+    // invariants), so a resume continues from the checkpoint before it,
+    // naming the damage, and reproduces the original run.
     let out2 = dir.join("out2.mcap");
-    chanmix([os("resume"), dmg.as_os_str(), os("-o"), out2.as_os_str()])
-        .fails(3, &["/checkpoint at step 30000", "the state is damaged"]);
-    assert!(!out2.exists() && !dir.join("out2.mcap.partial").exists());
+    let o = chanmix([
+        os("resume"),
+        dmg.as_os_str(),
+        os("--quiet"),
+        os("-o"),
+        out2.as_os_str(),
+    ])
+    .ok();
+    for n in [
+        "/checkpoint at step 30000",
+        "the state is damaged",
+        "from step 20000",
+    ] {
+        assert!(o.stderr.contains(n), "{n}: {}", o.stderr);
+    }
+    assert_same_messages(&r, &out2);
+    let v = info_json(&dmg);
+    assert_eq!(v["complete"], false);
+    assert!(
+        v["error"]
+            .as_str()
+            .unwrap()
+            .contains("the state is damaged"),
+        "{v}"
+    );
 }
 
 #[test]

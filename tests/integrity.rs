@@ -819,7 +819,7 @@ fn f02_nothing_may_follow_a_stop() {
     ])
     .ok();
     assert!(
-        o.stderr.contains("readable only up to byte"),
+        o.stderr.contains("nothing from there on is copied"),
         "{}",
         o.stderr
     );
@@ -877,7 +877,7 @@ fn f03_a_stops_state_is_hashed_wherever_it_is_read() {
     .ok();
     for n in needles
         .iter()
-        .chain(&["readable only up to byte", "from step 10000"])
+        .chain(&["nothing from there on is copied", "from step 10000"])
     {
         assert!(o.stderr.contains(n), "{n}: {}", o.stderr);
     }

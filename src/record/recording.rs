@@ -240,9 +240,8 @@ impl Recording {
             // What the reader refused (damage, messages after a /stop) is
             // not carried over: the run continues from before it.
             warnings.push(format!(
-                "note: {} is readable only up to byte {} ({}); nothing after that is copied, and the run continues from step {from}",
+                "note: {} is damaged: {}; nothing from there on is copied, and the run continues from step {from}",
                 input.display(),
-                s.good_until,
                 e.lines().next().unwrap_or("")
             ));
         }
