@@ -480,6 +480,8 @@ fn run_points(a: RunPointArgs) -> Result<()> {
                 p.point.id,
                 if from_step == 0 {
                     "recorded and analysed".to_string()
+                } else if from_step >= p.point.target {
+                    "analysed; the recording was complete already".to_string()
                 } else {
                     format!("resumed at step {from_step}, recorded and analysed")
                 }

@@ -407,8 +407,17 @@ pub fn build(ws: &Workspace) -> Result<StudyReport, StudyError> {
             id: p.point.id.clone(),
             label: p.label(),
             dim,
-            reynolds: p.point.cfg.turbulence.reynolds,
-            volume_fraction: p.point.cfg.particles.volume_fraction,
+            // The state point's values, as the label (the same as the
+            // configuration's unless the point is inconsistent, and then
+            // the row says so and is not used).
+            reynolds: match sp.get("reynolds") {
+                Some(Value::Float(r)) => *r,
+                _ => p.point.cfg.turbulence.reynolds,
+            },
+            volume_fraction: match sp.get("volume_fraction") {
+                Some(Value::Float(v)) => *v,
+                _ => p.point.cfg.particles.volume_fraction,
+            },
             seed: match sp.get("seed") {
                 Some(Value::Int(s)) => *s,
                 _ => p.point.cfg.seed as i64,

@@ -367,6 +367,12 @@ impl Workspace {
 
     /// The workspace of a point directory (`ROOT/workspace/<id>`) and the point.
     pub fn of_point(dir: &Path) -> Result<(Workspace, PointDir), StudyError> {
+        // A point directory that is a link would put its files elsewhere.
+        if is_link(dir) {
+            return Err(StudyError::Link {
+                path: dir.to_path_buf(),
+            });
+        }
         let dir = std::fs::canonicalize(dir).map_err(|e| StudyError::io(dir, e))?;
         let not = |why: &str| StudyError::NotAPoint {
             path: dir.clone(),
@@ -422,6 +428,12 @@ impl Workspace {
                 )
             })
             .collect();
+        if is_link(dir) {
+            problems.push(
+                "the point's directory is a symbolic link: its files would be written outside the workspace (replace the link by the directory)"
+                    .into(),
+            );
+        }
         // What the study and the state point make of this point.
         match self.study.point_of(&self.root, &sp, Some(&cfg_text)) {
             Ok(want) => {
