@@ -1057,8 +1057,14 @@ fn a_truncated_analysis_is_shown_as_needing_analysis_and_redone_from_the_recordi
     // What the report tells the user to do works: the analysis is redone,
     // the recording kept, the damaged file moved aside.
     let r = ok(&t, &["study", "run-point", s(&d)]);
-    assert!(!r.stderr.contains("complete already"), "{}", r.stderr);
+    assert!(!r.stderr.contains("nothing to do"), "{}", r.stderr);
     assert!(r.stderr.contains("analysis.json.old-1"), "{}", r.stderr);
+    assert!(
+        r.stderr
+            .contains("analysed; the recording was complete already"),
+        "{}",
+        r.stderr
+    );
     assert_eq!(
         std::fs::read(d.join("analysis.json.old-1")).unwrap(),
         &good[..1000]
