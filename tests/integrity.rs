@@ -576,7 +576,8 @@ fn rough_edges_are_clean_errors() {
     let o = chanmix(["run", "--config", "missing.toml"]).fails(2, &["missing.toml"]);
     assert_eq!(o.stderr.matches("(os error 2)").count(), 1, "{}", o.stderr);
     // A long number in exponent form.
-    let o = chanmix(["run", "--set", "material.radius=1e300"]).fails(2, &["8e300 m"]);
+    let o =
+        chanmix(["run", "--set", "material.radius=1e300"]).fails(2, &["material.radius = 1e300"]);
     assert!(!o.stderr.contains("000000000000"), "{}", o.stderr);
     // A negative count is a range error.
     chanmix(["run", "--steps", "-5"]).fails(2, &["-5", "must be a whole number >= 0"]);
