@@ -44,6 +44,13 @@ pub enum OutputError {
         /// The partial file.
         partial: PathBuf,
     },
+    /// A recording's partial that holds nothing to resume from (a run
+    /// aborted before its first durable checkpoint, or damaged there).
+    #[error("{} exists but holds no checkpoint to resume from (a run aborted before its first checkpoint, or damaged): pass --overwrite to start afresh", partial.display())]
+    PartialUnresumable {
+        /// The partial.
+        partial: PathBuf,
+    },
     /// A partial that an earlier writer left behind (a crash, a kill).
     #[error("{} exists, left by an interrupted writer: pass --overwrite to replace it (or remove it)", partial.display())]
     Leftover {
@@ -100,6 +107,7 @@ impl OutputError {
             OutputError::Exists { .. }
             | OutputError::PartialExists { .. }
             | OutputError::Leftover { .. }
+            | OutputError::PartialUnresumable { .. }
             | OutputError::NotRegular { .. }
             | OutputError::NotDirectory { .. }
             | OutputError::NotOwned { .. } => ErrorKind::BadInput,

@@ -828,8 +828,27 @@ fn existing_output_is_refused_without_overwrite() {
         os("-o"),
         out2.as_os_str(),
     ])
-    .fails(2, &["out2.mcap.partial exists", "chanmix resume"]);
+    .fails(
+        2,
+        &[
+            "out2.mcap.partial exists",
+            "no checkpoint to resume from",
+            "--overwrite",
+        ],
+    );
     assert_eq!(std::fs::read(&partial).unwrap(), b"interrupted");
+    // One that holds checkpoints is offered to `resume` (issue 21, F15: the
+    // advice is given only where it can work).
+    let out3 = dir.join("out3.mcap");
+    std::fs::copy(&r, partial_of(&out3)).unwrap();
+    chanmix([
+        os("record"),
+        os("--steps"),
+        os("100"),
+        os("-o"),
+        out3.as_os_str(),
+    ])
+    .fails(2, &["out3.mcap.partial exists", "chanmix resume"]);
 }
 
 #[test]

@@ -29,7 +29,7 @@
 use super::check::Expect;
 use super::identity;
 use super::observer::{Message, Observer};
-use super::output::{lock_input, partial_path, Claim, Output};
+use super::output::{lock_input, partial_path, Claim, Output, OutputError};
 use super::scan::{scan, Scan};
 use super::stop::{Deadline, StopFlag, StopReason};
 use super::wire::{CheckpointMsg, Topic, WindowWire};
@@ -197,7 +197,13 @@ impl Recording {
             reuse_partial: false,
             disposable: false,
         };
-        let output = Output::claim(out, &partial_path(out), claim)?;
+        let output = Output::claim(out, &partial_path(out), claim).map_err(|e| match e {
+            // Offer `resume` only for a partial it can continue.
+            OutputError::PartialExists { partial } if !resumable(&partial) => {
+                OutputError::PartialUnresumable { partial }
+            }
+            e => e,
+        })?;
         let rec = Recorder::create(SyncFile::new(output.file()?), &meta, &cfg.to_toml())?;
         let mut writer = Background::spawn(rec);
         let mut sim = AnySim::new(cfg)?;
@@ -657,4 +663,10 @@ fn copy_until(
         }
     }
     Ok(())
+}
+
+/// Whether `partial` holds a checkpoint or a stop point that `resume` can
+/// continue from (what the advice to resume it needs).
+fn resumable(partial: &Path) -> bool {
+    super::scan(partial).is_ok_and(|s| !s.checkpoints.is_empty() || s.stopped.is_some())
 }
