@@ -13,9 +13,15 @@ fn main() {
     };
     let commit = git(&["rev-parse", "--short=12", "HEAD"]).unwrap_or_else(|| "unknown".into());
     println!("cargo:rustc-env=CHANMIX_COMMIT={commit}");
-    // Rebuild when HEAD moves: HEAD itself and the branch it names.
-    println!("cargo:rerun-if-changed=.git/HEAD");
+    // Rebuild when HEAD moves: HEAD itself and the branch it names, where
+    // git keeps them (in a worktree `.git` is a file, and a path under it
+    // that does not exist would make cargo rerun this on every build).
+    if let Some(head) = git(&["rev-parse", "--git-path", "HEAD"]) {
+        println!("cargo:rerun-if-changed={head}");
+    }
     if let Some(r) = git(&["symbolic-ref", "-q", "HEAD"]) {
-        println!("cargo:rerun-if-changed=.git/{r}");
+        if let Some(p) = git(&["rev-parse", "--git-path", &r]) {
+            println!("cargo:rerun-if-changed={p}");
+        }
     }
 }
