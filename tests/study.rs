@@ -1264,7 +1264,7 @@ fn init_force_changes_nothing_while_a_runner_holds_a_point_it_would_move_aside()
 
 #[test]
 fn a_dropped_point_lock_is_free_at_once_while_other_threads_spawn_processes() {
-    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
     use std::sync::Arc;
     let t = TmpDir::new("study-lockspawn");
     let f = small_study(&t, "lockspawn", "[1]", 10, 0.5, "");
@@ -1275,21 +1275,31 @@ fn a_dropped_point_lock_is_free_at_once_while_other_threads_spawn_processes() {
     // Each spawn forks this process: the child holds a duplicate of every
     // descriptor open at that moment, a held lock's included, until exec.
     let stop = Arc::new(AtomicBool::new(false));
+    let spawned = Arc::new(AtomicU64::new(0));
     let spawners: Vec<_> = (0..2)
         .map(|_| {
             let stop = stop.clone();
+            let spawned = spawned.clone();
             std::thread::spawn(move || {
-                let mut n = 0u64;
                 while !stop.load(Ordering::Relaxed) {
                     let _ = Command::new("true").stdin(Stdio::null()).status();
-                    n += 1;
+                    spawned.fetch_add(1, Ordering::Relaxed);
                 }
-                n
             })
         })
         .collect();
+    // The rounds must overlap the spawning: go on until both spawners have
+    // forked a good many children (a loaded machine starts threads late;
+    // counting rounds alone once let all 400 finish before the first fork).
     let mut held_on = Vec::new();
-    for k in 0..400 {
+    let mut rounds = 0u64;
+    let t0 = std::time::Instant::now();
+    while rounds < 400 || spawned.load(Ordering::Relaxed) < 200 {
+        assert!(
+            t0.elapsed().as_secs() < 120,
+            "the spawners forked only {} children in 120 s",
+            spawned.load(Ordering::Relaxed)
+        );
         let lock = chanmix::study::workspace::try_lock_point(&p)
             .unwrap()
             .expect("the lock is free");
@@ -1298,14 +1308,16 @@ fn a_dropped_point_lock_is_free_at_once_while_other_threads_spawn_processes() {
             .unwrap()
             .is_none()
         {
-            held_on.push(k);
+            held_on.push(rounds);
         }
+        rounds += 1;
     }
     stop.store(true, Ordering::Relaxed);
-    let spawned: u64 = spawners.into_iter().map(|h| h.join().unwrap()).sum();
-    assert!(spawned > 0);
+    for h in spawners {
+        h.join().unwrap();
+    }
     assert!(
         held_on.is_empty(),
-        "a dropped lock was still held (by a child forked meanwhile) in rounds {held_on:?} of 400"
+        "a dropped lock was still held (by a child forked meanwhile) in rounds {held_on:?} of {rounds}"
     );
 }
