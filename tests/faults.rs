@@ -1117,7 +1117,15 @@ fn disk_full_on_a_small_tmpfs() {
         .status()
         .is_ok_and(|s| s.success());
     if !ok {
-        println!("skipped: cannot mount a tmpfs here");
+        // Mounting needs root (CI runs as root); elsewhere say so loudly,
+        // and under CI=true fail rather than pass without running, as the
+        // Slurm test does.
+        let msg = "\n\n*** DISK-FULL TEST NOT RUN: cannot mount a 300 kB tmpfs here (needs root). ***\n\n";
+        eprintln!("{msg}");
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "{msg}(CI=true: refusing to pass without running)"
+        );
         return;
     }
     let _m = Mount(mnt.clone());

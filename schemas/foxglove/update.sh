@@ -3,7 +3,7 @@
 # exports (foxglove.PointCloud, foxglove.FrameTransform), from the package
 # Foxglove publishes on npm. The files are Foxglove's, not ours: they are
 # taken verbatim (pretty-printed by node) so that a viewer's own schema and
-# ours are the same document. tests/viewers.rs checks that the committed
+# ours are the same document. tests/e2e/viewers.rs checks that the committed
 # copies equal the package's.
 #
 #   bash schemas/foxglove/update.sh [VERSION]     (default: the pinned one)

@@ -6,7 +6,7 @@
 //!
 //! The schemas are Foxglove's own JSON Schemas, vendored verbatim from the
 //! npm package `@foxglove/schemas` (`schemas/foxglove/`, refreshed by
-//! `schemas/foxglove/update.sh`; tests/viewers.rs checks the copies against
+//! `schemas/foxglove/update.sh`; tests/e2e/viewers.rs checks the copies against
 //! the package), so every message validates against what Foxglove
 //! publishes.
 //!

@@ -6,7 +6,7 @@
 //! (`300.0`, `1e-07`, `0.2`), ASCII only. [`StatePoint::to_json`] writes
 //! exactly those bytes, so that `signac.get_project(DIR)` opens a workspace
 //! laid out by chanmix and finds each point under the id we gave it (checked
-//! against the real signac package by `tests/study.rs`).
+//! against the real signac package by `tests/e2e/study.rs`).
 
 use md5::{Digest, Md5};
 use std::collections::BTreeMap;

@@ -9,6 +9,10 @@ use std::process::Command;
 /// (apt, as root; with their recommends if `recommends`: a browser wants
 /// its fonts, ParaView's interpreter not its GUI).
 pub fn install(packages: &[&str], provides: &[&str], recommends: bool) -> Result<(), String> {
+    // The reader and browser tests run side by side in one binary, and
+    // two apt-get at once fail on dpkg's lock: one install at a time.
+    static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let present = || provides.iter().all(|p| Path::new(p).exists());
     if present() {
         return Ok(());

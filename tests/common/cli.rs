@@ -1,8 +1,8 @@
 //! Helpers of the tests that drive `chanmix study ...` through the binary
-//! (tests/study.rs, tests/report.rs): a fixed rate file, so that no test
+//! (tests/e2e/study.rs, tests/e2e/report.rs): a fixed rate file, so that no test
 //! measures the machine, and runners that keep the exit code and both
 //! streams and fail on a panic. Included with
-//! `#[path = "common/cli.rs"] mod cli;` after `mod rec;`.
+//! `#[path = "../common/cli.rs"] mod cli;` beside `mod rec;`.
 #![allow(dead_code)]
 
 use super::rec::{bin, TmpDir};

@@ -1,8 +1,8 @@
-//! Helpers of the recording tests (tests/recording.rs, faults.rs, kill.rs):
+//! Helpers of the recording tests (tests/e2e/, faults.rs, mutations.rs, slurm.rs):
 //! running the binary, temporary directories, streaming comparison of two
 //! recordings, rewriting a recording through a `Recorder`, and walking the
 //! top-level records of a file. Included with
-//! `#[path = "common/rec.rs"] mod rec;`.
+//! `#[path = "common/rec.rs"] mod rec;` (`../common/rec.rs` from tests/e2e/).
 #![allow(dead_code)]
 
 use chanmix::record::observer::Message;
@@ -51,9 +51,14 @@ fn root() -> &'static Path {
 pub struct TmpDir(pub PathBuf);
 
 impl TmpDir {
-    /// A fresh directory `name` (emptied if it exists).
+    /// A fresh directory `name` (emptied if it exists), under a folder
+    /// named after the calling test file: the tests of several files share
+    /// one binary and so one root, and two of them may pick one name.
+    #[track_caller]
     pub fn new(name: &str) -> Self {
-        let d = root().join(name);
+        let file = Path::new(std::panic::Location::caller().file());
+        let file = file.file_stem().unwrap_or(OsStr::new("t"));
+        let d = root().join(file).join(name);
         std::fs::remove_dir_all(&d).ok();
         std::fs::create_dir_all(&d).unwrap();
         TmpDir(d)

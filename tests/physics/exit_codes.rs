@@ -2,7 +2,7 @@
 //! its kind (README "Exit codes"): 0 success, 1 run failed, 2 bad input,
 //! 3 corrupt or truncated recording, 4 verification mismatch, 5 output
 //! locked by another process, 75 stopped early and resumable (130, the
-//! abort by a SIGINT after a stop signal, is in tests/stop.rs).
+//! abort by a SIGINT after a stop signal, is in tests/e2e/stop.rs).
 
 #[path = "../common/rec.rs"]
 mod rec;

@@ -5,7 +5,7 @@
 //! 20-60 s of a fresh release build (one codegen unit and thin LTO each),
 //! which was most of CI's 20 minutes; and the tests here share no
 //! process-wide state (no signal handlers, no resource limits), so they can
-//! run side by side. Run one part with `cargo test --release --test physics
+//! run side by side. Run one part with `cargo test --profile ci --test physics
 //! config::`.
 
 #[path = "../common/mod.rs"]

@@ -5,13 +5,7 @@
 //! number of times, by a wall-time limit or a signal, with two runners or a
 //! damaged recording, end byte-identical to an uninterrupted recording.
 
-#[path = "common/cli.rs"]
-mod cli;
-#[path = "common/python.rs"]
-mod python;
-#[path = "common/rec.rs"]
-mod rec;
-
+use crate::{cli, python, rec};
 use cli::{cm, ok, rate_file, repo, s};
 use rec::{bin, TmpDir};
 use std::path::{Path, PathBuf};

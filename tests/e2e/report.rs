@@ -5,15 +5,7 @@
 //! screenshot. Then the bad inputs: a single-R study, a failed analysis, a
 //! study still running, an empty workspace.
 
-#[path = "common/apt.rs"]
-mod apt;
-#[path = "common/cli.rs"]
-mod cli;
-#[path = "common/python.rs"]
-mod python;
-#[path = "common/rec.rs"]
-mod rec;
-
+use crate::{apt, cli, python, rec};
 use cli::{cm, ok, repo, s};
 use rec::TmpDir;
 use std::path::{Path, PathBuf};

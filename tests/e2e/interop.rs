@@ -4,9 +4,7 @@
 //! `pymcap-cli doctor` reports no error. The virtual environment is made
 //! here (target/tmp/pyenv), from PyPI, with pinned versions: no manual step.
 
-#[path = "common/python.rs"]
-mod python;
-
+use crate::python;
 use python::venv;
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -3,9 +3,7 @@
 //! copies, branching with `--from-step`/`--until-step`/`--extend`, and a
 //! tampered frame that `replay --verify` pins to its step, particle and field.
 
-#[path = "common/rec.rs"]
-mod rec;
-
+use crate::rec;
 use chanmix::record::observer::Message;
 use chanmix::record::reader::{Event, Reader};
 use chanmix::record::wire::{decode, encode, ParticlesMsg, Topic};

@@ -1,11 +1,9 @@
 //! Integrity (issue 8): nothing damaged is accepted, nothing running is
 //! clobbered, no input hangs or exhausts the machine. One test per finding;
-//! they drive the binary, so `CHANMIX_TEST_BIN=<older build> cargo test
-//! --test integrity` shows each of them failing on a build before the fix.
+//! they drive the binary, so `CHANMIX_TEST_BIN=<older build> cargo test --profile ci
+//! --test e2e integrity::` shows each of them failing on a build before the fix.
 
-#[path = "common/rec.rs"]
-mod rec;
-
+use crate::rec;
 use chanmix::record::wire::{decode, encode, DiagnosticsMsg, ParticlesMsg, SlicesMsg};
 use rec::*;
 use std::ffi::OsStr;

@@ -9,13 +9,7 @@
 //! schemas equal the npm package's. Bad input fails cleanly and leaves
 //! nothing behind.
 
-#[path = "common/apt.rs"]
-mod apt;
-#[path = "common/python.rs"]
-mod python;
-#[path = "common/rec.rs"]
-mod rec;
-
+use crate::{apt, python, rec};
 use rec::{chanmix, record, TmpDir};
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -4,9 +4,7 @@
 //! random moments, then a resume, gives a recording byte-identical to the
 //! uninterrupted run; a SIGINT after a stop signal aborts at once.
 
-#[path = "common/rec.rs"]
-mod rec;
-
+use crate::rec;
 use chanmix::config::RunConfig;
 use chanmix::record::{
     parse_duration, scan, Deadline, RecordOptions, Recording, ResumeOptions, RunOutcome, StopFlag,

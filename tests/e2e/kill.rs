@@ -2,9 +2,7 @@
 //! seeded random moments, then `chanmix resume` the partial: every result
 //! equals the uninterrupted run, message by message and byte for byte.
 
-#[path = "common/rec.rs"]
-mod rec;
-
+use crate::rec;
 use rec::*;
 use std::ffi::OsStr;
 use std::path::Path;
