@@ -110,14 +110,15 @@ pub enum ErrorKind {
 impl ErrorKind {
     /// The process exit code of this kind (documented in the README).
     pub fn exit_code(self) -> i32 {
-        match self {
+        let row = match self {
             ErrorKind::Failed => 1,
             ErrorKind::BadInput => 2,
             ErrorKind::Corrupt => 3,
             ErrorKind::Mismatch => 4,
             ErrorKind::Busy => 5,
-            ErrorKind::Stopped => EXIT_STOPPED,
-        }
+            ErrorKind::Stopped => 6,
+        };
+        EXIT_CODES[row].0
     }
 }
 
@@ -127,6 +128,24 @@ pub const EXIT_STOPPED: i32 = 75;
 
 /// Exit code of an immediate abort by a second SIGINT (128 + SIGINT).
 pub const EXIT_ABORTED: i32 = 130;
+
+/// Every exit code of the binary with its meaning, in order: the one table
+/// that `chanmix --help` prints, that [`ErrorKind::exit_code`] draws from,
+/// and that the README's table is tested against, so that they cannot
+/// drift apart.
+pub const EXIT_CODES: [(i32, &str); 8] = [
+    (0, "success"),
+    (1, "the run or command failed"),
+    (2, "bad input"),
+    (3, "corrupt or truncated recording"),
+    (4, "verification mismatch"),
+    (5, "busy: another process holds the output's or the input's lock"),
+    (
+        EXIT_STOPPED,
+        "stopped early: a run is resumable (chanmix resume continues it), another command's unfinished output is removed",
+    ),
+    (EXIT_ABORTED, "aborted by a SIGINT after a stop signal"),
+];
 
 /// Every error of the library.
 #[derive(Debug, thiserror::Error)]

@@ -30,19 +30,37 @@
 // implement; iterator rewrites would obscure them.
 #![allow(clippy::needless_range_loop)]
 
+// In data-path order, each module using only those above it (the error
+// vocabulary and the output protocol excepted: every layer uses them).
+/// Mixing statistics from a recording: Lambda, D, the MSD, at any slicing.
 pub mod analysis;
+/// This machine's speed, which every cost estimate is priced at.
+pub mod bench;
+/// The command line: parses, calls the library, prints.
 pub mod cli;
+/// A run's configuration: presets, TOML, validation, its cost.
 pub mod config;
+/// Errors of the whole library, and their exit codes.
 pub mod error;
+/// Recordings in the viewers' formats: XYZ, VTU/PVD, Foxglove.
 pub mod export;
+/// Fixed-size vectors and the few geometric helpers the physics shares.
 pub mod math;
+/// The one protocol by which every output file is written and locked.
 pub mod output;
+/// The paper's constants and Table I derived from R_lambda.
 pub mod params;
+/// Figures of one run's analysis.
 pub mod plot;
+/// The recording file (MCAP): its channels, writer, reader, checks, recovery.
 pub mod record;
+/// Re-simulating a recording: verification bit for bit, frames at any step.
 pub mod replay;
+/// Counter-based random streams: one per purpose, particle and step.
 pub mod rng;
+/// The simulation: state, forces, integration, boundaries, turbulence.
 pub mod sim;
+/// Parameter sweeps as signac workspaces, run here, by row or on Slurm.
 pub mod study;
 
 pub use error::{Error, ErrorKind, Result};

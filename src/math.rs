@@ -28,3 +28,15 @@ pub fn particle_measure(dim: usize, r: f64) -> f64 {
 pub fn norm<const D: usize>(v: &Vector<D>) -> f64 {
     libm::sqrt(v.dot(v))
 }
+
+/// The cell of a uniform grid of `n` cells that holds coordinate `x`, at
+/// `scale` = n / L: `floor(x * scale)`, the upper edge (and anything
+/// beyond, or a rounding just past it) in the last cell, and a negative
+/// coordinate in the first (the cast saturates). The one binning rule of
+/// the base grid: the recorder counts particles with it and the analyser
+/// re-bins frames with it, so a re-simulated count equals the recorded one
+/// bit for bit.
+#[inline]
+pub fn grid_cell(x: f64, scale: f64, n: usize) -> usize {
+    ((x * scale) as usize).min(n - 1)
+}

@@ -141,21 +141,23 @@ impl Derived {
     }
 }
 
-/// One row of the paper's Table I as printed: (R, St, <u_s>, <eps>, sigma_u^2).
-pub const PAPER_TABLE_I: [(f64, f64, f64, f64, f64); 12] = [
-    (50.0, 0.0019, 0.01065, 4.708e-6, 0.0001134),
-    (100.0, 0.0153, 0.04260, 3.013e-4, 0.001815),
-    (150.0, 0.0516, 0.09586, 3.432e-3, 0.009189),
-    (200.0, 0.1223, 0.1704, 1.928e-2, 0.02904),
-    (300.0, 0.4127, 0.3834, 2.197e-1, 0.1470),
-    (400.0, 0.9781, 6.817, 1.234e0, 0.4647),
-    (500.0, 1.9105, 1.065, 4.708e0, 1.134),
-    (600.0, 3.3016, 1.534, 1.406e1, 2.352),
-    (700.0, 5.2426, 2.088, 3.545e1, 4.358),
-    (800.0, 7.8257, 2.727, 7.899e1, 7.434),
-    (900.0, 11.1412, 3.451, 1.601e2, 1.191),
-    (1000.0, 15.2840, 4.260, 3.013e2, 18.15),
+/// The R_lambda of the paper's Table I rows: the sweep a full reproduction
+/// needs (the report's missing points are priced against it).
+pub const PAPER_R: [f64; 12] = [
+    50.0, 100.0, 150.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0, 900.0, 1000.0,
 ];
+
+/// The paper's Table I as numbers, one row per [`PAPER_R`]: (R, St, <u_s>,
+/// <eps>, sigma_u^2), parsed from the one copy of the table,
+/// [`PAPER_TABLE_I_TEXT`] (whose text also says how many digits are printed).
+pub fn paper_table_i() -> Vec<(f64, f64, f64, f64, f64)> {
+    let v = |t: &str| t.parse::<f64>().expect("Table I text is a number");
+    PAPER_R
+        .iter()
+        .zip(PAPER_TABLE_I_TEXT)
+        .map(|(&r, t)| (r, v(t[0]), v(t[1]), v(t[2]), v(t[3])))
+        .collect()
+}
 
 /// Whether a derived value agrees with a printed one to the printed digits:
 /// the relative difference is below one unit in the last printed of
@@ -178,7 +180,9 @@ pub fn printed_digits(text: &str) -> u32 {
     trimmed.len().max(1) as u32
 }
 
-/// The printed text of Table I, for counting significant digits.
+/// The paper's Table I as printed (St, <u_s>, <eps>, sigma_u^2 for each R
+/// of [`PAPER_R`]): the one copy of the table, kept as text because the
+/// printed digits say how closely a derived value must match.
 pub const PAPER_TABLE_I_TEXT: [[&str; 4]; 12] = [
     ["0.0019", "0.01065", "4.708e-6", "0.0001134"],
     ["0.0153", "0.04260", "3.013e-4", "0.001815"],
@@ -193,3 +197,27 @@ pub const PAPER_TABLE_I_TEXT: [[&str; 4]; 12] = [
     ["11.1412", "3.451", "1.601e2", "1.191"],
     ["15.2840", "4.260", "3.013e2", "18.15"],
 ];
+
+/// The columns where the paper's printed Table I differs from a derived row
+/// beyond the digits it prints: (column, printed value), empty if R is not
+/// one of its rows. Part of the library, not of `chanmix params`, because
+/// the physics tests hold the printed table against the formulas too.
+pub fn paper_differences(d: &Derived) -> Vec<(String, f64)> {
+    let mut out = Vec::new();
+    for (k, row) in paper_table_i().iter().enumerate() {
+        if row.0 == d.reynolds {
+            let cols = [
+                ("St", d.stokes, row.1),
+                ("u_s", d.mean_velocity, row.2),
+                ("eps", d.mean_dissipation, row.3),
+                ("sigma_u2", d.sigma_u2, row.4),
+            ];
+            for (c, (name, ours, printed)) in cols.iter().enumerate() {
+                if !matches_printed(*ours, *printed, printed_digits(PAPER_TABLE_I_TEXT[k][c])) {
+                    out.push((name.to_string(), *printed));
+                }
+            }
+        }
+    }
+    out
+}

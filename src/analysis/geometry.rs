@@ -4,6 +4,7 @@
 //! that both sources give identical counts where both apply).
 
 use crate::error::{num, OutOfRange};
+use crate::math::grid_cell;
 use serde::{Deserialize, Serialize};
 
 /// Relative tolerance for "on a base-grid box edge" (in units of a box).
@@ -382,7 +383,7 @@ pub fn base_map(g: &Geometry, base: &BaseGrid) -> Result<BaseMap, OffGrid> {
 }
 
 /// Bins positions into a geometry's boxes with the recorder's arithmetic:
-/// the base-grid index of a coordinate is `((x * (n / L)) as usize).min(n - 1)`;
+/// the base-grid index of a coordinate is [`grid_cell`]`(x, n / L, n)`;
 /// slices and intervals on base-grid edges are decided on that index, others
 /// on the coordinate in base-grid units.
 #[derive(Clone, Debug)]
@@ -451,8 +452,8 @@ impl Binner {
 
     fn lateral(&self, d: usize, v: f64, map: AxisMap, n: usize) -> usize {
         match map {
-            AxisMap::PerBase(k) => (((v * self.scale[d]) as usize).min(self.nb[d] - 1)) / k,
-            AxisMap::Scale(s) => ((v * s) as usize).min(n - 1),
+            AxisMap::PerBase(k) => grid_cell(v, self.scale[d], self.nb[d]) / k,
+            AxisMap::Scale(s) => grid_cell(v, s, n),
         }
     }
 
@@ -460,7 +461,7 @@ impl Binner {
     /// point lies in several slices where slices overlap).
     pub fn for_each_box(&self, pos: &[f64], mut f: impl FnMut(usize)) {
         let u = (pos[0] * self.scale[0]).clamp(0.0, self.nb[0] as f64);
-        let cb = ((pos[0] * self.scale[0]) as usize).min(self.nb[0] - 1) as f64;
+        let cb = grid_cell(pos[0], self.scale[0], self.nb[0]) as f64;
         // Slices are sorted and of equal width: find the first whose upper
         // edge may exceed u (with one unit of slack) and scan.
         let lo_key = u - 1.0;

@@ -9,7 +9,7 @@ use super::msd::MsdAccumulator;
 use crate::config::RunConfig;
 use crate::error::{Error, Result};
 use crate::record::wire::{DiagnosticsMsg, ParticlesMsg, SlicesMsg, Topic};
-use crate::record::{for_each_raw, MessageStream};
+use crate::record::{for_each_on, MessageStream};
 use crate::replay::{run_parallel, Job, SegmentOptions, Segments};
 use crate::sim::Flow;
 use serde::{Deserialize, Serialize};
@@ -190,21 +190,17 @@ pub fn scan_recording(path: &Path) -> Result<RecordingInfo> {
             why: "holds no messages to analyse".into(),
         });
     }
-    if let Err(e) = st.reader_mut().check_summary() {
-        info.missing
-            .push(format!("the summary or footer is damaged ({e})"));
-    }
-    if let Some(s) = stopped {
-        info.missing
-            .push(format!("the run was stopped early at step {s}"));
-    }
-    let last_ck = info.checkpoints.last().copied().unwrap_or(0);
-    if last_ck != id.target {
-        info.missing.push(format!(
-            "the checkpoints reach step {last_ck}, the target is step {}",
-            id.target
-        ));
-    }
+    let damage = st
+        .reader_mut()
+        .check_summary()
+        .err()
+        .map(|e| format!("the summary or footer is damaged ({e})"));
+    info.missing = crate::record::scan::incomplete(
+        damage,
+        stopped.map(|s| (s, None)),
+        info.checkpoints.last().copied(),
+        id.target,
+    );
     Ok(info)
 }
 
@@ -291,14 +287,7 @@ pub fn counts_from_base(
             f.push(s);
         }
     }
-    for_each_raw(path, |id, raw| {
-        if raw.topic != Topic::Slices {
-            return Ok(true);
-        }
-        let msg = raw.with_step(id.expect.dt)?;
-        if msg.step > until {
-            return Ok(false);
-        }
+    for_each_on(path, Topic::Slices, until, |id, msg| {
         let m: SlicesMsg = msg.decode_checked(&id.expect)?;
         if m.first_step <= from || m.samples == 0 {
             return Ok(true);
@@ -373,15 +362,8 @@ pub fn frame_pass(
     let mut frames = 0u64;
     let mut last: Option<crate::record::Recorded> = None;
     let mut expect = None;
-    for_each_raw(path, |id, raw| {
-        if raw.topic != Topic::Particles {
-            return Ok(true);
-        }
-        let msg = raw.with_step(id.expect.dt)?;
+    for_each_on(path, Topic::Particles, until, |id, msg| {
         let step = msg.step;
-        if step > until {
-            return Ok(false);
-        }
         expect.get_or_insert_with(|| id.expect.clone());
         if step < from {
             last = Some(msg);
@@ -472,18 +454,16 @@ pub fn counts_by_resimulation(
             let Job::Segment(seg) = job else {
                 return Ok(None);
             };
-            let mut sim = seg.start_sim()?;
             let mut sampler = Sampler::new(g, base);
-            let sample = |sim: &mut crate::sim::AnySim| -> Result<Flow> {
+            // Not the start state: it is the previous segment's last step.
+            seg.resimulate(false, |sim: &mut crate::sim::AnySim| -> Result<Flow> {
                 let s = sim.step_index();
                 if s > from && s <= until && s.is_multiple_of(every) {
                     sim.for_each_alive(|sp, x| sampler.particle(sp, x));
                     sampler.end_sample();
                 }
                 Ok(Flow::Continue)
-            };
-            seg.advance(&mut sim, sample, |_, _| Ok(()))?;
-            seg.check_end(&sim.state_hash())?;
+            })?;
             Ok(Some((seg.end_step() - seg.start.step, sampler.counts)))
         },
         |_| false,

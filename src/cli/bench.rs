@@ -4,11 +4,10 @@
 //! contacts happen), on 1 and 2 threads. Prints a table and one
 //! machine-readable line per case.
 
+use crate::bench::{
+    bench, case_config, measure, prepare, rate_of, save_rate, sort_by_x, BenchOptions,
+};
 use crate::config::RunConfig;
-use crate::math::Vector;
-use crate::rng::{Purpose, Stream};
-use crate::sim::{PhaseTimes, Setup, Simulation, State};
-use crate::study::cost::Rate;
 use anyhow::Result;
 use clap::Args;
 use std::time::Instant;
@@ -65,218 +64,6 @@ pub struct BenchArgs {
     /// Steps of each run of --record-overhead.
     #[arg(long, allow_hyphen_values = true, value_parser = super::count, default_value_t = 300_000)]
     pub record_steps: u64,
-}
-
-/// One measured case.
-#[derive(Debug, Clone, serde::Serialize)]
-pub struct BenchResult {
-    /// Case name.
-    pub case: String,
-    /// Threads.
-    pub threads: usize,
-    /// Mean particle count over the timed steps.
-    pub particles: f64,
-    /// Timed steps.
-    pub steps: u64,
-    /// Wall time [s].
-    pub seconds: f64,
-    /// Particle-steps per second.
-    pub particle_steps_per_s: f64,
-    /// Neighbour-list rebuilds during the timed steps.
-    pub rebuilds: u64,
-    /// Touching pairs per particle and step, times two (contacts per
-    /// particle, the figure LAMMPS and the C peer print).
-    pub contacts_per_particle: f64,
-    /// Entries of the neighbour list per particle at the end of the timed
-    /// steps (each pair once, except the few across two blocks, listed in
-    /// both).
-    pub candidates_per_particle: f64,
-    /// Wall time per phase during the timed steps.
-    pub phases: PhaseTimes,
-}
-
-fn case_config(name: &str, reynolds: f64, extra: &[String]) -> Result<RunConfig> {
-    let (preset, contacts_only) = match name {
-        "paper-2d-full" => ("paper-2d", false),
-        "paper-2d-contacts" => ("paper-2d", true),
-        "paper-3d-full" => ("paper-3d", false),
-        "paper-3d-contacts" => ("paper-3d", true),
-        other => {
-            return Err(crate::error::OutOfRange::new(
-                "--cases",
-                other,
-                "known: paper-2d-full, paper-2d-contacts, paper-3d-full, paper-3d-contacts",
-            )
-            .into())
-        }
-    };
-    let mut set = vec![
-        format!(
-            "turbulence.reynolds={}",
-            crate::config::toml_float(reynolds)
-        ),
-        "particles.volume_fraction=0.2".to_string(),
-        "particles.initial=\"filled\"".to_string(),
-    ];
-    if contacts_only {
-        set.push("turbulence.enabled=false".into());
-        set.push("physics.drag=\"none\"".into());
-    }
-    set.extend(extra.iter().cloned());
-    let cfg = RunConfig::preset(preset, &set)?;
-    cfg.validate(false)?;
-    Ok(cfg)
-}
-
-/// The benchmark's starting state: the case's filled box with the
-/// velocities of a developed flow, so that the neighbour list ages as it
-/// does in a real run: contacts only, <u_s> + N(0, sigma_u^2) per component;
-/// full model, each particle on its streamline <u_s> + u_t.
-/// The particles of `st` renumbered in order of x (ids 0, 1, ... follow x).
-fn sort_by_x<const D: usize>(st: &mut State<D>) {
-    let p = &st.particles;
-    let mut order: Vec<usize> = (0..p.len()).collect();
-    order.sort_by(|&a, &b| p.pos[a][0].total_cmp(&p.pos[b][0]));
-    let mut q = crate::sim::Particles::<D>::default();
-    for (new_id, &k) in order.iter().enumerate() {
-        q.push(
-            new_id as u64,
-            p.species[k],
-            p.tracer[k],
-            p.pos[k],
-            p.vel[k],
-            p.entry_step[k],
-        );
-    }
-    st.particles = q;
-}
-
-fn prepare<const D: usize>(cfg: &RunConfig, contacts_only: bool) -> Result<(Setup<D>, State<D>)> {
-    let mut setup = Setup::<D>::new(cfg);
-    // The pool starts in its stationary law; the benchmark skips the burn-in.
-    setup.burn_in_steps = 0;
-    let sim = Simulation::<D>::with_setup(cfg, setup)?;
-    let setup = sim.setup.clone();
-    let mut st = sim.into_state();
-    let su = setup.derived.sigma_u2.sqrt();
-    for k in 0..st.particles.len() {
-        let v = &mut st.particles.vel[k];
-        if contacts_only {
-            let mut r = Stream::new(setup.seed, Purpose::BenchVelocity, k as u64, 0);
-            let mut dv = Vector::<D>::zeros();
-            for d in 0..D {
-                dv[d] = su * r.normal();
-            }
-            *v += dv;
-        } else {
-            *v += st.tracers.vel[st.particles.tracer[k] as usize];
-        }
-    }
-    Ok((setup, st))
-}
-
-/// One timed run from the prepared state: 200 untimed warm-up steps, then
-/// `steps` timed ones. Returns (particle-steps, seconds, rebuilds, phases,
-/// contacts per particle, candidate pairs per particle).
-fn measure<const D: usize>(
-    setup: &Setup<D>,
-    state: &State<D>,
-    steps: u64,
-) -> Result<(f64, f64, u64, PhaseTimes, f64, f64)> {
-    let mut sim = Simulation::from_state(setup.clone(), state.clone());
-    sim.initialize_forces();
-    sim.run(200)?;
-    let r0 = sim.rebuilds();
-    let c0 = sim.counters().contact_pair_steps;
-    sim.enable_timing();
-    let mut count = 0.0;
-    let t0 = Instant::now();
-    for _ in 0..steps {
-        sim.step()?;
-        count += sim.particle_count() as f64;
-    }
-    let secs = t0.elapsed().as_secs_f64();
-    let n = sim.particle_count().max(1) as f64;
-    Ok((
-        count,
-        secs,
-        sim.rebuilds() - r0,
-        sim.timing().unwrap_or_default(),
-        2.0 * (sim.counters().contact_pair_steps - c0) as f64 / count.max(1.0),
-        sim.candidate_pairs() as f64 / n,
-    ))
-}
-
-/// Measures one case at every thread count, `repeats` times, interleaving
-/// the thread counts (so that a slow spell of a shared machine hits all of
-/// them alike), and keeps the fastest run of each.
-fn measure_case<const D: usize>(
-    a: &BenchArgs,
-    case: &str,
-    cfg: &RunConfig,
-) -> Result<Vec<BenchResult>> {
-    let contacts_only = case.ends_with("contacts");
-    let (setup, mut state) = prepare::<D>(cfg, contacts_only)?;
-    if a.sort_x {
-        sort_by_x(&mut state);
-    }
-    let mut best: Vec<Option<BenchResult>> = vec![None; a.threads.len()];
-    for rep in 0..a.repeats.max(1) {
-        for (k, &t) in a.threads.iter().enumerate() {
-            let pool = super::thread_pool(Some(t))?;
-            let (ps, secs, rebuilds, phases, contacts, candidates) =
-                pool.install(|| measure::<D>(&setup, &state, a.steps))?;
-            let r = BenchResult {
-                case: case.to_string(),
-                threads: t,
-                particles: ps / a.steps as f64,
-                steps: a.steps,
-                seconds: secs,
-                particle_steps_per_s: ps / secs,
-                rebuilds,
-                phases,
-                contacts_per_particle: contacts,
-                candidates_per_particle: candidates,
-            };
-            eprintln!(
-                "  {:<18} threads={} N={:.0} {:.3e} particle-steps/s (run {} of {})",
-                r.case,
-                r.threads,
-                r.particles,
-                r.particle_steps_per_s,
-                rep + 1,
-                a.repeats.max(1)
-            );
-            if best[k]
-                .as_ref()
-                .is_none_or(|b| r.particle_steps_per_s > b.particle_steps_per_s)
-            {
-                best[k] = Some(r);
-            }
-        }
-    }
-    Ok(best.into_iter().flatten().collect())
-}
-
-/// Runs the benchmark cases.
-pub fn bench(a: &BenchArgs) -> Result<Vec<BenchResult>> {
-    let all = [
-        "paper-2d-full",
-        "paper-2d-contacts",
-        "paper-3d-full",
-        "paper-3d-contacts",
-    ];
-    let cases: Vec<String> = if a.cases.is_empty() {
-        all.iter().map(|s| s.to_string()).collect()
-    } else {
-        a.cases.clone()
-    };
-    let mut out = Vec::new();
-    for case in &cases {
-        let cfg = case_config(case, a.reynolds, &a.set)?;
-        out.extend(crate::with_dim!(cfg.dim(), D => measure_case::<D>(a, case, &cfg)?));
-    }
-    Ok(out)
 }
 
 fn overhead(cfg: &RunConfig, steps: u64) -> Result<(f64, f64, Vec<f64>)> {
@@ -496,7 +283,22 @@ pub fn run(a: BenchArgs) -> Result<()> {
         a.steps,
         a.repeats.max(1)
     );
-    let results = bench(&a)?;
+    let opts = BenchOptions {
+        steps: a.steps,
+        repeats: a.repeats,
+        threads: a.threads.clone(),
+        cases: a.cases.clone(),
+        reynolds: a.reynolds,
+        set: a.set.clone(),
+        sort_x: a.sort_x,
+    };
+    let repeats = a.repeats.max(1);
+    let results = bench(&opts, |r, rep| {
+        eprintln!(
+            "  {:<18} threads={} N={:.0} {:.3e} particle-steps/s (run {rep} of {repeats})",
+            r.case, r.threads, r.particles, r.particle_steps_per_s
+        )
+    })?;
     println!(
         "| case | threads | N | steps | seconds | particle-steps/s | rebuilds | contacts per particle | candidate pairs per particle | tracers | drift | inflow | rebuild | forces |"
     );
@@ -530,62 +332,13 @@ pub fn run(a: BenchArgs) -> Result<()> {
     }
     if a.reynolds == 300.0 && a.set.is_empty() {
         if let Some(rate) = rate_of(&results) {
-            if let Some(p) = rate.save() {
+            if let Some(p) = save_rate(&rate) {
                 eprintln!(
-                    "saved the one-thread full-model rates into {} (study cost estimates use them)",
+                    "saved the one-thread full-model rates into {} (every cost estimate uses them)",
                     p.display()
                 );
             }
         }
     }
     Ok(())
-}
-
-/// The one-thread full-model rates of a bench run, if it measured both.
-fn rate_of(results: &[BenchResult]) -> Option<Rate> {
-    let find = |case: &str| {
-        results
-            .iter()
-            .find(|r| r.case == case && r.threads == 1)
-            .map(|r| r.particle_steps_per_s)
-    };
-    Some(Rate {
-        rate_2d: find("paper-2d-full")?,
-        rate_3d: find("paper-3d-full")?,
-        source: format!(
-            "chanmix {} bench on {}, {}",
-            env!("CARGO_PKG_VERSION"),
-            crate::study::workspace::host(),
-            crate::study::workspace::utc_now()
-        ),
-    })
-}
-
-/// This machine's one-thread full-model rate: the cached measurement, or
-/// a short one now (paper-2d and paper-3d, 300 steps each, about 7 s),
-/// which is then cached.
-pub fn machine_rate() -> Result<Rate> {
-    if let Some(r) = Rate::cached() {
-        return Ok(r);
-    }
-    eprintln!("measuring this machine's speed for the cost estimate (paper-2d and paper-3d, one thread; cached for next time) ...");
-    let a = BenchArgs {
-        steps: 300,
-        repeats: 1,
-        threads: vec![1],
-        cases: vec!["paper-2d-full".into(), "paper-3d-full".into()],
-        reynolds: 300.0,
-        set: Vec::new(),
-        record_overhead: None,
-        record_steps: 0,
-        scaling: false,
-        scaling_n: Vec::new(),
-        sort_x: false,
-        roof: false,
-    };
-    let results = bench(&a)?;
-    let rate =
-        rate_of(&results).ok_or_else(|| anyhow::anyhow!("the speed measurement gave no result"))?;
-    rate.save();
-    Ok(rate)
 }

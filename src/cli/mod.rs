@@ -25,7 +25,13 @@ use clap::{Args, Parser, Subcommand};
 use std::time::Duration;
 
 /// The exit codes, for `chanmix --help` (and the README's table).
-pub const EXIT_CODES: &str = "Exit codes: 0 success, 1 run failed, 2 bad input, 3 corrupt or truncated recording, 4 verification mismatch, 5 output or input locked by another process, 75 stopped early and resumable (chanmix resume continues it), 130 aborted by a SIGINT after a stop signal.";
+pub fn exit_codes_help() -> String {
+    let codes: Vec<String> = crate::error::EXIT_CODES
+        .iter()
+        .map(|(c, m)| format!("{c} {m}"))
+        .collect();
+    format!("Exit codes: {}.", codes.join("; "))
+}
 
 /// chanmix: particle mixing in turbulent channel flow (Burgener, Kadau & Herrmann),
 /// simulated deterministically.
@@ -34,7 +40,7 @@ pub const EXIT_CODES: &str = "Exit codes: 0 success, 1 run failed, 2 bad input, 
 /// recording, 4 verification mismatch, 5 output locked by another process,
 /// 75 stopped early and resumable, 130 aborted by a second Ctrl-C.
 #[derive(Parser, Debug)]
-#[command(name = "chanmix", version, about, long_about = None, after_help = EXIT_CODES)]
+#[command(name = "chanmix", version, about, long_about = None, after_help = exit_codes_help())]
 pub struct Cli {
     /// The subcommand.
     #[command(subcommand)]
@@ -114,18 +120,9 @@ pub fn main(cli: Cli) -> i32 {
 /// context already holds (an I/O error inside a message that quotes it) is
 /// not repeated.
 pub fn message(e: &anyhow::Error) -> String {
-    let mut out = String::new();
-    for cause in e.chain() {
-        let s = cause.to_string();
-        if out.contains(&s) {
-            continue;
-        }
-        if !out.is_empty() {
-            out += ": ";
-        }
-        out += &s;
-    }
-    out
+    // anyhow's contexts are the error's sources, so the library's one rule
+    // of flattening applies as it is.
+    crate::error::chain(e.as_ref())
 }
 
 /// Where a run's configuration comes from.

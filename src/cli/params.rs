@@ -3,9 +3,7 @@
 
 use crate::config::{ConfigError, RunConfig};
 use crate::error::{num, OutOfRange};
-use crate::params::{
-    matches_printed, printed_digits, Derived, Material, PAPER_TABLE_I, PAPER_TABLE_I_TEXT,
-};
+use crate::params::{paper_differences, Derived, Material, PAPER_R};
 use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
@@ -51,27 +49,6 @@ pub struct Row {
     pub paper_differs: Vec<(String, f64)>,
 }
 
-/// Compares a derived row with the paper's printed row, if R is one of its rows.
-pub fn paper_differences(d: &Derived) -> Vec<(String, f64)> {
-    let mut out = Vec::new();
-    for (k, row) in PAPER_TABLE_I.iter().enumerate() {
-        if row.0 == d.reynolds {
-            let cols = [
-                ("St", d.stokes, row.1),
-                ("u_s", d.mean_velocity, row.2),
-                ("eps", d.mean_dissipation, row.3),
-                ("sigma_u2", d.sigma_u2, row.4),
-            ];
-            for (c, (name, ours, printed)) in cols.iter().enumerate() {
-                if !matches_printed(*ours, *printed, printed_digits(PAPER_TABLE_I_TEXT[k][c])) {
-                    out.push((name.to_string(), *printed));
-                }
-            }
-        }
-    }
-    out
-}
-
 /// The configuration keys that `chanmix params` sets from its options.
 const OPTION_KEYS: [(&str, &str); 3] = [
     ("turbulence.reynolds", "--reynolds"),
@@ -102,7 +79,7 @@ pub fn run(a: ParamsArgs) -> Result<()> {
         return Err(OutOfRange::new("--dim", a.dim, "must be 2 or 3").into());
     }
     let reynolds: Vec<f64> = if a.reynolds.is_empty() {
-        PAPER_TABLE_I.iter().map(|r| r.0).collect()
+        PAPER_R.to_vec()
     } else {
         a.reynolds.clone()
     };

@@ -6,7 +6,7 @@
 use super::{thread_pool, StopArgs};
 use crate::record::StopFlag;
 use crate::study::cost::{human_seconds, point_cost, Rate};
-use crate::study::workspace::{PointDir, LOG_FILE};
+use crate::study::workspace::PointDir;
 use crate::study::{
     run_point, PointOptions, PointOutcome, PointState, StudyFile, StudyStopped, Workspace,
 };
@@ -190,13 +190,17 @@ fn report(a: ReportArgs) -> Result<()> {
 }
 
 fn init(a: InitArgs) -> Result<()> {
-    let rate = super::bench::machine_rate()?;
+    // Parse first, act later: a study file with an error is refused before
+    // the machine is measured (about 7 s the first time).
+    let study = StudyFile::read(&a.study).map_err(crate::Error::from)?;
+    let dir = a.study.parent().unwrap_or(Path::new("."));
+    let points = study
+        .points(dir)
+        .map_err(|e| crate::Error::from(e.in_file(&a.study)))?;
+    let rate = crate::bench::machine_rate(|| {
+        eprintln!("measuring this machine's speed for the cost estimate (paper-2d and paper-3d, one thread; cached for next time) ...")
+    })?;
     if a.dry_run {
-        let study = StudyFile::read(&a.study).map_err(crate::Error::from)?;
-        let dir = a.study.parent().unwrap_or(Path::new("."));
-        let points = study
-            .points(dir)
-            .map_err(|e| crate::Error::from(e.in_file(&a.study)))?;
         return dry_run(&study, &points, &rate, &a.format);
     }
     let root = a.workspace.expect("clap requires -w without --dry-run");
@@ -321,7 +325,7 @@ fn open_points(root: &Path) -> Result<(Workspace, Vec<PointDir>)> {
 }
 
 fn status(a: StatusArgs) -> Result<()> {
-    let rate = Rate::cached().unwrap_or_else(nominal_rate);
+    let rate = Rate::current();
     let ws = Workspace::open(&a.workspace).map_err(crate::Error::from)?;
     let st = ws.status(&rate).map_err(crate::Error::from)?;
     let count = |w: &str| st.iter().filter(|s| s.state.word() == w).count();
@@ -407,15 +411,6 @@ fn status(a: StatusArgs) -> Result<()> {
         rate.source
     );
     Ok(())
-}
-
-/// The rates of `config::resources` when nothing was measured.
-fn nominal_rate() -> Rate {
-    Rate {
-        rate_2d: 3.0e7,
-        rate_3d: 1.2e7,
-        source: "nominal rates (run `chanmix bench` to measure this machine)".into(),
-    }
 }
 
 fn run_points(a: RunPointArgs) -> Result<()> {
@@ -531,7 +526,7 @@ fn run_points(a: RunPointArgs) -> Result<()> {
 }
 
 fn run_all(a: RunArgs) -> Result<()> {
-    use std::process::{Child, Command, Stdio};
+    use crate::study::runner::{run_all, Event, RunAllOptions};
     let stop = StopFlag::on_signals()?;
     let deadline = a.stop.deadline()?;
     if a.threads_per_job == 0 {
@@ -542,38 +537,19 @@ fn run_all(a: RunArgs) -> Result<()> {
     if jobs == 0 {
         return Err(crate::error::OutOfRange::new("--jobs", 0, "must be >= 1").into());
     }
-    let rate = Rate::cached().unwrap_or_else(nominal_rate);
+    let rate = Rate::current();
     let (ws, pts) = open_points(&a.workspace)?;
-    let mut todo: Vec<(PointDir, f64)> = Vec::new();
-    let (mut done, mut total) = (0usize, 0usize);
-    // Points that another process is running (their lock held): neither
-    // run here nor counted as complete.
-    let mut elsewhere: Vec<String> = Vec::new();
-    for p in pts {
-        if !a.only.is_empty() && !a.only.iter().any(|o| p.point.id.starts_with(o.as_str())) {
-            continue;
-        }
-        total += 1;
-        let st = crate::study::workspace::point_state(&p);
-        match st {
-            PointState::Complete => done += 1,
-            PointState::Running { .. } => elsewhere.push(format!("{} ({})", p.point.id, p.label())),
-            _ => {
-                let left = p
-                    .point
-                    .particle_steps_between(st.steps_done(p.point.target), p.point.target)
-                    / rate.of(p.point.cfg.dim());
-                todo.push((p, left));
-            }
-        }
-    }
-    // Longest first, so that the last to finish is a short one.
-    todo.sort_by(|a, b| b.1.total_cmp(&a.1));
-    let exe = std::env::current_exe().context("cannot find the chanmix executable")?;
+    let opts = RunAllOptions {
+        jobs,
+        threads_per_job: a.threads_per_job,
+        only: a.only.clone(),
+        exe: std::env::current_exe().context("cannot find the chanmix executable")?,
+        deadline,
+    };
     let pb = if a.quiet {
         indicatif::ProgressBar::hidden()
     } else {
-        let pb = indicatif::ProgressBar::new(total as u64);
+        let pb = indicatif::ProgressBar::new(0);
         pb.set_style(
             indicatif::ProgressStyle::with_template(
                 "study [{elapsed_precise}] {bar:40} {pos}/{len} points {msg}",
@@ -582,150 +558,78 @@ fn run_all(a: RunArgs) -> Result<()> {
         );
         pb
     };
-    pb.set_position(done as u64);
     // What the runner says reaches stderr whether or not the bar is drawn
     // (indicatif's `println` prints nothing when the bar is hidden: --quiet,
     // or stderr not a terminal).
     let say = |m: String| pb.suspend(|| eprintln!("{m}"));
-    eprintln!(
-        "study {}: {} of {total} points to run, {jobs} at a time with {} thread(s) each{}",
-        ws.study.name,
-        todo.len(),
-        a.threads_per_job,
-        if elsewhere.is_empty() {
-            String::new()
-        } else {
-            format!("; {} running elsewhere (left alone)", elsewhere.len())
-        }
-    );
-    let mut running: Vec<(Child, PointDir, f64)> = Vec::new();
-    let mut queue = todo.into_iter();
-    let (mut failed, mut stopped) = (Vec::new(), Vec::new());
-    let mut asked_to_stop = false;
-    loop {
-        let stopping = stop.requested().is_some() || deadline.as_ref().is_some_and(|d| d.passed());
-        if stopping && !asked_to_stop {
-            asked_to_stop = true;
-            say("stopping: asking the running points to stop at their next step".into());
-            for (c, _, _) in &running {
-                // SAFETY: kill(2) on our own child's pid.
-                unsafe {
-                    libc::kill(c.id() as libc::pid_t, libc::SIGTERM);
+    let sum = run_all(pts, &opts, &rate, &stop, |e| match e {
+        Event::Plan {
+            total,
+            complete,
+            to_run,
+            elsewhere,
+        } => {
+            pb.set_length(total as u64);
+            pb.set_position(complete as u64);
+            eprintln!(
+                "study {}: {to_run} of {total} points to run, {jobs} at a time with {} thread(s) each{}",
+                ws.study.name,
+                a.threads_per_job,
+                if elsewhere == 0 {
+                    String::new()
+                } else {
+                    format!("; {elsewhere} running elsewhere (left alone)")
                 }
-            }
+            );
         }
-        while !asked_to_stop && running.len() < jobs {
-            let Some((p, left)) = queue.next() else { break };
-            // Never through a link: the point's log is its own file.
-            let log = match crate::study::workspace::open_point_log(&p) {
-                Ok(f) => f,
-                Err(e) => {
-                    say(format!("{}: failed ({e})", p.point.id));
-                    failed.push(p.point.id.clone());
-                    continue;
-                }
-            };
-            let mut cmd = Command::new(&exe);
-            cmd.args(["study", "run-point"])
-                .arg(&p.dir)
-                .args(["--threads", &a.threads_per_job.to_string()])
-                .stdin(Stdio::null())
-                .stdout(log.try_clone()?)
-                .stderr(log);
-            // Own process group: a Ctrl-C reaches the runner, which asks each
-            // point to stop once (a second signal would abort it).
-            std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
-            if let Some(d) = &deadline {
-                let left_s = d.at.saturating_duration_since(std::time::Instant::now());
-                cmd.args(["--max-wall", &format!("{}", left_s.as_secs().max(1))])
-                    .args(["--stop-margin", "0"]);
-            }
-            let child = cmd
-                .spawn()
-                .context("cannot start chanmix study run-point")?;
-            running.push((child, p, left));
+        Event::Stopping => {
+            say("stopping: asking the running points to stop at their next step".into())
         }
-        if running.is_empty() {
-            break;
+        Event::Complete { .. } => pb.inc(1),
+        Event::Failed { id, why, log } => {
+            say(format!("{id}: failed ({why}); see {}", log.display()))
         }
-        std::thread::sleep(std::time::Duration::from_millis(200));
-        let mut k = 0;
-        while k < running.len() {
-            if let Some(status) = running[k].0.try_wait()? {
-                let (_, p, _) = running.remove(k);
-                match status.code() {
-                    Some(0) => {
-                        pb.inc(1);
-                    }
-                    Some(75) => stopped.push(p.point.id.clone()),
-                    // Another runner took its lock first.
-                    Some(5) => elsewhere.push(format!("{} ({})", p.point.id, p.label())),
-                    _ => {
-                        let st = crate::study::workspace::point_state(&p);
-                        say(format!(
-                            "{}: failed ({}); see {}",
-                            p.point.id,
-                            match &st {
-                                PointState::Failed { error, .. }
-                                | PointState::Inconsistent { error } => error.clone(),
-                                s => format!("exit {status}, {}", s.word()),
-                            },
-                            p.file(LOG_FILE).display()
-                        ));
-                        failed.push(p.point.id.clone());
-                    }
-                }
-            } else {
-                k += 1;
-            }
-        }
-        // Core-time left: queued points in full, running ones from their status.
-        let running_left: f64 = running
-            .iter()
-            .map(|(_, p, _)| {
-                let step = crate::study::workspace::read_status(p).map_or(0, |s| s.step);
-                p.point.particle_steps_between(step, p.point.target) / rate.of(p.point.cfg.dim())
-            })
-            .sum();
-        let queued_left: f64 = queue.as_slice().iter().map(|(_, l)| l).sum();
-        pb.set_message(format!(
-            "({} running, core-time left ~{})",
-            running.len(),
-            human_seconds(running_left + queued_left)
-        ));
-    }
+        Event::Progress {
+            running,
+            core_seconds_left,
+        } => pb.set_message(format!(
+            "({running} running, core-time left ~{})",
+            human_seconds(core_seconds_left)
+        )),
+    })
+    .map_err(crate::Error::from)?;
     pb.finish_and_clear();
-    let complete = pb.position() as usize;
+    let (complete, total) = (sum.complete, sum.total);
     eprintln!(
         "study {}: {complete} of {total} points complete, {} running elsewhere, {} stopped, {} failed",
         ws.study.name,
-        elsewhere.len(),
-        stopped.len(),
-        failed.len()
+        sum.elsewhere.len(),
+        sum.stopped.len(),
+        sum.failed.len()
     );
-    if !failed.is_empty() {
+    if !sum.failed.is_empty() {
         anyhow::bail!(
             "{} points failed: {} (see `chanmix study status {}`)",
-            failed.len(),
-            failed.join(", "),
+            sum.failed.len(),
+            sum.failed.join(", "),
             a.workspace.display()
         );
     }
-    if !stopped.is_empty() || asked_to_stop {
+    if !sum.stopped.is_empty() || sum.asked_to_stop {
         return Err(StudyStopped {
-            stopped: stopped.len(),
+            stopped: sum.stopped.len(),
         }
         .into());
     }
-    if !elsewhere.is_empty() {
+    if !sum.elsewhere.is_empty() {
         return Err(crate::Error::from(crate::study::StudyError::Busy {
             what: format!(
                 "study {}: {complete} of {total} points complete, {} running elsewhere (another process holds their lock; `chanmix study status {}` shows them, and `chanmix study run` again finishes what they leave)",
                 ws.study.name,
-                elsewhere.len(),
+                sum.elsewhere.len(),
                 a.workspace.display()
             ),
-            points: elsewhere,
+            points: sum.elsewhere,
         })
         .into());
     }

@@ -12,7 +12,7 @@ mod resources;
 mod validate;
 
 pub use cadence::{Cadence, Cadences, TimeUnit, CADENCE_FORMS};
-pub use resources::{available_memory, Cost};
+pub use resources::{available_memory, Cost, Rate};
 pub use validate::{MAX_CELLS, MAX_PARTICLES, MAX_POOL, MAX_SKIN};
 
 use crate::error::OutOfRange;

@@ -24,11 +24,71 @@ const BYTES_PER_BOX: f64 = 32.0;
 /// Copies of a tracer the pool holds at its peak (drawn, stored, encoded
 /// into a checkpoint).
 const TRACER_COPIES: f64 = 3.0;
-/// Particle-steps per second of one thread, from BENCHMARKS.md (full model),
-/// for the wall-time estimate only.
-const RATE_PER_THREAD: [(Dim, f64); 2] = [(Dim::Two, 3.0e7), (Dim::Three, 1.2e7)];
 /// A run estimated to take longer than this gets a warning [s].
 const WARN_SECONDS: f64 = 3600.0;
+
+/// Particle-steps per second of one thread, full model, per dimension: the
+/// one speed that every estimate of time uses (a run's wall-time warning, a
+/// study's dry run, its status and its report), so that two commands never
+/// price the same work differently. It is this machine's measurement when
+/// `chanmix bench` has cached one ([`Rate::cached`]), else [`Rate::nominal`].
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
+pub struct Rate {
+    /// paper-2d (R = 300, rho_v = 0.2).
+    pub rate_2d: f64,
+    /// paper-3d (R = 300, rho_v = 0.2).
+    pub rate_3d: f64,
+    /// Where the numbers come from, e.g. `chanmix bench on host, 2026-12-15`.
+    pub source: String,
+}
+
+impl Rate {
+    /// The rate of a dimension.
+    pub fn of(&self, d: Dim) -> f64 {
+        match d {
+            Dim::Two => self.rate_2d,
+            Dim::Three => self.rate_3d,
+        }
+    }
+
+    /// The cache file: `$CHANMIX_RATE_FILE`, else
+    /// `$XDG_CACHE_HOME/chanmix/rate.json` (`~/.cache/...`).
+    pub fn cache_path() -> Option<std::path::PathBuf> {
+        use std::path::PathBuf;
+        if let Some(p) = std::env::var_os("CHANMIX_RATE_FILE") {
+            return Some(PathBuf::from(p));
+        }
+        let base = std::env::var_os("XDG_CACHE_HOME")
+            .map(PathBuf::from)
+            .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))?;
+        Some(base.join("chanmix").join("rate.json"))
+    }
+
+    /// The cached measurement, if there is a readable one with both rates.
+    pub fn cached() -> Option<Rate> {
+        let text = std::fs::read_to_string(Self::cache_path()?).ok()?;
+        let r: Rate = serde_json::from_str(&text).ok()?;
+        (r.rate_2d > 0.0 && r.rate_3d > 0.0 && r.rate_2d.is_finite() && r.rate_3d.is_finite())
+            .then_some(r)
+    }
+
+    /// The rate for when nothing is cached and nothing may be measured (a
+    /// report or a status must not start a benchmark): the one-thread
+    /// full-model rates `chanmix bench` measured on the 2-core VM of
+    /// BENCHMARKS.md ("Studies"), 2026-12-15.
+    pub fn nominal() -> Rate {
+        Rate {
+            rate_2d: 3.5e7,
+            rate_3d: 1.29e7,
+            source: "nominal rate of BENCHMARKS.md (3.5e7 / 1.29e7 particle-steps/s per core, 2D / 3D); no measurement cached on this machine (run `chanmix bench`)".into(),
+        }
+    }
+
+    /// The rate every estimate uses: the cached measurement, else nominal.
+    pub fn current() -> Rate {
+        Self::cached().unwrap_or_else(Self::nominal)
+    }
+}
 
 /// The estimated cost of a run.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -37,7 +97,7 @@ pub struct Cost {
     pub particles: f64,
     /// Peak memory [bytes].
     pub bytes: f64,
-    /// Wall time at the nominal speed [s].
+    /// Wall time at [`Rate::current`] on the run's threads [s].
     pub seconds: f64,
     /// Of `bytes`, what the neighbour list and its cell grid take beyond
     /// the default skin's (they grow as (2 + numerics.skin)^D), so that
@@ -123,7 +183,7 @@ impl RunConfig {
         let bytes = BASE_BYTES
             + particles * pick(&BYTES_PER_PARTICLE)
             + extra.iter().map(|e| e.1).sum::<f64>();
-        let rate = pick(&RATE_PER_THREAD) * threads.max(1) as f64;
+        let rate = Rate::current().of(d) * threads.max(1) as f64;
         Cost {
             particles,
             bytes,

@@ -22,7 +22,7 @@ use crate::config::RunConfig;
 use crate::error::{OutOfRange, Result};
 use crate::output::OutputDir;
 use crate::record::wire::{ParticlesMsg, Topic};
-use crate::record::{for_each_raw, Identity};
+use crate::record::{for_each_on, Identity};
 use crate::replay::{Job, SegmentOptions, Segments};
 use crate::sim::Flow;
 use std::path::{Path, PathBuf};
@@ -260,14 +260,7 @@ pub fn recorded_frames(
     every: u64,
     f: &mut dyn FnMut(&ParticlesMsg) -> Result<()>,
 ) -> Result<()> {
-    for_each_raw(path, |id, raw| {
-        if raw.topic != Topic::Particles {
-            return Ok(true);
-        }
-        let msg = raw.with_step(id.expect.dt)?;
-        if msg.step > until {
-            return Ok(false);
-        }
+    for_each_on(path, Topic::Particles, until, |id, msg| {
         if msg.step < from || !msg.step.is_multiple_of(every) {
             return Ok(true);
         }
@@ -306,28 +299,22 @@ pub fn resimulated_frames(
     let mut last_emitted: Option<u64> = None;
     while let Some(job) = segments.next_job()? {
         let Job::Segment(seg) = job else { continue };
-        let mut sim = seg.start_sim()?;
-        // dt is the same in every configuration of a recording (a resume
-        // refuses to change it, even when forced).
-        let dt = sim.dt();
         let wanted = |s: u64, last: Option<u64>| {
             s >= from && s <= until && s.is_multiple_of(every) && last.is_none_or(|l| s > l)
         };
-        let s0 = sim.step_index();
-        if wanted(s0, last_emitted) {
-            f(&frame_of(&mut sim, dt))?;
-            last_emitted = Some(s0);
-        }
-        let emit = |sim: &mut crate::sim::AnySim| -> Result<Flow> {
+        // A frame at the segment's start too (the first frame may be at a
+        // checkpoint); one at a segment boundary is emitted once.
+        seg.resimulate(true, |sim: &mut crate::sim::AnySim| -> Result<Flow> {
             let s = sim.step_index();
             if wanted(s, last_emitted) {
+                // dt is the same in every configuration of a recording (a
+                // resume refuses to change it, even when forced).
+                let dt = sim.dt();
                 f(&frame_of(sim, dt))?;
                 last_emitted = Some(s);
             }
             Ok(Flow::Continue)
-        };
-        seg.advance(&mut sim, emit, |_, _| Ok(()))?;
-        seg.check_end(&sim.state_hash())?;
+        })?;
         if seg.end_step() >= until {
             break;
         }

@@ -10,7 +10,6 @@
 use super::check::Expect;
 use super::reader::Reader;
 use super::scan::{open_recording, Head};
-use super::wire::FORMAT_VERSION;
 use crate::config::RunConfig;
 use crate::error::{Error, MessageError};
 use std::collections::BTreeMap;
@@ -115,32 +114,19 @@ impl Identity {
             )),
             None => problems.push(format!("{key}: missing from the metadata")),
         };
-        want("tool", "chanmix".into());
-        want("format_version", FORMAT_VERSION.to_string());
-        want(
-            "state_version",
-            crate::sim::state::STATE_FORMAT_VERSION.to_string(),
-        );
-        want("seed", cfg.seed.to_string());
-        want("dim", cfg.dim().to_string());
-        want("dt", format!("{:e}", cfg.numerics.dt));
-        want("config_hash", cfg.hash_hex());
-        want(
-            "derived",
-            serde_json::to_string(&cfg.derived()).expect("derived parameters serialise"),
-        );
-        let cadences = cfg.cadences()?;
-        if cfg.record.all_in_steps() {
-            if meta.contains_key("cadence_steps") {
-                problems.push(
-                    "cadence_steps: in the metadata, but every cadence of the config is in steps"
-                        .into(),
-                );
+        // What the config implies is what a recorder of it writes: the one
+        // rule is `run_meta`, compared key by key (the version of the tool
+        // and the target are not implied by the config).
+        let implied = super::run_meta(&cfg, 0)?;
+        for (key, expected) in &implied.fields {
+            if key != "tool_version" && key != "target_steps" {
+                want(key, expected.clone());
             }
-        } else {
-            want(
-                "cadence_steps",
-                serde_json::to_string(&cadences).expect("cadences serialise"),
+        }
+        if !implied.fields.contains_key("cadence_steps") && meta.contains_key("cadence_steps") {
+            problems.push(
+                "cadence_steps: in the metadata, but every cadence of the config is in steps"
+                    .into(),
             );
         }
         let target = match meta.get("target_steps").map(|t| t.parse::<u64>()) {

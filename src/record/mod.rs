@@ -440,6 +440,29 @@ pub fn for_each_raw(
     Ok(())
 }
 
+/// Streams the messages of one `topic` with a step up to `until`, in order,
+/// to `f` until it returns `false`; reading ends at the first message of
+/// the topic past `until` (steps never decrease within a topic). The one
+/// filtered read behind every pass over one channel (the analyser's slices
+/// and frames, the export's recorded frames).
+pub fn for_each_on(
+    path: &Path,
+    topic: Topic,
+    until: u64,
+    mut f: impl FnMut(&Identity, Recorded) -> Result<bool, Error>,
+) -> Result<(), Error> {
+    for_each_raw(path, |id, raw| {
+        if raw.topic != topic {
+            return Ok(true);
+        }
+        let msg = raw.with_step(id.expect.dt)?;
+        if msg.step > until {
+            return Ok(false);
+        }
+        f(id, msg)
+    })
+}
+
 /// Streams the messages of a recording, in order, to `f` until it returns
 /// `false`; stops at the first damage, returning it. A full pass (`f`
 /// never says stop) also checks the data section's CRC at its end.

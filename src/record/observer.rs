@@ -129,13 +129,13 @@ impl Observer {
         // Per-axis constants hoisted out of the particle loop (it runs every
         // `sample_every` steps over every particle: the recorder's main cost).
         let mut scale = [0.0; D];
-        let mut last = [0usize; D];
+        let mut cells = [0usize; D];
         let mut stride = [0usize; D];
         let mut st = 1usize;
         for d in 0..D {
             let g = self.grid[d] as usize;
             scale[d] = g as f64 / lengths[d];
-            last[d] = g - 1;
+            cells[d] = g;
             stride[d] = st;
             st *= g;
         }
@@ -143,7 +143,7 @@ impl Observer {
         sim.for_each_alive(|species, x| {
             let mut k = 0usize;
             for d in 0..D {
-                k += ((x[d] * scale[d]) as usize).min(last[d]) * stride[d];
+                k += crate::math::grid_cell(x[d], scale[d], cells[d]) * stride[d];
             }
             if species == 1 {
                 c1[k] += 1;

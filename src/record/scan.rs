@@ -223,30 +223,17 @@ impl Scan {
         Ok(())
     }
 
-    /// What keeps the file from being a complete recording: damage, a
-    /// missing or damaged summary, a stop, checkpoints short of the target.
+    /// What keeps the file from being a complete recording ([`incomplete`]).
     fn what_is_missing(&self, target: u64) -> Vec<String> {
-        let mut missing = Vec::new();
-        if let Some(e) = &self.error {
-            missing.push(format!(
-                "readable only up to byte {} ({e})",
-                self.good_until
-            ));
-        }
-        if let Some(sp) = &self.stopped {
-            missing.push(format!(
-                "stopped early at step {} ({}); `chanmix resume` continues it",
-                sp.step, sp.reason
-            ));
-        }
-        match self.checkpoints.last() {
-            Some(&c) if c == target => {}
-            Some(&c) => missing.push(format!(
-                "the checkpoints reach step {c}, the target is step {target}"
-            )),
-            None => missing.push(format!("no checkpoint (the target is step {target})")),
-        }
-        missing
+        let damage = self
+            .error
+            .as_ref()
+            .map(|e| format!("readable only up to byte {} ({e})", self.good_until));
+        let stop = self
+            .stopped
+            .as_ref()
+            .map(|sp| (sp.step, Some(sp.reason.as_str())));
+        incomplete(damage, stop, self.checkpoints.last().copied(), target)
     }
 
     /// The recording.
@@ -320,4 +307,36 @@ impl Scan {
         )
         .into())
     }
+}
+
+/// The one rule of what makes a recording complete (the README's "complete"):
+/// read whole with an intact summary (`damage` is `None`), not stopped early
+/// (`stop` is `None`), and checkpointed at its target step. Returns what is
+/// missing, in words, empty if complete. Every reader that says whether a
+/// recording is complete (`info` and the scan behind `study status` and
+/// `run-point`, `replay --verify`, `analyze`) asks this function, so that
+/// they give one answer in one wording: a file without any checkpoint is
+/// never complete, whatever its target.
+pub fn incomplete(
+    damage: Option<String>,
+    stop: Option<(u64, Option<&str>)>,
+    last_checkpoint: Option<u64>,
+    target: u64,
+) -> Vec<String> {
+    let mut missing = Vec::new();
+    missing.extend(damage);
+    if let Some((step, reason)) = stop {
+        missing.push(format!(
+            "stopped early at step {step}{}; `chanmix resume` continues it",
+            reason.map(|r| format!(" ({r})")).unwrap_or_default()
+        ));
+    }
+    match last_checkpoint {
+        Some(c) if c == target => {}
+        Some(c) => missing.push(format!(
+            "the checkpoints reach step {c}, the target is step {target}"
+        )),
+        None => missing.push(format!("no checkpoint (the target is step {target})")),
+    }
+    missing
 }

@@ -144,6 +144,25 @@ impl Segment {
         Ok(Flow::Continue)
     }
 
+    /// Re-simulates the segment from its checkpoint to its end, calling
+    /// `visit` after every step (and on the start state first if
+    /// `at_start`), and checks the end state against the closing checkpoint
+    /// ([`Segment::check_end`]): the one way re-simulated frames or counts
+    /// are made, so that none is used unchecked. Returns the end state.
+    pub fn resimulate(
+        &self,
+        at_start: bool,
+        mut visit: impl FnMut(&mut AnySim) -> Result<Flow>,
+    ) -> Result<AnySim> {
+        let mut sim = self.start_sim()?;
+        if at_start {
+            visit(&mut sim)?;
+        }
+        self.advance(&mut sim, visit, |_, _| Ok(()))?;
+        self.check_end(&sim.state_hash())?;
+        Ok(sim)
+    }
+
     /// The last step of the segment.
     pub fn end_step(&self) -> u64 {
         self.end.step()
@@ -295,21 +314,18 @@ impl Segments {
         if !self.ended {
             return None;
         }
-        let mut m = Vec::new();
-        if let Err(e) = self.stream.reader_mut().check_summary() {
-            m.push(format!("the summary or footer is damaged ({e})"));
-        }
-        if let Some(s) = stopped {
-            m.push(format!("the run was stopped early at step {s}"));
-        }
-        let target = self.stream.identity().target;
-        match self.last_checkpoint {
-            Some(c) if c == target => {}
-            Some(c) => m.push(format!(
-                "the checkpoints reach step {c}, the target is step {target}"
-            )),
-            None => m.push(format!("no checkpoint (the target is step {target})")),
-        }
+        let damage = self
+            .stream
+            .reader_mut()
+            .check_summary()
+            .err()
+            .map(|e| format!("the summary or footer is damaged ({e})"));
+        let m = crate::record::scan::incomplete(
+            damage,
+            stopped.map(|s| (s, None)),
+            self.last_checkpoint,
+            self.stream.identity().target,
+        );
         Some(m)
     }
 

@@ -78,7 +78,7 @@ impl<const D: usize> CellGrid<D> {
         for d in 0..D {
             // `as usize` saturates (negative and NaN give 0) and truncates,
             // which is floor for the non-negative values that matter.
-            c[d] = ((x[d] * self.inv[d]) as usize).min(self.n[d] - 1);
+            c[d] = crate::math::grid_cell(x[d], self.inv[d], self.n[d]);
         }
         c
     }

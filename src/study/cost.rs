@@ -3,72 +3,9 @@
 //! small cache file so that every estimate uses the same measurement).
 
 use super::spec::Point;
-use crate::config::Dim;
-use serde::{Deserialize, Serialize};
-use std::path::PathBuf;
+use serde::Serialize;
 
-/// Particle-steps per second of one thread, full model, per dimension.
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-pub struct Rate {
-    /// paper-2d (R = 300, rho_v = 0.2).
-    pub rate_2d: f64,
-    /// paper-3d (R = 300, rho_v = 0.2).
-    pub rate_3d: f64,
-    /// Where the numbers come from, e.g. `chanmix bench on host, 2026-12-15`.
-    pub source: String,
-}
-
-impl Rate {
-    /// The rate of a dimension.
-    pub fn of(&self, d: Dim) -> f64 {
-        match d {
-            Dim::Two => self.rate_2d,
-            Dim::Three => self.rate_3d,
-        }
-    }
-
-    /// The cache file: `$CHANMIX_RATE_FILE`, else
-    /// `$XDG_CACHE_HOME/chanmix/rate.json` (`~/.cache/...`).
-    pub fn cache_path() -> Option<PathBuf> {
-        if let Some(p) = std::env::var_os("CHANMIX_RATE_FILE") {
-            return Some(PathBuf::from(p));
-        }
-        let base = std::env::var_os("XDG_CACHE_HOME")
-            .map(PathBuf::from)
-            .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))?;
-        Some(base.join("chanmix").join("rate.json"))
-    }
-
-    /// The cached measurement, if there is a readable one with both rates.
-    pub fn cached() -> Option<Rate> {
-        let text = std::fs::read_to_string(Self::cache_path()?).ok()?;
-        let r: Rate = serde_json::from_str(&text).ok()?;
-        (r.rate_2d > 0.0 && r.rate_3d > 0.0 && r.rate_2d.is_finite() && r.rate_3d.is_finite())
-            .then_some(r)
-    }
-
-    /// A nominal rate for when nothing is cached and nothing may be
-    /// measured (a report must not start a benchmark): the one-thread
-    /// full-model rates of BENCHMARKS.md, issue 10, on a 2-vCPU VM.
-    pub fn nominal() -> Rate {
-        Rate {
-            rate_2d: 5.0e7,
-            rate_3d: 1.6e7,
-            source: "nominal rate of BENCHMARKS.md (5.0e7 / 1.6e7 particle-steps/s per core, 2D / 3D); no measurement cached on this machine".into(),
-        }
-    }
-
-    /// Saves the measurement into the cache (best effort: a read-only home
-    /// only costs a new measurement next time).
-    pub fn save(&self) -> Option<PathBuf> {
-        let p = Self::cache_path()?;
-        std::fs::create_dir_all(p.parent()?).ok()?;
-        let tmp = p.with_extension("json.tmp");
-        std::fs::write(&tmp, serde_json::to_string_pretty(self).ok()?).ok()?;
-        std::fs::rename(&tmp, &p).ok()?;
-        Some(p)
-    }
-}
+pub use crate::config::Rate;
 
 /// The estimated cost of one point.
 #[derive(Clone, Debug, Serialize, PartialEq)]

@@ -14,6 +14,7 @@ pub mod cost;
 pub mod point;
 pub mod report;
 pub mod report_out;
+pub mod runner;
 pub mod spec;
 pub mod statepoint;
 pub mod workflow;
@@ -104,6 +105,9 @@ pub enum StudyError {
         /// The busy points.
         points: Vec<String>,
     },
+    /// A workspace file could not be written by the output protocol.
+    #[error(transparent)]
+    Output(#[from] crate::output::OutputError),
     /// I/O on a named file.
     #[error("{}: {source}", path.display())]
     Io {
@@ -121,6 +125,7 @@ impl StudyError {
             StudyError::InFile { source, .. } | StudyError::InPoint { source, .. } => source.kind(),
             StudyError::Io { source, .. } => crate::error::io_kind(source),
             StudyError::Busy { .. } => ErrorKind::Busy,
+            StudyError::Output(e) => e.kind(),
             _ => ErrorKind::BadInput,
         }
     }

@@ -26,9 +26,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// The paper's R_lambda values (Table I): the sweep a full reproduction needs.
-pub const TABLE_R: [f64; 12] = [
-    50.0, 100.0, 150.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0, 900.0, 1000.0,
-];
+pub const TABLE_R: [f64; 12] = crate::params::PAPER_R;
 
 /// The paper's crossover R_c.
 pub const PAPER_RC: f64 = 300.0;
@@ -373,7 +371,7 @@ pub fn build(ws: &Workspace) -> Result<StudyReport, StudyError> {
             why: "it holds no points".into(),
         });
     }
-    let rate = Rate::cached().unwrap_or_else(Rate::nominal);
+    let rate = Rate::current();
     let keys = ws.study.axis_keys();
     let other: Vec<String> = keys
         .iter()

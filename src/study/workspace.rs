@@ -318,30 +318,13 @@ pub struct PointStatus {
     pub core_seconds_left: f64,
 }
 
-fn write_atomic(path: &Path, text: &str) -> Result<(), StudyError> {
-    let tmp = {
-        let mut s = path.as_os_str().to_owned();
-        s.push(".tmp");
-        PathBuf::from(s)
-    };
-    // A temporary left by a crash (or a link planted in its place) is
-    // removed first; the new one is created exclusively (O_EXCL does not
-    // follow a link), so nothing is written through a link.
-    if std::fs::symlink_metadata(&tmp).is_ok() {
-        std::fs::remove_file(&tmp).map_err(|e| StudyError::io(&tmp, e))?;
-    }
-    let mut f = open_nofollow(
-        &tmp,
-        std::fs::OpenOptions::new().write(true).create_new(true),
-    )?;
-    f.write_all(text.as_bytes())
-        .and_then(|_| f.sync_all())
-        .map_err(|e| StudyError::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| StudyError::io(path, e))
-}
-
+/// Writes a workspace file whole or not at all, by the one output protocol
+/// ([`crate::output::write_file`]: beside it as `<name>.partial` under a
+/// lock, synced, renamed into place; a link or anything but a regular file
+/// at either name is refused, never replaced or written through).
 pub(crate) fn write_file(path: &Path, text: &str) -> Result<(), StudyError> {
-    write_atomic(path, text)
+    crate::output::write_file(path, text.as_bytes())?;
+    Ok(())
 }
 
 fn read(path: &Path) -> Result<String, StudyError> {
@@ -634,7 +617,7 @@ impl Workspace {
         std::fs::create_dir_all(&pd).map_err(|e| StudyError::io(&pd, e))?;
         let signac_cfg = root.join(".signac").join("config");
         if !signac_cfg.is_file() {
-            write_atomic(&signac_cfg, "schema_version = 2\n")?;
+            write_file(&signac_cfg, "schema_version = 2\n")?;
         }
         for p in &points {
             let d = pd.join(&p.id);
@@ -652,10 +635,10 @@ impl Workspace {
                 None => report.created += 1,
             }
             std::fs::create_dir_all(&d).map_err(|e| StudyError::io(&d, e))?;
-            write_atomic(&d.join(STATEPOINT_FILE), &p.statepoint.to_json())?;
-            write_atomic(&d.join(CONFIG_FILE), &cfg_text)?;
+            write_file(&d.join(STATEPOINT_FILE), &p.statepoint.to_json())?;
+            write_file(&d.join(CONFIG_FILE), &cfg_text)?;
         }
-        write_atomic(&sf, &text)?;
+        write_file(&sf, &text)?;
         drop(locks);
         let pdirs = ws.points()?;
         // Analyses of other inputs are moved aside now, so that nothing
@@ -767,7 +750,7 @@ pub fn read_status(p: &PointDir) -> Option<StatusRecord> {
 
 /// Writes a point's status.
 pub fn write_status(p: &PointDir, s: &StatusRecord) -> Result<(), StudyError> {
-    write_atomic(
+    write_file(
         &p.file(STATUS_FILE),
         &serde_json::to_string_pretty(s).expect("status serialises"),
     )

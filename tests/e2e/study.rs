@@ -185,6 +185,66 @@ fn the_dry_run_prices_every_point_at_the_measured_rate() {
     assert!(txt.stdout.contains("test rates"), "{}", txt.stdout);
 }
 
+/// `chanmix args` with no measured rate cached (the rate file is absent).
+fn without_rate(args: &[&str], missing: &Path) -> std::process::Output {
+    Command::new(bin())
+        .args(args)
+        .env("CHANMIX_RATE_FILE", missing)
+        .output()
+        .expect("chanmix runs")
+}
+
+#[test]
+fn a_bad_study_file_is_refused_before_the_machine_is_measured() {
+    let t = TmpDir::new("study-parse-first");
+    let missing = t.join("no-rate.json");
+    let f = tiny_study(&t, "bad", "[run]\ntransits = 0\n[axes]\nseeds = [1]\n");
+    for extra in [&["-w", s(&t.join("ws"))][..], &["--dry-run"][..]] {
+        let mut args = vec!["study", "init", s(&f)];
+        args.extend_from_slice(extra);
+        let o = without_rate(&args, &missing);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("run.transits = 0"), "{args:?}: {err}");
+        // Refused on reading, not after a benchmark of the machine.
+        assert!(!err.contains("measuring"), "{args:?} measured first: {err}");
+        assert!(!missing.exists(), "{args:?} cached a measurement");
+    }
+}
+
+#[test]
+fn status_and_report_price_the_remaining_work_at_one_rate() {
+    let t = TmpDir::new("study-one-rate");
+    let f = tiny_study(&t, "price", "[run]\ntransits = 2\n[axes]\nseeds = [1, 2]\n");
+    let ws = t.join("ws");
+    ok(&t, &["study", "init", s(&f), "-w", s(&ws)]);
+    // Nothing cached: both fall back on the one nominal rate.
+    let missing = t.join("no-rate.json");
+    let o = without_rate(&["study", "status", s(&ws), "--format", "json"], &missing);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let st: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let out = t.join("report");
+    let o = without_rate(&["study", "report", s(&ws), "-o", s(&out)], &missing);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let nominal = chanmix::config::Rate::nominal();
+    assert_eq!(
+        st["rate"]["rate_2d"].as_f64(),
+        Some(nominal.rate_2d),
+        "{st}"
+    );
+    assert_eq!(rep["rate"].as_str(), Some(nominal.source.as_str()), "{rep}");
+    let (a, b) = (
+        st["core_hours_left"].as_f64().unwrap(),
+        rep["core_hours_left"].as_f64().unwrap(),
+    );
+    assert!(
+        a > 0.0 && (a - b).abs() <= 1e-12 * a,
+        "status {a} vs report {b} core-hours"
+    );
+}
+
 #[test]
 fn bad_study_files_are_refused_naming_the_key_the_value_and_the_point() {
     let t = TmpDir::new("study-bad");
@@ -1152,8 +1212,19 @@ fn nothing_is_written_outside_the_workspace_through_a_link_in_a_point() {
         "the lock's target was created"
     );
     std::fs::remove_file(d.join(".lock")).unwrap();
-    // The temporary of an atomic write linked elsewhere: replaced, not written through.
-    std::os::unix::fs::symlink(&notes, d.join("status.json.tmp")).unwrap();
+    // The partial of an atomic write (the one output protocol's
+    // `<name>.partial`) linked elsewhere: refused naming it, never written
+    // through; once it is gone the point runs.
+    std::os::unix::fs::symlink(&notes, d.join("status.json.partial")).unwrap();
+    let r = cm(&t, &["study", "run-point", s(&d)]);
+    assert_ne!(r.code, Some(0), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("status.json.partial") && r.stderr.contains("symbolic link"),
+        "{}",
+        r.stderr
+    );
+    assert_eq!(std::fs::read_to_string(&notes).unwrap(), "precious line\n");
+    std::fs::remove_file(d.join("status.json.partial")).unwrap();
     ok(&t, &["study", "run-point", s(&d)]);
     assert_eq!(std::fs::read_to_string(&notes).unwrap(), "precious line\n");
     assert!(std::fs::symlink_metadata(d.join("status.json"))

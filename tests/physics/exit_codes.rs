@@ -190,3 +190,35 @@ fn config_errors_name_the_input_at_fault() {
         }
     }
 }
+
+#[test]
+fn the_readme_and_the_help_list_the_one_table_of_exit_codes() {
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let table: Vec<i32> = readme
+        .lines()
+        .skip_while(|l| !l.starts_with("| code | meaning |"))
+        .skip(2)
+        .take_while(|l| l.starts_with("| "))
+        .map(|l| l[2..].split(' ').next().unwrap().parse().unwrap())
+        .collect();
+    let codes: Vec<i32> = chanmix::error::EXIT_CODES.iter().map(|c| c.0).collect();
+    assert_eq!(table, codes, "README's exit-code table");
+    let help = chanmix(["--help"]).ok().stdout;
+    for (c, m) in chanmix::error::EXIT_CODES {
+        assert!(
+            help.contains(&format!("{c} {m}")),
+            "--help lacks {c}: {help}"
+        );
+    }
+    for k in [
+        chanmix::ErrorKind::Failed,
+        chanmix::ErrorKind::BadInput,
+        chanmix::ErrorKind::Corrupt,
+        chanmix::ErrorKind::Mismatch,
+        chanmix::ErrorKind::Busy,
+        chanmix::ErrorKind::Stopped,
+    ] {
+        assert!(codes.contains(&k.exit_code()), "{k:?}");
+    }
+}

@@ -1,9 +1,8 @@
 //! Parameters derived from R_lambda (physics-notes §1) against hand
 //! formulas and the paper's Table I, and the `chanmix params` command.
 
-use chanmix::cli::params::paper_differences;
 use chanmix::cli::{Cli, Command};
-use chanmix::params::{Derived, Material, PAPER_TABLE_I};
+use chanmix::params::{paper_differences, paper_table_i, Derived, Material};
 use clap::Parser;
 
 /// Relative agreement of two computations of one formula in a different
@@ -65,7 +64,7 @@ fn derived_at_r300_matches_hand_formulas() {
 fn paper_table_differs_only_in_its_misprints() {
     let m = Material::default();
     let mut misprints = Vec::new();
-    for row in PAPER_TABLE_I {
+    for row in paper_table_i() {
         let d = Derived::new(row.0, &m);
         for (col, printed) in paper_differences(&d) {
             match col.as_str() {
