@@ -11,7 +11,7 @@
 
 use crate::analysis::AnalysisError;
 use crate::config::ConfigError;
-use crate::record::output::OutputError;
+use crate::output::OutputError;
 use crate::record::reader::ReadError;
 use crate::record::writer::RecordError;
 use crate::sim::SimError;
@@ -319,7 +319,7 @@ pub fn kind_of(e: &anyhow::Error) -> ErrorKind {
         if let Some(x) = cause.downcast_ref::<crate::study::StudyError>() {
             return x.kind();
         }
-        if cause.downcast_ref::<crate::record::Stopped>().is_some()
+        if cause.downcast_ref::<crate::lifecycle::Stopped>().is_some()
             || cause.downcast_ref::<crate::study::StudyStopped>().is_some()
         {
             return ErrorKind::Stopped;

@@ -8,7 +8,7 @@
 //! ```no_run
 //! use chanmix::analysis::{analyze, Options};
 //! use chanmix::config::RunConfig;
-//! use chanmix::record::{RecordOptions, Recording, RunOutcome};
+//! use chanmix::lifecycle::{RecordOptions, Recording, RunOutcome};
 //! # fn main() -> chanmix::Result<()> {
 //! let cfg = RunConfig::preset("quick-2d", &["seed=7".to_string()])?;
 //! cfg.validate(false)?;
@@ -44,6 +44,8 @@ pub mod config;
 pub mod error;
 /// Recordings in the viewers' formats: XYZ, VTU/PVD, Foxglove.
 pub mod export;
+/// A recorded run's lifecycle: create, stop, suspend, resume, finish.
+pub mod lifecycle;
 /// Fixed-size vectors and the few geometric helpers the physics shares.
 pub mod math;
 /// The one protocol by which every output file is written and locked.

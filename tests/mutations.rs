@@ -19,12 +19,13 @@ mod rec;
 
 use chanmix::analysis::{analyze, Options};
 use chanmix::config::RunConfig;
+use chanmix::lifecycle::{RecordOptions, Recording};
 use chanmix::record::observer::Message;
 use chanmix::record::wire::{
     decode, encode, CheckpointMsg, DiagnosticsMsg, ParticlesMsg, SlicesMsg, TracersMsg,
 };
 use chanmix::record::writer::{Recorder, RunMeta, SyncFile};
-use chanmix::record::{recover::recover, scan, RecordOptions, Recording};
+use chanmix::record::{recover::recover, scan};
 use rec::*;
 use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};

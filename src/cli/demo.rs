@@ -9,7 +9,7 @@ use super::thread_pool;
 use crate::analysis::output::sig;
 use crate::analysis::Report;
 use crate::config::RunConfig;
-use crate::record::{RecordOptions, Recording};
+use crate::lifecycle::{RecordOptions, Recording};
 use anyhow::Result;
 use clap::Args;
 use std::path::{Path, PathBuf};

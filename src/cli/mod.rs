@@ -19,7 +19,7 @@ pub mod study;
 
 use crate::config::RunConfig;
 use crate::error::{kind_of, ErrorKind, OutOfRange};
-use crate::record::{parse_duration, Deadline, Recording, RunOutcome, Stopped, Summary};
+use crate::lifecycle::{parse_duration, Deadline, Recording, RunOutcome, Stopped, Summary};
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use std::time::Duration;
@@ -170,7 +170,7 @@ impl ConfigArgs {
     }
 }
 
-/// When a recorded run stops early, resumably (see `record::stop`).
+/// When a recorded run stops early, resumably (see `lifecycle::stop`).
 #[derive(Args, Debug, Clone, Default)]
 pub struct StopArgs {
     /// Stop gracefully before this much wall time has passed, e.g. 23h30m,

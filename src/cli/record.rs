@@ -2,7 +2,7 @@
 
 use super::run::{progress, steps_for, RunSpec};
 use super::{conclude, thread_pool, StopArgs};
-use crate::record::{RecordOptions, Recording, StopFlag};
+use crate::lifecycle::{RecordOptions, Recording, StopFlag};
 use anyhow::{Context, Result};
 use clap::Args;
 use std::path::PathBuf;

@@ -5,7 +5,7 @@
 
 use super::run::progress;
 use super::{conclude, thread_pool, StopArgs};
-use crate::record::{RecordOptions, Recording, ResumeOptions, StopFlag, Until};
+use crate::lifecycle::{RecordOptions, Recording, ResumeOptions, StopFlag, Until};
 use anyhow::Result;
 use clap::Args;
 use std::path::PathBuf;

@@ -4,7 +4,7 @@
 //! command of row's actions), `status` says where every point stands.
 
 use super::{thread_pool, StopArgs};
-use crate::record::StopFlag;
+use crate::lifecycle::StopFlag;
 use crate::study::cost::{human_seconds, point_cost, Rate};
 use crate::study::workspace::PointDir;
 use crate::study::{

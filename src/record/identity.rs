@@ -10,6 +10,9 @@
 use super::check::Expect;
 use super::reader::Reader;
 use super::scan::{open_recording, Head};
+use super::wire::FORMAT_VERSION;
+use super::writer::RunMeta;
+use crate::config::ConfigError;
 use crate::config::RunConfig;
 use crate::error::{Error, MessageError};
 use std::collections::BTreeMap;
@@ -356,4 +359,43 @@ fn eras_of(
         ));
     }
     eras
+}
+
+/// The metadata of a new recording. Cadences given in time or transits
+/// add `cadence_steps`, the step counts they were resolved to (a recording
+/// whose cadences are all in steps has no such key, as before it existed).
+pub fn run_meta(cfg: &RunConfig, target_steps: u64) -> Result<RunMeta, ConfigError> {
+    let mut f = BTreeMap::new();
+    f.insert("tool".into(), "chanmix".into());
+    f.insert("tool_version".into(), env!("CARGO_PKG_VERSION").into());
+    f.insert("format_version".into(), FORMAT_VERSION.to_string());
+    f.insert(
+        "state_version".into(),
+        crate::sim::state::STATE_FORMAT_VERSION.to_string(),
+    );
+    f.insert("seed".into(), cfg.seed.to_string());
+    f.insert("dim".into(), cfg.dim().to_string());
+    f.insert("dt".into(), format!("{:e}", cfg.numerics.dt));
+    f.insert("config_hash".into(), cfg.hash_hex());
+    f.insert("target_steps".into(), target_steps.to_string());
+    f.insert(
+        "derived".into(),
+        serde_json::to_string(&cfg.derived()).expect("derived parameters serialise"),
+    );
+    if !cfg.record.all_in_steps() {
+        f.insert(
+            "cadence_steps".into(),
+            serde_json::to_string(&cfg.cadences()?).expect("cadences serialise"),
+        );
+    }
+    Ok(RunMeta { fields: f })
+}
+
+/// The configuration of a recording (its `config.toml` attachment), parsed
+/// and validated as recorded (a dt above t_c/10 that was forced stays
+/// allowed). Its agreement with the metadata is [`Identity::check`]'s.
+pub fn recording_config(toml: &str) -> Result<RunConfig, ConfigError> {
+    let cfg = RunConfig::from_toml_with(toml, &[])?;
+    cfg.validate(true)?;
+    Ok(cfg)
 }

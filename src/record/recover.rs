@@ -12,11 +12,11 @@
 
 use super::identity::Identity;
 use super::observer::Message;
-use super::output::{partial_path, Claim, Output};
 use super::wire::Topic;
 use super::writer::{Recorder, RunMeta, SyncFile};
 use super::MessageStream;
 use crate::error::{Error, Result};
+use crate::output::{partial_path, Claim, Output};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -79,7 +79,7 @@ impl RecoverReport {
 /// records disagree or not a single message is intact.
 pub fn recover(input: &Path, output: &Path, overwrite: bool) -> Result<RecoverReport> {
     // Not a file that is being written (its writer holds the lock).
-    let _lock = super::output::lock_input(input)?;
+    let _lock = crate::output::lock_input(input)?;
     let (reader, id) = Identity::open(input)?;
     let out = Output::claim(
         output,

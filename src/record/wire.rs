@@ -595,3 +595,13 @@ pub fn encode<T: Serialize>(msg: &T) -> Vec<u8> {
 pub fn decode<'a, T: Deserialize<'a>>(data: &'a [u8]) -> Result<T, rmp_serde::decode::Error> {
     rmp_serde::from_slice(data)
 }
+
+/// Step of a MessagePack message from its payload (every wire type starts
+/// with `step`); [`Topic::step_of`] reads any topic's.
+pub fn message_step(data: &[u8]) -> Option<u64> {
+    #[derive(serde::Deserialize)]
+    struct S {
+        step: u64,
+    }
+    decode::<S>(data).ok().map(|s| s.step)
+}

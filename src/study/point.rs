@@ -11,7 +11,7 @@ use super::workspace::{
     RUN_FILE,
 };
 use super::StudyError;
-use crate::record::{
+use crate::lifecycle::{
     Deadline, RecordOptions, Recording, ResumeOptions, RunOutcome, StopFlag, Stopped, Until,
 };
 use crate::{Error, Result};

@@ -694,7 +694,7 @@ fn write_messages(like: &Path, dst: &Path, msgs: impl IntoIterator<Item = Msg>) 
 /// A quick-2d run of `STEPS` steps stopped on request at step `at` (a
 /// `/stop` there): its `.partial`, recorded through the library.
 fn stopped_at(dir: &TmpDir, at: u64) -> std::path::PathBuf {
-    use chanmix::record::{RecordOptions, Recording, StopReason};
+    use chanmix::lifecycle::{RecordOptions, Recording, StopReason};
     let cfg = chanmix::config::RunConfig::preset("quick-2d", &[]).unwrap();
     cfg.validate(false).unwrap();
     let out = dir.join("stopped.mcap");

@@ -432,7 +432,7 @@ fn verify_names_step_particle_and_field_of_a_tampered_frame() {
 #[test]
 fn cadences_in_time_and_transits_resolve_to_steps_and_are_recorded() {
     use chanmix::config::{Cadence, ConfigError, RunConfig};
-    use chanmix::record::{RecordOptions, Recording};
+    use chanmix::lifecycle::{RecordOptions, Recording};
     let set = |extra: &[&str]| -> Result<RunConfig, ConfigError> {
         let o: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
         RunConfig::preset("quick-2d", &o)

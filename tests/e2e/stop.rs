@@ -6,10 +6,11 @@
 
 use crate::rec;
 use chanmix::config::RunConfig;
-use chanmix::record::{
-    parse_duration, scan, Deadline, RecordOptions, Recording, ResumeOptions, RunOutcome, StopFlag,
+use chanmix::lifecycle::{
+    parse_duration, Deadline, RecordOptions, Recording, ResumeOptions, RunOutcome, StopFlag,
     StopReason, Until,
 };
+use chanmix::record::scan;
 use chanmix::ErrorKind;
 use rec::*;
 use std::ffi::OsStr;

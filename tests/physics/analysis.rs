@@ -10,7 +10,7 @@ use chanmix::analysis::source::{
 use chanmix::analysis::stats::{erfinv, fit_line, fit_origin};
 use chanmix::analysis::{analyze, output, Options};
 use chanmix::config::RunConfig;
-use chanmix::record::{RecordOptions, Recording, RunOutcome};
+use chanmix::lifecycle::{RecordOptions, Recording, RunOutcome};
 use chanmix::{Error, ErrorKind};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;

@@ -3,7 +3,7 @@
 //!
 //! ```no_run
 //! use chanmix::config::RunConfig;
-//! use chanmix::record::{RecordOptions, Recording, ResumeOptions, RunOutcome, StopFlag};
+//! use chanmix::lifecycle::{RecordOptions, Recording, ResumeOptions, RunOutcome, StopFlag};
 //! # fn main() -> chanmix::Result<()> {
 //! let cfg = RunConfig::preset("quick-2d", &[])?;
 //! cfg.validate(false)?;
@@ -22,21 +22,20 @@
 //! # Ok(()) }
 //! ```
 //!
-//! The file is written as `out.partial` under a lock ([`super::output`]) and
+//! The file is written as `out.partial` under a lock ([`crate::output`]) and
 //! renamed by [`Recording::finish`]. The simulation runs on the caller's
 //! rayon pool (`pool.install(|| ...)`); results do not depend on its size.
 
-use super::check::Expect;
-use super::identity;
-use super::observer::{Message, Observer};
-use super::output::{lock_input, partial_path, Claim, Output, OutputError};
-use super::scan::{scan, Scan};
+use super::resume::{check_steps, resumable, ResumePlan};
 use super::stop::{Deadline, StopFlag, StopReason};
-use super::wire::{CheckpointMsg, Topic, WindowWire};
-use super::writer::{Background, Recorder, SyncFile};
-use super::{run_meta, MessageStream};
 use crate::config::RunConfig;
-use crate::error::{Error, OutOfRange, Result};
+use crate::error::{Error, Result};
+use crate::output::{lock_input, partial_path, Claim, Output, OutputError};
+use crate::record::identity::{self, run_meta};
+use crate::record::observer::{Message, Observer};
+use crate::record::wire::{CheckpointMsg, Topic, WindowWire};
+use crate::record::writer::{Background, Recorder, SyncFile};
+use crate::record::{scan, MessageStream};
 use crate::sim::{AnySim, Diagnostics, Flow};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -163,7 +162,7 @@ pub struct Recording {
     /// a writer of the input holds it exclusively, so a resume of a file
     /// that is still being recorded is refused, and no writer can start on
     /// an input while it is being resumed.
-    _input_lock: Option<super::output::FileLock>,
+    _input_lock: Option<crate::output::FileLock>,
     warnings: Vec<String>,
     started: Instant,
 }
@@ -234,55 +233,29 @@ impl Recording {
     pub fn resume(input: &Path, opts: ResumeOptions) -> Result<Self> {
         let input_lock = Some(lock_input(input)?);
         let s = scan(input)?;
+        let plan = ResumePlan::of(input, &s, &opts)?;
         let id = s.identity()?;
-        let from = resume_step(&s, opts.from_step, &id.cfg)?;
-        // The configuration that made the steps up to `from` (a recording
-        // forced with another one later holds it as an earlier config).
-        let (recorded_toml, recorded) = match id.config_at(from) {
-            Some((t, c)) => (t.to_string(), RunConfig::clone(c)),
-            None => (id.config_toml.clone(), id.cfg.clone()),
-        };
-        let mut warnings = Vec::new();
-        if let Some(e) = &s.error {
-            // What the reader refused (damage, messages after a /stop) is
-            // not carried over: the run continues from before it.
-            warnings.push(format!(
-                "note: {} is damaged: {}; nothing from there on is copied, and the run continues from step {from}",
-                input.display(),
-                e.lines().next().unwrap_or("")
-            ));
-        }
-        if recorded.hash_hex() != id.cfg.hash_hex() {
-            warnings.push(format!(
-                "note: step {from} was made with an earlier configuration of this recording (hash {}; its config.toml, hash {}, was forced in after it), so the run continues with that one{}, as the run that checkpoint belongs to",
-                recorded.hash_hex(),
-                id.cfg.hash_hex(),
-                if opts.overrides.is_empty() { "" } else { ", with the --set overrides on top" }
-            ));
-        }
-        let cfg = if opts.overrides.is_empty() {
-            recorded.clone()
+        let ResumePlan {
+            from,
+            from_stop,
+            recorded,
+            cfg,
+            until,
+            out,
+            partial,
+            same_as_input,
+            superseded,
+            mut warnings,
+        } = plan;
+        let point = if from_stop {
+            let stop = s.read_stop()?.ok_or_else(|| Error::NotResumable {
+                path: input.to_path_buf(),
+                why: format!("the stop point at step {from} cannot be read"),
+            })?;
+            ResumePoint::Stop(stop.checkpoint, stop.window)
         } else {
-            let c = RunConfig::from_toml_with(&recorded_toml, &opts.overrides)?;
-            warnings.extend(c.validate(opts.force)?);
-            c
+            ResumePoint::Checkpoint(s.read_checkpoint(from)?)
         };
-        let point = match &s.stopped {
-            Some(sp) if sp.step == from && !s.checkpoints.contains(&from) => {
-                let stop = s.read_stop()?.ok_or_else(|| Error::NotResumable {
-                    path: input.to_path_buf(),
-                    why: format!("the stop point at step {from} cannot be read"),
-                })?;
-                ResumePoint::Stop(stop.checkpoint, stop.window)
-            }
-            _ => ResumePoint::Checkpoint(s.read_checkpoint(from)?),
-        };
-        // A change of what the messages are indexed and sized by is refused
-        // first: a checkpoint of another dimension would otherwise read as
-        // damaged.
-        if let Some(e) = Expect::of(&recorded)?.unchangeable(&Expect::of(&cfg)?) {
-            return Err(e.into());
-        }
         // A damaged checkpoint is refused before the output is opened.
         let mut sim = point.checkpoint().to_sim(&cfg)?;
         let mut problems = point.checkpoint().problems(&cfg);
@@ -299,13 +272,6 @@ impl Recording {
                 problems.iter().map(|p| format!("  {p}")).collect::<Vec<_>>().join("\n")
             ));
         }
-        let until = resume_until(&s, opts.until, from, &cfg)?;
-        warnings.extend(cfg.check_cost(
-            until - from,
-            rayon::current_num_threads(),
-            opts.record.force,
-        )?);
-        let (out, partial, same_as_input) = resume_output(input, opts.output.as_deref())?;
         let claim = Claim {
             overwrite: opts.record.overwrite || same_as_input,
             reuse_partial: true,
@@ -319,7 +285,6 @@ impl Recording {
         // `Identity`); so does every later resume of the result.
         let eras = id.eras_until(from, &cfg.hash_hex());
         let earlier = identity::eras_meta(&eras, &mut meta.fields);
-        let from_stop = matches!(point, ResumePoint::Stop(..));
         let start = || -> Result<Background<SyncFile>> {
             let mut rec = Recorder::create_with(
                 SyncFile::new(output.file()?),
@@ -347,10 +312,6 @@ impl Recording {
                 writer.write(obs.checkpoint_message(&mut sim))?;
             }
         }
-        // Only a partial that the output replaces in place is superseded;
-        // one resumed into another file (`-o`) is left alone.
-        let in_place = out == strip_partial(input);
-        let superseded = in_place && input.to_string_lossy().ends_with(".partial") && input != out;
         Ok(Recording {
             cfg,
             sim,
@@ -360,7 +321,7 @@ impl Recording {
             target: until,
             from,
             opts: opts.record,
-            consumed_input: superseded.then(|| input.to_path_buf()),
+            consumed_input: superseded,
             _input_lock: input_lock,
             warnings,
             started: Instant::now(),
@@ -507,129 +468,6 @@ impl Recording {
     }
 }
 
-/// The resume step: `asked`, which must be a resume point, or the last one.
-fn resume_step(s: &Scan, asked: Option<u64>, cfg: &RunConfig) -> Result<u64> {
-    let last = s.last_resume_point().ok_or_else(|| Error::NotResumable {
-        path: s.path().to_path_buf(),
-        why: "holds no readable checkpoint to resume from".into(),
-    })?;
-    let Some(f) = asked else {
-        return Ok(last);
-    };
-    let is_stop = s.stopped.as_ref().is_some_and(|sp| sp.step == f);
-    if s.checkpoints.contains(&f) || is_stop {
-        return Ok(f);
-    }
-    let every = cfg
-        .cadences()
-        .map(|c| c.checkpoint_every.to_string())
-        .unwrap_or_else(|_| "?".into());
-    let (first, last_ck) = (
-        s.checkpoints.first().copied().unwrap_or(0),
-        s.checkpoints.last().copied().unwrap_or(0),
-    );
-    Err(OutOfRange::new(
-        "--from-step",
-        f,
-        format!(
-            "no checkpoint at that step (checkpoints: {first} .. {last_ck}, every {every} steps{})",
-            s.stopped
-                .as_ref()
-                .map(|sp| format!("; stopped at {}", sp.step))
-                .unwrap_or_default()
-        ),
-    )
-    .into())
-}
-
-/// Refuses a run longer than [`MAX_STEPS`](super::MAX_STEPS).
-fn check_steps(field: &str, steps: u64) -> Result<()> {
-    if steps > super::MAX_STEPS {
-        return Err(OutOfRange::new(
-            field,
-            steps,
-            format!(
-                "a run has at most {:e} steps (10^5 s of simulated time at dt = 1e-7 s)",
-                super::MAX_STEPS as f64
-            ),
-        )
-        .into());
-    }
-    Ok(())
-}
-
-/// The step a resume runs to. Targets come from the verified identity and
-/// checkpoints only (never from the step of some other message).
-fn resume_until(s: &Scan, until: Until, from: u64, cfg: &RunConfig) -> Result<u64> {
-    let target = s.target_steps().unwrap_or(from);
-    let last_ck = s.checkpoints.last().copied().unwrap_or(from).max(from);
-    let u = match until {
-        Until::Target => target,
-        Until::Step(u) => {
-            check_steps("--until-step", u)?;
-            u
-        }
-        Until::Extend(t) => {
-            let steps = t / cfg.numerics.dt;
-            if !(t.is_finite() && t >= 0.0 && steps <= super::MAX_STEPS as f64) {
-                return Err(OutOfRange::new(
-                    "--extend",
-                    t,
-                    format!(
-                        "must be a finite time >= 0 s of at most {:e} steps",
-                        super::MAX_STEPS as f64
-                    ),
-                )
-                .into());
-            }
-            target.max(last_ck) + steps.round() as u64
-        }
-    };
-    check_steps("the resumed run's last step", u)?;
-    if u < from {
-        return Err(OutOfRange::new(
-            "--until-step",
-            u,
-            format!("must not be before the resume point at step {from}"),
-        )
-        .into());
-    }
-    Ok(u)
-}
-
-/// The output of a resume and the partial it is written as; whether the
-/// output is the input itself.
-fn resume_output(input: &Path, output: Option<&Path>) -> Result<(PathBuf, PathBuf, bool)> {
-    let out = output
-        .map(Path::to_path_buf)
-        .unwrap_or_else(|| strip_partial(input));
-    let same_as_input = out == input
-        || (out.exists()
-            && input.exists()
-            && std::fs::canonicalize(&out).map_err(|e| Error::io(&out, e))?
-                == std::fs::canonicalize(input).map_err(|e| Error::io(input, e))?);
-    let mut partial = partial_path(&out);
-    if partial == input {
-        let mut p = out.as_os_str().to_owned();
-        p.push(".resume.partial");
-        partial = PathBuf::from(p);
-    }
-    Ok((out, partial, same_as_input))
-}
-
-/// The final name of a partial: `x.mcap.partial` and `x.mcap.resume.partial`
-/// (what an interrupted resume of `x.mcap.partial` leaves) both continue `x.mcap`.
-fn strip_partial(p: &Path) -> PathBuf {
-    let s = p.to_string_lossy();
-    match s
-        .strip_suffix(".resume.partial")
-        .or_else(|| s.strip_suffix(".partial"))
-    {
-        Some(t) => PathBuf::from(t),
-        None => p.to_path_buf(),
-    }
-}
-
 /// Copies the messages of `input` up to its resume point at step `from`
 /// (the checkpoint there, or the messages of the step before a `/stop`,
 /// which is not copied), stopping before any later, possibly damaged, chunk.
@@ -663,10 +501,4 @@ fn copy_until(
         }
     }
     Ok(())
-}
-
-/// Whether `partial` holds a checkpoint or a stop point that `resume` can
-/// continue from (what the advice to resume it needs).
-fn resumable(partial: &Path) -> bool {
-    super::scan(partial).is_ok_and(|s| !s.checkpoints.is_empty() || s.stopped.is_some())
 }
