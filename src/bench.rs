@@ -208,7 +208,10 @@ fn measure_case<const D: usize>(
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(t)
                 .build()
-                .map_err(|e| crate::Error::Usage(format!("cannot start {t} threads: {e}")))?;
+                .map_err(|e| crate::Error::Thread {
+                    what: "a benchmark pool's",
+                    source: std::io::Error::other(e),
+                })?;
             let (ps, secs, rebuilds, phases, contacts, candidates) =
                 pool.install(|| measure::<D>(&setup, &state, a.steps))?;
             let r = BenchResult {

@@ -226,6 +226,15 @@ pub enum Error {
     /// A call that breaks the API's contract (e.g. `finish` before the target).
     #[error("{0}")]
     Usage(String),
+    /// The system would not start a thread (a limit on processes or
+    /// memory): a condition to report, never a panic.
+    #[error("cannot start {what} thread: {source}")]
+    Thread {
+        /// Which thread.
+        what: &'static str,
+        /// The error.
+        source: std::io::Error,
+    },
     /// Plain I/O on a named file.
     #[error("{}: {source}", path.display())]
     Io {
@@ -276,7 +285,9 @@ impl Error {
             Error::Message(_) | Error::NotResumable { .. } | Error::Identity { .. } => {
                 ErrorKind::Corrupt
             }
-            Error::Write(_) | Error::Sim(_) | Error::Plot(_) => ErrorKind::Failed,
+            Error::Write(_) | Error::Sim(_) | Error::Plot(_) | Error::Thread { .. } => {
+                ErrorKind::Failed
+            }
             Error::Output(e) => e.kind(),
             Error::Mismatch { .. } => ErrorKind::Mismatch,
             Error::Study(e) => e.kind(),

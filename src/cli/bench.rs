@@ -74,7 +74,7 @@ fn overhead(cfg: &RunConfig, steps: u64) -> Result<(f64, f64, Vec<f64>)> {
     let path = std::env::temp_dir().join(format!("chanmix-bench-{}.mcap", std::process::id()));
     let file = std::fs::File::create(&path)?;
     let rec = Recorder::create(SyncFile::new(file), &run_meta(cfg, steps)?, &cfg.to_toml())?;
-    let mut rec = Background::spawn(rec);
+    let mut rec = Background::spawn(rec)?;
     let mut plain = AnySim::new(cfg)?;
     let mut recorded = AnySim::new(cfg)?;
     let mut obs = Observer::of(cfg)?;

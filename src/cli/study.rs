@@ -6,7 +6,7 @@
 use super::{thread_pool, StopArgs};
 use crate::lifecycle::StopFlag;
 use crate::study::cost::{human_seconds, point_cost, Rate};
-use crate::study::workspace::PointDir;
+use crate::study::workspace::{PointDir, StateKind};
 use crate::study::{
     run_point, PointOptions, PointOutcome, PointState, StudyFile, StudyStopped, Workspace,
 };
@@ -204,7 +204,8 @@ fn init(a: InitArgs) -> Result<()> {
         return dry_run(&study, &points, &rate, &a.format);
     }
     let root = a.workspace.expect("clap requires -w without --dry-run");
-    let (ws, rep) = Workspace::init(&a.study, &root, a.force, &rate).map_err(crate::Error::from)?;
+    let (ws, rep) =
+        crate::study::init(&a.study, &root, a.force, &rate).map_err(crate::Error::from)?;
     eprintln!(
         "workspace {}: {} points ({} new, {} unchanged{})",
         root.display(),
@@ -328,21 +329,12 @@ fn status(a: StatusArgs) -> Result<()> {
     let rate = Rate::current();
     let ws = Workspace::open(&a.workspace).map_err(crate::Error::from)?;
     let st = ws.status(&rate).map_err(crate::Error::from)?;
-    let count = |w: &str| st.iter().filter(|s| s.state.word() == w).count();
+    let count = |k: StateKind| st.iter().filter(|s| s.state.kind() == k).count();
     let left: f64 = st.iter().map(|s| s.core_seconds_left).sum();
     if a.format == "json" {
         let mut totals = serde_json::Map::new();
-        for w in [
-            "complete",
-            "recorded",
-            "running",
-            "stopped",
-            "failed",
-            "corrupt",
-            "inconsistent",
-            "not started",
-        ] {
-            totals.insert(w.replace(' ', "_"), count(w).into());
+        for k in StateKind::ALL {
+            totals.insert(k.word().replace(' ', "_"), count(k).into());
         }
         println!(
             "{}",
@@ -396,17 +388,17 @@ fn status(a: StatusArgs) -> Result<()> {
     println!(
         "\n{} points: {} complete, {} recorded, {} running, {} stopped, {} failed, {} corrupt, {}{} not started; about {:.2} core-hours left ({})",
         st.len(),
-        count("complete"),
-        count("recorded"),
-        count("running"),
-        count("stopped"),
-        count("failed"),
-        count("corrupt"),
-        match count("inconsistent") {
+        count(StateKind::Complete),
+        count(StateKind::Recorded),
+        count(StateKind::Running),
+        count(StateKind::Stopped),
+        count(StateKind::Failed),
+        count(StateKind::Corrupt),
+        match count(StateKind::Inconsistent) {
             0 => String::new(),
             n => format!("{n} inconsistent, "),
         },
-        count("not started"),
+        count(StateKind::NotStarted),
         left / 3600.0,
         rate.source
     );

@@ -204,7 +204,7 @@ impl Recording {
             e => e,
         })?;
         let rec = Recorder::create(SyncFile::new(output.file()?), &meta, &cfg.to_toml())?;
-        let mut writer = Background::spawn(rec);
+        let mut writer = Background::spawn(rec)?;
         let mut sim = AnySim::new(cfg)?;
         for m in obs.observe(&mut sim, true, target == 0) {
             writer.write(m)?;
@@ -293,7 +293,7 @@ impl Recording {
                 &cfg.to_toml(),
             )?;
             copy_until(input, from, from_stop, &mut rec)?;
-            Ok(Background::spawn(rec))
+            Ok(Background::spawn(rec)?)
         };
         let mut writer = match start() {
             Ok(w) => w,

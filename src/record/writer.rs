@@ -203,8 +203,10 @@ pub struct Background<W: Write + Seek + Send + 'static> {
 }
 
 impl<W: Write + Seek + Send + 'static> Background<W> {
-    /// Moves a recorder onto a writer thread.
-    pub fn spawn(mut rec: Recorder<W>) -> Self {
+    /// Moves a recorder onto a writer thread (an error if the system
+    /// cannot start one: a limit on threads is a condition to report, not
+    /// a bug to panic on).
+    pub fn spawn(mut rec: Recorder<W>) -> Result<Self, RecordError> {
         let (tx, rx) = std::sync::mpsc::sync_channel::<Message>(32);
         let handle = std::thread::Builder::new()
             .name("chanmix-writer".into())
@@ -214,11 +216,11 @@ impl<W: Write + Seek + Send + 'static> Background<W> {
                 }
                 rec.finish()
             })
-            .expect("spawn writer thread");
-        Background {
+            .map_err(RecordError::Io)?;
+        Ok(Background {
             tx: Some(tx),
             handle: Some(handle),
-        }
+        })
     }
 
     fn join(&mut self) -> Result<W, RecordError> {

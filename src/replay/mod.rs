@@ -476,7 +476,7 @@ pub fn run_parallel<T: Send>(
 ) -> Result<(Vec<T>, Segments)> {
     let stop = AtomicBool::new(false);
     let (tx, rx) = std::sync::mpsc::sync_channel::<Job>(rayon::current_num_threads());
-    let (mut results, (jobs, read_error)) = std::thread::scope(|scope| {
+    let (mut results, (jobs, read_error)) = std::thread::scope(|scope| -> Result<_> {
         let reader = std::thread::Builder::new()
             .name("chanmix-segments".into())
             .spawn_scoped(scope, || {
@@ -499,7 +499,10 @@ pub fn run_parallel<T: Send>(
                 drop(tx);
                 (jobs, error)
             })
-            .expect("spawn the segment reader");
+            .map_err(|source| Error::Thread {
+                what: "the segment reader",
+                source,
+            })?;
         let results: Vec<(u64, Result<T>)> = rx
             .into_iter()
             .par_bridge()
@@ -515,8 +518,8 @@ pub fn run_parallel<T: Send>(
         let read = reader
             .join()
             .unwrap_or_else(|p| std::panic::resume_unwind(p));
-        (results, read)
-    });
+        Ok((results, read))
+    })?;
     results.sort_by_key(|(k, _)| *k);
     let mut out = Vec::with_capacity(results.len());
     for (_, r) in results {

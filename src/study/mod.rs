@@ -29,6 +29,25 @@ use crate::config::ConfigError;
 use crate::error::{ErrorKind, OutOfRange};
 use std::path::PathBuf;
 
+/// Lays out (or updates) the workspace of the study file at `study_path` in
+/// `root`: the signac project, every point's directory, and row's
+/// `workflow.toml` with each point priced at `rate`. Refuses a workspace
+/// made from another study unless `force` (then the products of changed
+/// points are moved aside, never deleted). Here, not in `workspace.rs`,
+/// because the workflow is written from the workspace: `workspace` and
+/// `workflow` each know only what is below them.
+pub fn init(
+    study_path: &std::path::Path,
+    root: &std::path::Path,
+    force: bool,
+    rate: &cost::Rate,
+) -> Result<(Workspace, workspace::InitReport), StudyError> {
+    let (ws, report, current) = Workspace::lay_out(study_path, root, force)?;
+    let current: Vec<&workspace::PointDir> = current.iter().collect();
+    workflow::write(&ws, &current, rate)?;
+    Ok((ws, report))
+}
+
 /// What can be wrong with a study file or a workspace.
 #[derive(Debug, thiserror::Error)]
 pub enum StudyError {

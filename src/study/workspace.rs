@@ -274,19 +274,74 @@ pub enum PointState {
     Complete,
 }
 
+/// The kind of a [`PointState`], without its details: what a caller counts
+/// and branches on (rather than on the words of a table).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum StateKind {
+    /// Recorded and analysed.
+    Complete,
+    /// Recorded, not (or no longer) analysed.
+    Recorded,
+    /// A runner holds the point's lock.
+    Running,
+    /// Stopped early, resumable.
+    Stopped,
+    /// The last attempt failed.
+    Failed,
+    /// The recording is damaged.
+    Corrupt,
+    /// The point's files disagree.
+    Inconsistent,
+    /// Nothing has run.
+    NotStarted,
+}
+
+impl StateKind {
+    /// Every kind, in the order of `study status`'s totals.
+    pub const ALL: [StateKind; 8] = [
+        StateKind::Complete,
+        StateKind::Recorded,
+        StateKind::Running,
+        StateKind::Stopped,
+        StateKind::Failed,
+        StateKind::Corrupt,
+        StateKind::Inconsistent,
+        StateKind::NotStarted,
+    ];
+
+    /// A short word for tables: complete, running, stopped, ...
+    pub fn word(self) -> &'static str {
+        match self {
+            StateKind::NotStarted => "not started",
+            StateKind::Running => "running",
+            StateKind::Stopped => "stopped",
+            StateKind::Failed => "failed",
+            StateKind::Corrupt => "corrupt",
+            StateKind::Recorded => "recorded",
+            StateKind::Inconsistent => "inconsistent",
+            StateKind::Complete => "complete",
+        }
+    }
+}
+
 impl PointState {
+    /// Its kind.
+    pub fn kind(&self) -> StateKind {
+        match self {
+            PointState::NotStarted => StateKind::NotStarted,
+            PointState::Running { .. } => StateKind::Running,
+            PointState::Stopped { .. } => StateKind::Stopped,
+            PointState::Failed { .. } => StateKind::Failed,
+            PointState::Corrupt { .. } => StateKind::Corrupt,
+            PointState::Recorded { .. } => StateKind::Recorded,
+            PointState::Inconsistent { .. } => StateKind::Inconsistent,
+            PointState::Complete => StateKind::Complete,
+        }
+    }
+
     /// A short word for tables: complete, running, stopped, ...
     pub fn word(&self) -> &'static str {
-        match self {
-            PointState::NotStarted => "not started",
-            PointState::Running { .. } => "running",
-            PointState::Stopped { .. } => "stopped",
-            PointState::Failed { .. } => "failed",
-            PointState::Corrupt { .. } => "corrupt",
-            PointState::Recorded { .. } => "recorded",
-            PointState::Inconsistent { .. } => "inconsistent",
-            PointState::Complete => "complete",
-        }
+        self.kind().word()
     }
 
     /// Steps done (what is kept and will not be run again).
@@ -332,7 +387,7 @@ fn read(path: &Path) -> Result<String, StudyError> {
 }
 
 impl Workspace {
-    /// Opens the workspace at `root` (made by [`Workspace::init`]).
+    /// Opens the workspace at `root` (made by [`super::init`]).
     pub fn open(root: &Path) -> Result<Workspace, StudyError> {
         let sf = root.join(STUDY_FILE);
         if !root.join(".signac").join("config").is_file() || !sf.is_file() {
@@ -493,12 +548,11 @@ impl Workspace {
     /// `force`; with `force`, the products of a point whose configuration
     /// changed are moved into `superseded-N/` inside its directory (nothing
     /// is deleted).
-    pub fn init(
+    pub fn lay_out(
         study_path: &Path,
         root: &Path,
         force: bool,
-        rate: &Rate,
-    ) -> Result<(Workspace, InitReport), StudyError> {
+    ) -> Result<(Workspace, InitReport, Vec<PointDir>), StudyError> {
         let text = read(study_path)?;
         let study = StudyFile::parse(&text).map_err(|e| e.in_file(study_path))?;
         let dir = study_path.parent().unwrap_or(Path::new("."));
@@ -659,12 +713,11 @@ impl Workspace {
                 }
             }
         }
-        let current: Vec<&PointDir> = pdirs
-            .iter()
+        let current: Vec<PointDir> = pdirs
+            .into_iter()
             .filter(|d| points.iter().any(|p| p.id == d.point.id))
             .collect();
-        super::workflow::write(&ws, &current, rate)?;
-        Ok((ws, report))
+        Ok((ws, report, current))
     }
 
     /// The status of every point, read from the workspace (the locks, the
