@@ -41,6 +41,8 @@ pub mod params;
 pub mod plot;
 pub mod record;
 pub mod replay;
+/// The reproduction report: the paper's claims checked against a study's points.
+pub mod report;
 pub mod rng;
 pub mod sim;
 pub mod study;

@@ -143,10 +143,10 @@ pub fn run(a: StudyArgs) -> Result<()> {
 
 fn report(a: ReportArgs) -> Result<()> {
     let ws = Workspace::open(&a.workspace)?;
-    let r = crate::study::report::build(&ws)?;
+    let r = crate::report::build(&ws)?;
     let toml = std::fs::read_to_string(a.workspace.join(crate::study::workspace::STUDY_FILE))
         .unwrap_or_default();
-    let files = crate::study::report_out::write(&r, &toml, &a.out)?;
+    let files = crate::report::write(&r, &toml, &a.out)?;
     println!(
         "study {}: {} points ({}); claims: {}",
         r.study,
@@ -156,7 +156,7 @@ fn report(a: ReportArgs) -> Result<()> {
             .map(|(k, v)| format!("{v} {k}"))
             .collect::<Vec<_>>()
             .join(", "),
-        crate::study::report::Verdict::tally(&r.claims)
+        crate::report::Verdict::tally(&r.claims)
     );
     for c in &r.claims {
         println!(
@@ -167,7 +167,7 @@ fn report(a: ReportArgs) -> Result<()> {
             c.why
         );
     }
-    let excluded: Vec<&crate::study::report::PointRow> =
+    let excluded: Vec<&crate::report::PointRow> =
         r.points.iter().filter(|p| p.excluded.is_some()).collect();
     if !excluded.is_empty() {
         println!("{} point(s) left out:", excluded.len());

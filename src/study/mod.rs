@@ -9,11 +9,8 @@
 //! recording itself), never only in the memory of a runner, so any number
 //! of runners on any machines, row, Slurm or a person can pick a study up.
 
-pub mod claims;
 pub mod cost;
 pub mod point;
-pub mod report;
-pub mod report_out;
 pub mod spec;
 pub mod statepoint;
 pub mod workflow;

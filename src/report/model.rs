@@ -1,0 +1,321 @@
+//! The report's model: the paper's numbers the claims compare against,
+//! one row per point ([`PointRow`]), the seeds of one (dim, R, rho,
+//! condition) combined into a [`Group`], the controls, the missing points
+//! and the claims' results, all in one [`StudyReport`]. It is plain data
+//! (serialised as `report.json`) with the queries the claims and figures
+//! share, so that both select the same groups.
+
+use super::stats::Est;
+use crate::analysis::Report as Analysis;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// The paper's R_lambda values (Table I): the sweep a full reproduction needs.
+pub const TABLE_R: [f64; 12] = [
+    50.0, 100.0, 150.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0, 900.0, 1000.0,
+];
+
+/// The paper's crossover R_c.
+pub const PAPER_RC: f64 = 300.0;
+
+/// The paper's R above which contacts are said to dominate.
+pub const CONTACT_R: f64 = 400.0;
+
+/// One point as the report sees it.
+#[derive(Clone, Debug, Serialize)]
+pub struct PointRow {
+    /// Job id.
+    pub id: String,
+    /// State-point label.
+    pub label: String,
+    /// Dimension.
+    pub dim: usize,
+    /// R_lambda.
+    pub reynolds: f64,
+    /// rho_v.
+    pub volume_fraction: f64,
+    /// Seed.
+    pub seed: i64,
+    /// The condition: the other axes' values that differ from the base
+    /// ("key=value" joined by ", "; empty for the base itself).
+    pub condition: String,
+    /// complete, running, stopped, failed, ...
+    pub state: String,
+    /// Why the point is not used, if it is not.
+    pub excluded: Option<String>,
+    /// dLambda/dx from the line fit [1/m].
+    pub slope: Option<f64>,
+    /// Its least-squares standard error [1/m].
+    pub slope_fit_se: Option<f64>,
+    /// Block mean and standard error of dLambda/dx [1/m].
+    pub slope_blocks: Option<(f64, f64)>,
+    /// R^2 of the Lambda(x) line.
+    pub r2: Option<f64>,
+    /// Where the fitted line crosses Lambda = 0 [m].
+    pub entrance_length: Option<f64>,
+    /// Sign runs of the fit residuals, the number expected at random and
+    /// its standard deviation (Wald-Wolfowitz).
+    pub residual_runs: Option<(usize, f64, f64)>,
+    /// D(x_ref) [m^2/s].
+    pub d_ref: Option<f64>,
+    /// Its block standard error.
+    pub d_ref_block_se: Option<f64>,
+    /// MSD exponent of the free particles, and its fit standard error.
+    pub msd_exponent: Option<(f64, Option<f64>)>,
+    /// Particles followed, of them reflected.
+    pub msd_particles: Option<(u64, u64)>,
+    /// L_y / n_s [m]: dLambda/dx times this is a box-independent rate.
+    pub interval_width: Option<f64>,
+    /// Core-hours left to finish the point.
+    pub core_hours_left: f64,
+    /// The model's time scales.
+    pub scales: Scales,
+    #[serde(skip)]
+    pub(crate) analysis: Option<Box<Analysis>>,
+}
+
+/// The model's time scales of a point (all from its configuration, as
+/// `chanmix params` derives them).
+#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+pub struct Scales {
+    /// Transit time L_x / <u_s> [s].
+    pub transit: f64,
+    /// Lagrangian integral time T_L [s].
+    pub t_lagrangian: f64,
+    /// Dissipation time t_eta [s].
+    pub t_eta: f64,
+    /// Kolmogorov time tau_eta [s].
+    pub tau_eta: f64,
+    /// Stokes time tau_i [s] (the linear-drag control's response time).
+    pub tau_stokes: f64,
+    /// Quadratic-drag response time at a slip of sigma_u, 1/(beta sigma_u) [s].
+    pub tau_quadratic: f64,
+    /// Stokes number St = tau_i / tau_eta.
+    pub stokes: f64,
+}
+
+/// How a table names a condition: "base" for the study's base (the empty
+/// condition string), else the condition itself (e.g. "contacts=false").
+pub fn condition_label(condition: &str) -> String {
+    if condition.is_empty() {
+        "base".into()
+    } else {
+        condition.to_string()
+    }
+}
+
+/// The points of one (dim, R, rho, condition), over seeds.
+#[derive(Clone, Debug, Serialize)]
+pub struct Group {
+    /// Dimension.
+    pub dim: usize,
+    /// R_lambda.
+    pub reynolds: f64,
+    /// rho_v.
+    pub volume_fraction: f64,
+    /// The condition ("" for the base).
+    pub condition: String,
+    /// Seeds analysed.
+    pub seeds: Vec<i64>,
+    /// dLambda/dx [1/m].
+    pub slope: Option<Est>,
+    /// (L_y / n_s) dLambda/dx: the rate in interval widths per unit length.
+    pub rate: Option<Est>,
+    /// D(x_ref) [m^2/s].
+    pub d_ref: Option<Est>,
+    /// MSD exponent of the free particles.
+    pub msd_exponent: Option<Est>,
+    /// Smallest R^2 of Lambda(x) over the seeds.
+    pub r2_min: Option<f64>,
+    /// Indices into the report's points.
+    pub points: Vec<usize>,
+}
+
+/// A claim's outcome.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    /// Our runs agree with the claim by its criterion.
+    Reproduced,
+    /// Our runs disagree with it by its criterion.
+    Contradicted,
+    /// The evidence is not enough to decide (the reason is given).
+    Inconclusive,
+}
+
+impl Verdict {
+    /// The word.
+    pub fn word(self) -> &'static str {
+        match self {
+            Verdict::Reproduced => "reproduced",
+            Verdict::Contradicted => "contradicted",
+            Verdict::Inconclusive => "inconclusive",
+        }
+    }
+}
+
+/// One claim of the paper and what the study says about it.
+#[derive(Clone, Debug, Serialize)]
+pub struct ClaimResult {
+    /// 1..7.
+    pub number: usize,
+    /// A short title.
+    pub title: String,
+    /// The paper's claim, paraphrased.
+    pub paper: String,
+    /// The paper's figure.
+    pub figure: String,
+    /// The criterion (fixed in the code).
+    pub criterion: String,
+    /// The verdict.
+    pub verdict: Verdict,
+    /// The one-line reason for the verdict.
+    pub why: String,
+    /// The measured numbers, one line each.
+    pub evidence: Vec<String>,
+    /// A table: header and rows.
+    pub table: Option<(Vec<String>, Vec<Vec<String>>)>,
+    /// Figure names (files `NAME.svg`).
+    pub figures: Vec<String>,
+}
+
+/// A control compared with the base at the same (dim, R, rho).
+#[derive(Clone, Debug, Serialize)]
+pub struct ControlRow {
+    /// The condition.
+    pub condition: String,
+    /// Dimension.
+    pub dim: usize,
+    /// R_lambda.
+    pub reynolds: f64,
+    /// rho_v.
+    pub volume_fraction: f64,
+    /// dLambda/dx of the control over that of the base.
+    pub slope_ratio: Option<Est>,
+    /// Its difference from the base in combined standard errors.
+    pub slope_z: Option<f64>,
+    /// D(x_ref) ratio.
+    pub d_ref_ratio: Option<Est>,
+    /// MSD exponent: control and base.
+    pub msd_exponents: (Option<Est>, Option<Est>),
+    /// One sentence: what changes and what does not.
+    pub statement: String,
+}
+
+/// A point the claims would need but the study does not hold.
+#[derive(Clone, Debug, Serialize)]
+pub struct Missing {
+    /// Dimension.
+    pub dim: usize,
+    /// R_lambda.
+    pub reynolds: f64,
+    /// rho_v.
+    pub volume_fraction: f64,
+    /// The condition.
+    pub condition: String,
+    /// Estimated cost of one seed [core-hours].
+    pub core_hours: f64,
+}
+
+/// The whole report.
+#[derive(Clone, Debug, Serialize)]
+pub struct StudyReport {
+    /// The study's name.
+    pub study: String,
+    /// Its description.
+    pub description: String,
+    /// The workspace, as given.
+    pub workspace: String,
+    /// chanmix version and commit.
+    pub chanmix: String,
+    /// When the report was made (UTC).
+    pub made: String,
+    /// Points by state.
+    pub states: BTreeMap<String, usize>,
+    /// Every point.
+    pub points: Vec<PointRow>,
+    /// The groups.
+    pub groups: Vec<Group>,
+    /// The claims, 1..7.
+    pub claims: Vec<ClaimResult>,
+    /// The controls against the base.
+    pub controls: Vec<ControlRow>,
+    /// Points of the paper's sweep not in the study.
+    pub missing: Vec<Missing>,
+    /// Core-hours left for the study's own unfinished points.
+    pub core_hours_left: f64,
+    /// The rate the costs assume.
+    pub rate: String,
+    /// Remarks.
+    pub notes: Vec<String>,
+}
+
+impl StudyReport {
+    /// The groups of the base condition in `dim` at `rho`, by R.
+    pub fn base_series(&self, dim: usize, rho: f64) -> Vec<&Group> {
+        self.series(dim, rho, "")
+    }
+
+    /// The groups of `condition` in `dim` at `rho`, by R.
+    pub fn series(&self, dim: usize, rho: f64, condition: &str) -> Vec<&Group> {
+        let mut v: Vec<&Group> = self
+            .groups
+            .iter()
+            .filter(|g| g.dim == dim && g.volume_fraction == rho && g.condition == condition)
+            .collect();
+        v.sort_by(|a, b| a.reynolds.total_cmp(&b.reynolds));
+        v
+    }
+
+    /// The base condition's densities in `dim`, the one with most R first.
+    pub fn densities(&self, dim: usize) -> Vec<f64> {
+        let mut count: BTreeMap<u64, usize> = BTreeMap::new();
+        for g in self
+            .groups
+            .iter()
+            .filter(|g| g.dim == dim && g.condition.is_empty())
+        {
+            *count.entry(g.volume_fraction.to_bits()).or_default() += 1;
+        }
+        let mut v: Vec<(usize, f64)> = count
+            .into_iter()
+            .map(|(b, n)| (n, f64::from_bits(b)))
+            .collect();
+        v.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.total_cmp(&b.1)));
+        v.into_iter().map(|x| x.1).collect()
+    }
+
+    /// The conditions other than the base, in order of appearance.
+    pub fn conditions(&self) -> Vec<String> {
+        let mut v: Vec<String> = Vec::new();
+        for g in &self.groups {
+            if !g.condition.is_empty() && !v.contains(&g.condition) {
+                v.push(g.condition.clone());
+            }
+        }
+        v
+    }
+
+    /// The base group at the same (dim, R, rho) as `g`.
+    pub fn base_of(&self, g: &Group) -> Option<&Group> {
+        self.groups.iter().find(|b| {
+            b.condition.is_empty()
+                && b.dim == g.dim
+                && b.reynolds == g.reynolds
+                && b.volume_fraction == g.volume_fraction
+        })
+    }
+}
+
+impl Verdict {
+    /// Counts of each verdict, for a one-line summary.
+    pub fn tally(claims: &[ClaimResult]) -> String {
+        let n = |v: Verdict| claims.iter().filter(|c| c.verdict == v).count();
+        format!(
+            "{} reproduced, {} contradicted, {} inconclusive",
+            n(Verdict::Reproduced),
+            n(Verdict::Contradicted),
+            n(Verdict::Inconclusive)
+        )
+    }
+}

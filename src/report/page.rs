@@ -1,0 +1,399 @@
+//! The report's page: the text as blocks, rendered into `report.md` (for
+//! a repository, figures as files beside it) and `report.html` (one
+//! self-contained page, figures inline) from the same blocks, so that the
+//! two pages cannot drift apart.
+
+use super::figures::Figure;
+use super::model::{condition_label, StudyReport};
+use super::stats::sig3 as s3;
+use super::stats::Est;
+use std::fmt::Write as _;
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}
+
+fn md_cell(s: &str) -> String {
+    s.replace('|', "\\|")
+}
+
+/// One piece of the report's text, rendered the same way into markdown
+/// and HTML (so that the two pages cannot drift apart).
+enum Block {
+    /// A heading: level, text, anchor id.
+    Heading(usize, String, Option<String>),
+    /// A paragraph; `class` colours it in HTML (a verdict); `bold_prefix`
+    /// is set in bold before the text.
+    Para {
+        bold_prefix: Option<String>,
+        text: String,
+        class: Option<String>,
+    },
+    /// A bulleted list.
+    List(Vec<String>),
+    /// A table: id, header, rows; `verdict_col` holds verdict words to colour.
+    Table {
+        id: Option<String>,
+        head: Vec<String>,
+        rows: Vec<Vec<String>>,
+        verdict_col: Option<usize>,
+    },
+    /// A figure by name.
+    Fig(String),
+    /// Preformatted text.
+    Pre(String),
+}
+
+fn para(text: impl Into<String>) -> Block {
+    Block::Para {
+        bold_prefix: None,
+        text: text.into(),
+        class: None,
+    }
+}
+
+fn labelled(label: &str, text: impl Into<String>) -> Block {
+    Block::Para {
+        bold_prefix: Some(label.to_string()),
+        text: text.into(),
+        class: None,
+    }
+}
+
+fn table(head: &[&str], rows: Vec<Vec<String>>) -> Block {
+    Block::Table {
+        id: None,
+        head: head.iter().map(|h| h.to_string()).collect(),
+        rows,
+        verdict_col: None,
+    }
+}
+
+fn show(e: &Option<Est>) -> String {
+    e.as_ref().map(|q| q.show()).unwrap_or_else(|| "-".into())
+}
+
+const ERROR_BARS: &str = "Error bars: the standard error of the mean over seeds where a point has two or more seeds; for one seed, the standard error over 4 time blocks of the analysed window, a lower bound (the tracer pool's velocities stay correlated over T_L, about three transits, longer than a block). Each table says which.";
+
+/// The report as blocks: the claims table first, one section per claim,
+/// the controls, the points, the missing points, the study file.
+fn blocks(r: &StudyReport, study_toml: &str) -> Vec<Block> {
+    let mut b = vec![
+        Block::Heading(1, format!("Reproduction report: study {}", r.study), None),
+        para(r.description.clone()),
+        para(format!(
+            "Made {} by {} from the workspace {}. Points: {}. Core-hours left in the study: {}.",
+            r.made,
+            r.chanmix,
+            r.workspace,
+            r.states
+                .iter()
+                .map(|(k, v)| format!("{v} {k}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            s3(r.core_hours_left)
+        )),
+        Block::Heading(2, "Claims".into(), None),
+        Block::Table {
+            id: Some("claims".into()),
+            head: ["#", "claim", "verdict", "why"].map(String::from).to_vec(),
+            rows: r
+                .claims
+                .iter()
+                .map(|c| {
+                    vec![
+                        c.number.to_string(),
+                        c.title.clone(),
+                        c.verdict.word().to_string(),
+                        c.why.clone(),
+                    ]
+                })
+                .collect(),
+            verdict_col: Some(2),
+        },
+        para(ERROR_BARS),
+    ];
+    for c in &r.claims {
+        b.push(Block::Heading(
+            2,
+            format!("Claim {}: {}", c.number, c.title),
+            Some(format!("claim{}", c.number)),
+        ));
+        b.push(labelled(&format!("Paper ({}):", c.figure), c.paper.clone()));
+        b.push(labelled(
+            "Criterion (fixed in src/study/claims.rs):",
+            c.criterion.clone(),
+        ));
+        b.push(Block::Para {
+            bold_prefix: Some(format!("Verdict: {} —", c.verdict.word())),
+            text: c.why.clone(),
+            class: Some(c.verdict.word().to_string()),
+        });
+        if !c.evidence.is_empty() {
+            b.push(Block::List(c.evidence.clone()));
+        }
+        if let Some((head, rows)) = &c.table {
+            b.push(Block::Table {
+                id: None,
+                head: head.clone(),
+                rows: rows.clone(),
+                verdict_col: None,
+            });
+        }
+        for f in &c.figures {
+            b.push(Block::Fig(f.clone()));
+        }
+    }
+    b.push(Block::Heading(2, "Controls".into(), None));
+    if r.controls.is_empty() {
+        b.push(para("The study holds no control (no axis other than dim, R, density and seed differs from the base)."));
+    } else {
+        let rows = r
+            .controls
+            .iter()
+            .map(|c| {
+                vec![
+                    c.condition.clone(),
+                    format!("{}D", c.dim),
+                    c.reynolds.to_string(),
+                    c.volume_fraction.to_string(),
+                    show(&c.slope_ratio),
+                    show(&c.d_ref_ratio),
+                    format!(
+                        "{} / {}",
+                        show(&c.msd_exponents.0),
+                        show(&c.msd_exponents.1)
+                    ),
+                    c.statement.clone(),
+                ]
+            })
+            .collect();
+        b.push(table(
+            &[
+                "control",
+                "dim",
+                "R_λ",
+                "ρ_v",
+                "dΛ/dx ratio",
+                "D(x_ref) ratio",
+                "MSD α control / base",
+                "what changes",
+            ],
+            rows,
+        ));
+    }
+    b.push(Block::Heading(2, "Points".into(), None));
+    let rows = r
+        .points
+        .iter()
+        .map(|p| {
+            vec![
+                p.id[..8.min(p.id.len())].to_string(),
+                p.label.clone(),
+                p.state.clone(),
+                p.slope.map(s3).unwrap_or_else(|| "-".into()),
+                p.r2.map(|v| format!("{v:.4}"))
+                    .unwrap_or_else(|| "-".into()),
+                p.d_ref.map(s3).unwrap_or_else(|| "-".into()),
+                p.msd_exponent
+                    .map(|e| s3(e.0))
+                    .unwrap_or_else(|| "-".into()),
+                p.excluded.clone().unwrap_or_default(),
+            ]
+        })
+        .collect();
+    b.push(table(
+        &[
+            "id",
+            "point",
+            "state",
+            "dΛ/dx [1/m]",
+            "R²",
+            "D(x_ref) [m²/s]",
+            "MSD α",
+            "excluded because",
+        ],
+        rows,
+    ));
+    if !r.missing.is_empty() {
+        let total: f64 = r.missing.iter().map(|m| m.core_hours).sum();
+        b.push(Block::Heading(
+            2,
+            "Missing points (the cluster's work)".into(),
+            None,
+        ));
+        b.push(para(format!(
+            "The paper's R_λ values (Table I) that this study lacks, for each dimension, density and condition it holds; one seed each, at this study's run length: {} core-hours in all at {}.",
+            s3(total),
+            r.rate
+        )));
+        let rows = r
+            .missing
+            .iter()
+            .map(|m| {
+                vec![
+                    format!("{}D", m.dim),
+                    m.reynolds.to_string(),
+                    m.volume_fraction.to_string(),
+                    condition_label(&m.condition),
+                    s3(m.core_hours),
+                ]
+            })
+            .collect();
+        b.push(table(
+            &["dim", "R_λ", "ρ_v", "condition", "core-hours"],
+            rows,
+        ));
+    }
+    for n in &r.notes {
+        b.push(labelled("Note:", n.clone()));
+    }
+    b.push(Block::Heading(2, "The study".into(), None));
+    b.push(Block::Pre(study_toml.trim_end().to_string()));
+    b
+}
+
+/// The report as markdown, figures as the SVG files beside it.
+pub fn markdown(r: &StudyReport, figs: &[Figure], study_toml: &str) -> String {
+    let mut s = String::new();
+    for b in blocks(r, study_toml) {
+        match b {
+            Block::Heading(level, text, _) => {
+                let _ = writeln!(s, "{} {}\n", "#".repeat(level), text);
+            }
+            Block::Para {
+                bold_prefix, text, ..
+            } => match bold_prefix {
+                Some(p) => {
+                    let _ = writeln!(s, "**{p}** {text}\n");
+                }
+                None => {
+                    let _ = writeln!(s, "{text}\n");
+                }
+            },
+            Block::List(items) => {
+                for i in items {
+                    let _ = writeln!(s, "- {i}");
+                }
+                s.push('\n');
+            }
+            Block::Table {
+                head,
+                rows,
+                verdict_col,
+                ..
+            } => {
+                let _ = writeln!(
+                    s,
+                    "| {} |\n|{}",
+                    head.join(" | "),
+                    "---|".repeat(head.len())
+                );
+                for row in rows {
+                    let cells: Vec<String> = row
+                        .iter()
+                        .enumerate()
+                        .map(|(k, x)| {
+                            if Some(k) == verdict_col {
+                                format!("**{}**", md_cell(x))
+                            } else {
+                                md_cell(x)
+                            }
+                        })
+                        .collect();
+                    let _ = writeln!(s, "| {} |", cells.join(" | "));
+                }
+                s.push('\n');
+            }
+            Block::Fig(name) => {
+                if let Some(f) = figs.iter().find(|f| f.name == name) {
+                    let _ = writeln!(s, "![{}]({}.svg)\n\n*{}*\n", f.name, f.name, f.caption);
+                }
+            }
+            Block::Pre(text) => {
+                let _ = writeln!(s, "```toml\n{text}\n```");
+            }
+        }
+    }
+    s
+}
+
+/// The report as one self-contained HTML page, figures inline.
+pub fn html(r: &StudyReport, figs: &[Figure], study_toml: &str) -> String {
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>Reproduction report: {}</title>\n<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;line-height:1.45;color:#222}}table{{border-collapse:collapse;margin:1em 0;font-size:0.92em}}td,th{{border:1px solid #bbb;padding:3px 7px;text-align:left;vertical-align:top}}th{{background:#eee}}.reproduced{{background:#d4f0d4}}.contradicted{{background:#f6d2d2}}.inconclusive{{background:#f3ecc8}}figure{{margin:1.5em 0}}figure svg{{max-width:100%;height:auto;border:1px solid #ddd}}figcaption{{font-size:0.9em;color:#444}}pre{{background:#f5f5f5;padding:1em;overflow-x:auto}}</style></head><body>\n",
+        esc(&r.study)
+    );
+    for b in blocks(r, study_toml) {
+        match b {
+            Block::Heading(level, text, id) => {
+                let id = id.map(|i| format!(" id=\"{i}\"")).unwrap_or_default();
+                let _ = writeln!(s, "<h{level}{id}>{}</h{level}>", esc(&text));
+            }
+            Block::Para {
+                bold_prefix,
+                text,
+                class,
+            } => {
+                let class = class.map(|c| format!(" class=\"{c}\"")).unwrap_or_default();
+                let prefix = bold_prefix
+                    .map(|p| format!("<b>{}</b> ", esc(&p)))
+                    .unwrap_or_default();
+                let _ = writeln!(s, "<p{class}>{prefix}{}</p>", esc(&text));
+            }
+            Block::List(items) => {
+                s.push_str("<ul>");
+                for i in items {
+                    let _ = write!(s, "<li>{}</li>", esc(&i));
+                }
+                s.push_str("</ul>\n");
+            }
+            Block::Table {
+                id,
+                head,
+                rows,
+                verdict_col,
+            } => {
+                let id = id.map(|i| format!(" id=\"{i}\"")).unwrap_or_default();
+                let _ = write!(s, "<table{id}><thead><tr>");
+                for h in &head {
+                    let _ = write!(s, "<th>{}</th>", esc(h));
+                }
+                s.push_str("</tr></thead><tbody>\n");
+                for row in rows {
+                    s.push_str("<tr>");
+                    for (k, x) in row.iter().enumerate() {
+                        if Some(k) == verdict_col {
+                            let _ = write!(s, "<td class=\"{}\"><b>{}</b></td>", esc(x), esc(x));
+                        } else {
+                            let _ = write!(s, "<td>{}</td>", esc(x));
+                        }
+                    }
+                    s.push_str("</tr>\n");
+                }
+                s.push_str("</tbody></table>\n");
+            }
+            Block::Fig(name) => {
+                if let Some(f) = figs.iter().find(|f| f.name == name) {
+                    let body = f.svg.find("<svg").map(|i| &f.svg[i..]).unwrap_or(&f.svg);
+                    let _ = writeln!(
+                        s,
+                        "<figure id=\"{}\" class=\"figure\">{}<figcaption>{}</figcaption></figure>",
+                        f.name,
+                        body,
+                        esc(&f.caption)
+                    );
+                }
+            }
+            Block::Pre(text) => {
+                let _ = writeln!(s, "<pre>{}</pre>", esc(&text));
+            }
+        }
+    }
+    s.push_str("</body></html>\n");
+    s
+}
