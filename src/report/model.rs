@@ -167,6 +167,10 @@ pub struct ClaimResult {
     pub figure: String,
     /// The criterion (fixed in the code).
     pub criterion: String,
+    /// The file in which the criterion is fixed, named in the report's text
+    /// (not in report.json: it is where the code is, not a result).
+    #[serde(skip)]
+    pub source: &'static str,
     /// The verdict.
     pub verdict: Verdict,
     /// The one-line reason for the verdict.

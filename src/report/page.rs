@@ -123,7 +123,7 @@ fn blocks(r: &StudyReport, study_toml: &str) -> Vec<Block> {
         ));
         b.push(labelled(&format!("Paper ({}):", c.figure), c.paper.clone()));
         b.push(labelled(
-            "Criterion (fixed in src/study/claims.rs):",
+            &format!("Criterion (fixed in {}):", c.source),
             c.criterion.clone(),
         ));
         b.push(Block::Para {

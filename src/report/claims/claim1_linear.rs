@@ -1,9 +1,27 @@
 //! Claim 1: Λ(x) grows linearly along the channel (Fig. 3a).
 
+use super::common::ClaimSpec;
 use crate::report::model::{ClaimResult, Group, StudyReport, Verdict};
 use crate::report::stats::{sig3 as fmt, Z};
 
-/// Claim 1: Lambda(x) is linear.
+/// Claim 1 as the paper states it, written once: every path of
+/// [`check`] reports this title, text and figure.
+pub const SPEC: ClaimSpec = ClaimSpec {
+    number: 1,
+    title: "Λ(x) grows linearly along the channel",
+    paper: "The size Λ of the mixing zone increases linearly along the channel, at every R_λ and density (Fig. 3a, 3b; Fig. 7 in 3D).",
+    figure: "Fig. 3a",
+    source: "src/report/claims/claim1_linear.rs",
+};
+
+/// The criterion, fixed in the code before any result was looked at (it
+/// depends only on the report's constants, never on the study).
+pub fn criterion() -> String {
+    "Least-squares line through Λ(x) over the slices without empty intervals, per point of the base condition. Reproduced if R² >= 0.95 at every point, contradicted if R² < 0.90 at any, else inconclusive. Reported beside it: where the line crosses Λ = 0 (the entrance length) and the sign runs of the residuals (far fewer runs than at random mean a systematic curvature).".into()
+}
+
+/// Claim 1 (Lambda(x) is linear) judged on the report: the verdict, its
+/// reason, the evidence and table, by [`criterion`].
 pub fn check(r: &StudyReport) -> ClaimResult {
     let base: Vec<&Group> = r.groups.iter().filter(|g| g.condition.is_empty()).collect();
     let mut rows = Vec::new();
@@ -66,13 +84,6 @@ pub fn check(r: &StudyReport) -> ClaimResult {
         .filter(|(n, e, sd)| (*n as f64) < e - Z * sd)
         .count();
     ClaimResult {
-        number: 1,
-        title: "Λ(x) grows linearly along the channel".into(),
-        paper: "The size Λ of the mixing zone increases linearly along the channel, at every R_λ and density (Fig. 3a, 3b; Fig. 7 in 3D).".into(),
-        figure: "Fig. 3a".into(),
-        criterion: "Least-squares line through Λ(x) over the slices without empty intervals, per point of the base condition. Reproduced if R² >= 0.95 at every point, contradicted if R² < 0.90 at any, else inconclusive. Reported beside it: where the line crosses Λ = 0 (the entrance length) and the sign runs of the residuals (far fewer runs than at random mean a systematic curvature).".into(),
-        verdict,
-        why,
         evidence: vec![format!(
             "{} points; at {curved} of the {} with residual runs, the residuals change sign fewer times than at random by more than {Z} standard deviations: a systematic curvature, which R² does not show",
             rows.len(),
@@ -85,5 +96,6 @@ pub fn check(r: &StudyReport) -> ClaimResult {
             rows,
         )),
         figures: vec!["fig3a_lambda".into()],
+        ..SPEC.result(criterion(), verdict, why)
     }
 }

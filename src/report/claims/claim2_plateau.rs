@@ -1,9 +1,25 @@
 //! Claim 2: dΛ/dx rises with R_λ up to R_c ≈ 300, then stays nearly
 //! constant (Fig. 4).
 
-use super::common::{combine_verdicts, est_or_dash, group_cells, missing_r, points_of};
+use super::common::{combine_verdicts, est_or_dash, group_cells, missing_r, points_of, ClaimSpec};
 use crate::report::model::{ClaimResult, StudyReport, Verdict, PAPER_RC};
 use crate::report::stats::{hinge, sig3 as fmt, trend, Z};
+
+/// Claim 2 as the paper states it, written once: every path of
+/// [`check`] reports this title, text and figure.
+pub const SPEC: ClaimSpec = ClaimSpec {
+    number: 2,
+    title: "dΛ/dx rises with R_λ up to R_c ≈ 300, then stays nearly constant",
+    paper: "The slope dΛ/dx grows with R_λ up to R_c ≈ 300 and stays almost constant above it, in 2D and in 3D (Fig. 4).",
+    figure: "Fig. 4",
+    source: "src/report/claims/claim2_plateau.rs",
+};
+
+/// The criterion, fixed in the code before any result was looked at (it
+/// depends only on the report's constants, never on the study).
+pub fn criterion() -> String {
+    format!("At the base condition and the density with most R values, per dimension: the weighted slope of dΛ/dx against R over R <= {PAPER_RC} must be positive by more than {Z} SE (rise), and over R >= {PAPER_RC} within {Z} SE of zero (plateau). Contradicted if it falls below R_c or changes above it by more than {Z} SE; inconclusive without 2 points with error bars on each side. Reproduced only if both dimensions are. A two-regime fit (a line up to R_c, a constant above, R_c scanned, its interval where χ² is within 1 of the minimum) estimates R_c.")
+}
 
 /// Evaluates claim 2 for one dimension: (verdict, why, evidence, hinge).
 fn rise_and_plateau(r: &StudyReport, dim: usize, rho: f64) -> (Verdict, String, Vec<String>) {
@@ -117,7 +133,9 @@ fn slope_table(r: &StudyReport) -> (Vec<String>, Vec<Vec<String>>) {
     )
 }
 
-/// Claim 2: dLambda/dx rises up to R_c ~ 300, then stays nearly constant.
+/// Claim 2 (dLambda/dx rises up to R_c ~ 300, then stays nearly constant)
+/// judged on the report: the verdict, its reason, the evidence and table,
+/// by [`criterion`].
 pub fn check(r: &StudyReport) -> ClaimResult {
     let mut parts = Vec::new();
     let mut evidence = Vec::new();
@@ -137,15 +155,9 @@ pub fn check(r: &StudyReport) -> ClaimResult {
     }
     let (verdict, why) = combine_verdicts(&parts);
     ClaimResult {
-        number: 2,
-        title: "dΛ/dx rises with R_λ up to R_c ≈ 300, then stays nearly constant".into(),
-        paper: "The slope dΛ/dx grows with R_λ up to R_c ≈ 300 and stays almost constant above it, in 2D and in 3D (Fig. 4).".into(),
-        figure: "Fig. 4".into(),
-        criterion: format!("At the base condition and the density with most R values, per dimension: the weighted slope of dΛ/dx against R over R <= {PAPER_RC} must be positive by more than {Z} SE (rise), and over R >= {PAPER_RC} within {Z} SE of zero (plateau). Contradicted if it falls below R_c or changes above it by more than {Z} SE; inconclusive without 2 points with error bars on each side. Reproduced only if both dimensions are. A two-regime fit (a line up to R_c, a constant above, R_c scanned, its interval where χ² is within 1 of the minimum) estimates R_c."),
-        verdict,
-        why,
         evidence,
         table: Some(slope_table(r)),
         figures: vec!["fig4_slope".into()],
+        ..SPEC.result(criterion(), verdict, why)
     }
 }

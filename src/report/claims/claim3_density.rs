@@ -1,10 +1,28 @@
 //! Claim 3: lower density mixes faster (Fig. 3b).
 
 use super::common::combine_verdicts;
+use super::common::ClaimSpec;
 use crate::report::model::{ClaimResult, Group, StudyReport, Verdict};
 use crate::report::stats::{sig3 as fmt, trend, Z};
 
-/// Claim 3: lower density mixes faster.
+/// Claim 3 as the paper states it, written once: every path of
+/// [`check`] reports this title, text and figure.
+pub const SPEC: ClaimSpec = ClaimSpec {
+    number: 3,
+    title: "Lower density mixes faster",
+    paper: "At fixed R_λ (800 in the figure), systems of lower density mix faster; the inset gives the growth rate against ρ_v (Fig. 3b).",
+    figure: "Fig. 3b",
+    source: "src/report/claims/claim3_density.rs",
+};
+
+/// The criterion, fixed in the code before any result was looked at (it
+/// depends only on the report's constants, never on the study).
+pub fn criterion() -> String {
+    format!("At each R with two or more densities (base condition), the weighted slope of dΛ/dx against ρ_v must be negative by more than {Z} SE. Reproduced if it is at every such R, contradicted if it is positive by more than {Z} SE at any, else inconclusive.")
+}
+
+/// Claim 3 (lower density mixes faster) judged on the report: the verdict,
+/// its reason, the evidence and table, by [`criterion`].
 pub fn check(r: &StudyReport) -> ClaimResult {
     let mut parts = Vec::new();
     let mut evidence = Vec::new();
@@ -79,15 +97,9 @@ pub fn check(r: &StudyReport) -> ClaimResult {
         combine_verdicts(&parts)
     };
     ClaimResult {
-        number: 3,
-        title: "Lower density mixes faster".into(),
-        paper: "At fixed R_λ (800 in the figure), systems of lower density mix faster; the inset gives the growth rate against ρ_v (Fig. 3b).".into(),
-        figure: "Fig. 3b".into(),
-        criterion: format!("At each R with two or more densities (base condition), the weighted slope of dΛ/dx against ρ_v must be negative by more than {Z} SE. Reproduced if it is at every such R, contradicted if it is positive by more than {Z} SE at any, else inconclusive."),
-        verdict,
-        why,
         evidence,
         table: None,
         figures: vec!["fig3b_density".into()],
+        ..SPEC.result(criterion(), verdict, why)
     }
 }

@@ -1,11 +1,29 @@
 //! Claim 4: 3D mixes slower than 2D at low R_λ, faster at high R_λ; 2D
 //! saturates sooner (Fig. 4).
 
-use super::common::{combine_verdicts, missing_r, points_of};
+use super::common::{combine_verdicts, missing_r, points_of, ClaimSpec};
 use crate::report::model::{ClaimResult, StudyReport, Verdict, PAPER_RC};
 use crate::report::stats::{hinge, sig3 as fmt, Z};
 
-/// Claim 4: 3D slower than 2D at low R, faster at high R; 2D saturates sooner.
+/// Claim 4 as the paper states it, written once: every path of
+/// [`check`] reports this title, text and figure.
+pub const SPEC: ClaimSpec = ClaimSpec {
+    number: 4,
+    title: "3D mixes slower than 2D at low R_λ, faster at high R_λ; 2D saturates sooner",
+    paper: "In 3D the mixing is slower than in 2D at low R_λ and faster at high R_λ, and the 2D slope saturates at a lower R_λ (Fig. 4, open 2D and filled 3D symbols).",
+    figure: "Fig. 4",
+    source: "src/report/claims/claim4_dimensions.rs",
+};
+
+/// The criterion, fixed in the code before any result was looked at (it
+/// depends only on the report's constants, never on the study).
+pub fn criterion() -> String {
+    format!("At each R with both dimensions (base condition, common density), the box-independent rate (L_y/n_s) dΛ/dx of 3D minus 2D in combined SE: below R = {PAPER_RC} it must be < -{Z}, at R >= {PAPER_RC} > +{Z}; and the R_c interval of the 2D two-regime fit must lie below the 3D one. Reproduced if all three hold, contradicted if any opposite holds beyond {Z} SE, else inconclusive.")
+}
+
+/// Claim 4 (3D slower than 2D at low R, faster at high R; 2D saturates
+/// sooner) judged on the report: the verdict, its reason, the evidence and
+/// table, by [`criterion`].
 pub fn check(r: &StudyReport) -> ClaimResult {
     let (rho2, rho3) = (r.densities(2), r.densities(3));
     let common: Vec<f64> = rho2.iter().copied().filter(|x| rho3.contains(x)).collect();
@@ -122,18 +140,21 @@ pub fn check(r: &StudyReport) -> ClaimResult {
         }
     }
     ClaimResult {
-        number: 4,
-        title: "3D mixes slower than 2D at low R_λ, faster at high R_λ; 2D saturates sooner".into(),
-        paper: "In 3D the mixing is slower than in 2D at low R_λ and faster at high R_λ, and the 2D slope saturates at a lower R_λ (Fig. 4, open 2D and filled 3D symbols).".into(),
-        figure: "Fig. 4".into(),
-        criterion: format!("At each R with both dimensions (base condition, common density), the box-independent rate (L_y/n_s) dΛ/dx of 3D minus 2D in combined SE: below R = {PAPER_RC} it must be < -{Z}, at R >= {PAPER_RC} > +{Z}; and the R_c interval of the 2D two-regime fit must lie below the 3D one. Reproduced if all three hold, contradicted if any opposite holds beyond {Z} SE, else inconclusive."),
-        verdict,
-        why,
         evidence,
         table: Some((
-            ["R_λ", "3D rate", "2D rate", "3D / 2D", "3D − 2D [SE]", "raw dΛ/dx 3D / 2D"].map(String::from).to_vec(),
+            [
+                "R_λ",
+                "3D rate",
+                "2D rate",
+                "3D / 2D",
+                "3D − 2D [SE]",
+                "raw dΛ/dx 3D / 2D",
+            ]
+            .map(String::from)
+            .to_vec(),
             rows,
         )),
         figures: vec!["fig4b_rate".into()],
+        ..SPEC.result(criterion(), verdict, why)
     }
 }

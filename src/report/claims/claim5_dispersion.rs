@@ -1,26 +1,35 @@
 //! Claim 5: D(x)/D(x_ref) collapses onto one curve, and D(x_ref) ∝ R_λ²
 //! (Fig. 5).
 
-use super::common::{combine_verdicts, est_or_dash};
+use super::common::{combine_verdicts, est_or_dash, ClaimSpec};
 use crate::report::model::{ClaimResult, StudyReport, Verdict};
 use crate::report::stats::{sig3 as fmt, trend, Z};
 
-/// Claim 5: D(x)/D(x_ref) collapses; D(x_ref) ~ R^2.
+/// Claim 5 as the paper states it, written once: every path of
+/// [`check`] reports this title, text and figure.
+pub const SPEC: ClaimSpec = ClaimSpec {
+    number: 5,
+    title: "D(x)/D(x_ref) collapses onto one curve, and D(x_ref) ∝ R_λ²",
+    paper: "Rescaled by its value at x_ref = 0.02 m, the dispersion coefficient D(x, R_λ) collapses onto one curve for all R_λ, and D(x_ref, R_λ) grows quadratically with R_λ (Fig. 5 and its inset).",
+    figure: "Fig. 5",
+    source: "src/report/claims/claim5_dispersion.rs",
+};
+
+/// The criterion, fixed in the code before any result was looked at (it
+/// depends only on the report's constants, never on the study).
+pub fn criterion() -> String {
+    format!("2D, base condition, the density with most R. Collapse: at each slice with D/D_ref at 3 or more R, the standard deviation across R over the mean error bar; reproduced if its mean over the slices is <= {Z}, contradicted above. Exponent: weighted fit of ln D(x_ref) against ln R (3 or more R with errors); reproduced if within {Z} SE of 2, contradicted otherwise. Both must hold.")
+}
+
+/// Claim 5 (D(x)/D(x_ref) collapses; D(x_ref) ~ R^2) judged on the report:
+/// the verdict, its reason, the evidence and table, by [`criterion`].
 pub fn check(r: &StudyReport) -> ClaimResult {
     let mut evidence = Vec::new();
     let mut parts = Vec::new();
     let Some(&rho) = r.densities(2).first() else {
         return ClaimResult {
-            number: 5,
-            title: "D(x)/D(x_ref) collapses and D(x_ref) ∝ R²".into(),
-            paper: String::new(),
-            figure: "Fig. 5".into(),
-            criterion: String::new(),
-            verdict: Verdict::Inconclusive,
-            why: "no 2D points".into(),
             evidence,
-            table: None,
-            figures: vec![],
+            ..SPEC.result(criterion(), Verdict::Inconclusive, "no 2D points".into())
         };
     };
     let gs = r.base_series(2, rho);
@@ -156,18 +165,14 @@ pub fn check(r: &StudyReport) -> ClaimResult {
         })
         .collect();
     ClaimResult {
-        number: 5,
-        title: "D(x)/D(x_ref) collapses onto one curve, and D(x_ref) ∝ R_λ²".into(),
-        paper: "Rescaled by its value at x_ref = 0.02 m, the dispersion coefficient D(x, R_λ) collapses onto one curve for all R_λ, and D(x_ref, R_λ) grows quadratically with R_λ (Fig. 5 and its inset).".into(),
-        figure: "Fig. 5".into(),
-        criterion: format!("2D, base condition, the density with most R. Collapse: at each slice with D/D_ref at 3 or more R, the standard deviation across R over the mean error bar; reproduced if its mean over the slices is <= {Z}, contradicted above. Exponent: weighted fit of ln D(x_ref) against ln R (3 or more R with errors); reproduced if within {Z} SE of 2, contradicted otherwise. Both must hold."),
-        verdict,
-        why,
         evidence,
         table: Some((
-            ["R_λ", "D(x_ref) [m²/s]", "error from"].map(String::from).to_vec(),
+            ["R_λ", "D(x_ref) [m²/s]", "error from"]
+                .map(String::from)
+                .to_vec(),
             rows,
         )),
         figures: vec!["fig5_dispersion".into()],
+        ..SPEC.result(criterion(), verdict, why)
     }
 }

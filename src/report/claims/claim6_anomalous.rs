@@ -1,8 +1,24 @@
 //! Claim 6: "hints toward anomalous dispersion" (our MSD figure).
 
-use super::common::{est_or_dash, group_cells};
+use super::common::{est_or_dash, group_cells, ClaimSpec};
 use crate::report::model::{ClaimResult, Scales, StudyReport, Verdict};
 use crate::report::stats::{sig3 as fmt, Z};
+
+/// Claim 6 as the paper states it, written once: every path of
+/// [`check`] reports this title, text and figure.
+pub const SPEC: ClaimSpec = ClaimSpec {
+    number: 6,
+    title: "\"Hints toward anomalous dispersion\"",
+    paper: "Since D is not constant along the channel, the paper sees hints toward anomalous dispersion.",
+    figure: "— (not in the paper; our MSD figure)",
+    source: "src/report/claims/claim6_anomalous.rs",
+};
+
+/// The criterion, fixed in the code before any result was looked at (it
+/// depends only on the report's constants, never on the study).
+pub fn criterion() -> String {
+    "The lateral MSD of single particles since their exact entry, free particles only (reflected ones apart), fitted as t^α below a quarter of the wall saturation. The model's time scales (transit L_x/<u_s>, drag response 1/(β σ_u), T_L) predict α = 4 while the transit is shorter than the drag response (velocity still building up), 2 while shorter than T_L, 1 beyond. 'Anomalous' would be an α that is none of these (within max(2 SE, 0.3)). Contradicted if at every point α is the predicted one: the growth is then a known pre-asymptotic regime.".into()
+}
 
 /// The exponent the time scales predict over a transit: 4 while the
 /// transit is short against the drag response (lateral velocity still
@@ -38,7 +54,8 @@ fn predicted_exponent(s: &Scales, stokes: bool) -> (f64, String) {
     }
 }
 
-/// Claim 6: "hints toward anomalous dispersion".
+/// Claim 6 ("hints toward anomalous dispersion") judged on the report: the
+/// verdict, its reason, the evidence and table, by [`criterion`].
 pub fn check(r: &StudyReport) -> ClaimResult {
     let mut rows = Vec::new();
     let mut parts = Vec::new();
@@ -122,13 +139,6 @@ pub fn check(r: &StudyReport) -> ClaimResult {
         }
     };
     ClaimResult {
-        number: 6,
-        title: "\"Hints toward anomalous dispersion\"".into(),
-        paper: "Since D is not constant along the channel, the paper sees hints toward anomalous dispersion.".into(),
-        figure: "— (not in the paper; our MSD figure)".into(),
-        criterion: "The lateral MSD of single particles since their exact entry, free particles only (reflected ones apart), fitted as t^α below a quarter of the wall saturation. The model's time scales (transit L_x/<u_s>, drag response 1/(β σ_u), T_L) predict α = 4 while the transit is shorter than the drag response (velocity still building up), 2 while shorter than T_L, 1 beyond. 'Anomalous' would be an α that is none of these (within max(2 SE, 0.3)). Contradicted if at every point α is the predicted one: the growth is then a known pre-asymptotic regime.".into(),
-        verdict,
-        why,
         evidence: vec!["time scales from the configuration, as `chanmix params` prints them; the drag response of the quadratic law at a slip of σ_u".into()],
         table: Some((
             ["dim", "R_λ", "ρ_v", "condition", "α", "α predicted", "particles", "transit [ms]", "drag response [ms]", "T_L [ms]", "t_η [ms]"]
@@ -137,5 +147,6 @@ pub fn check(r: &StudyReport) -> ClaimResult {
             rows,
         )),
         figures: vec!["fig6_msd".into(), "fig6b_msd_distance".into()],
+        ..SPEC.result(criterion(), verdict, why)
     }
 }

@@ -2,10 +2,29 @@
 //! above it collisions dominate (argued in the text).
 
 use super::common::combine_verdicts;
+use super::common::ClaimSpec;
 use crate::report::model::{ClaimResult, StudyReport, Verdict, CONTACT_R};
 use crate::report::stats::{sig3 as fmt, Z};
 
-/// Claim 7: contacts hardly matter below R ~ 400, dominate above.
+/// Claim 7 as the paper states it, written once: every path of
+/// [`check`] reports this title, text and figure.
+pub const SPEC: ClaimSpec = ClaimSpec {
+    number: 7,
+    title: "Below R_λ ≈ 400 (St < 1) the contact law hardly matters; above it collisions dominate",
+    paper: "For R_λ below about 400 (St < 1) the particles follow the flow and the collision model hardly matters; above, collisions dominate the dynamics.",
+    figure: "— (argued in the text)",
+    source: "src/report/claims/claim7_contacts.rs",
+};
+
+/// The criterion, fixed in the code before any result was looked at (it
+/// depends only on the report's constants, never on the study).
+pub fn criterion() -> String {
+    format!("The contacts-off control against the base at the same (dim, R, ρ_v): dΛ/dx differs by more than {Z} combined SE or not. Reproduced if it does not at every R < {CONTACT_R} and does at every R >= {CONTACT_R}; contradicted if either fails; inconclusive without controls on both sides.")
+}
+
+/// Claim 7 (contacts hardly matter below R ~ 400, dominate above) judged on
+/// the report: the verdict, its reason, the evidence and table, by
+/// [`criterion`].
 pub fn check(r: &StudyReport) -> ClaimResult {
     let mut rows = Vec::new();
     let mut below = Vec::new();
@@ -92,18 +111,14 @@ pub fn check(r: &StudyReport) -> ClaimResult {
     };
     let (verdict, why) = combine_verdicts(&[lo, hi]);
     ClaimResult {
-        number: 7,
-        title: "Below R_λ ≈ 400 (St < 1) the contact law hardly matters; above it collisions dominate".into(),
-        paper: "For R_λ below about 400 (St < 1) the particles follow the flow and the collision model hardly matters; above, collisions dominate the dynamics.".into(),
-        figure: "— (argued in the text)".into(),
-        criterion: format!("The contacts-off control against the base at the same (dim, R, ρ_v): dΛ/dx differs by more than {Z} combined SE or not. Reproduced if it does not at every R < {CONTACT_R} and does at every R >= {CONTACT_R}; contradicted if either fails; inconclusive without controls on both sides."),
-        verdict,
-        why,
         evidence: vec![],
         table: Some((
-            ["dim", "R_λ", "ρ_v", "St", "dΛ/dx off / on", "off − on [SE]"].map(String::from).to_vec(),
+            ["dim", "R_λ", "ρ_v", "St", "dΛ/dx off / on", "off − on [SE]"]
+                .map(String::from)
+                .to_vec(),
             rows,
         )),
         figures: vec!["fig7_controls".into()],
+        ..SPEC.result(criterion(), verdict, why)
     }
 }

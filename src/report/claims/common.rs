@@ -2,13 +2,56 @@
 //! have in common and the way a claim's parts combine into one verdict,
 //! so that every claim words and decides these the same way.
 
-use crate::report::model::{condition_label, Group, StudyReport, Verdict};
+use crate::report::model::{condition_label, ClaimResult, Group, StudyReport, Verdict};
 use crate::report::stats::{sig3 as fmt, Est};
 
+/// What a claim is, apart from any result: its number, title, the paper's
+/// text and figure, and the file that holds its criterion. Each claim file
+/// writes one as a constant, so that every path of the claim (an early
+/// "no points" as much as the full test) reports the same claim.
+#[derive(Clone, Copy, Debug)]
+pub struct ClaimSpec {
+    /// 1..7.
+    pub number: usize,
+    /// A short title.
+    pub title: &'static str,
+    /// The paper's claim, paraphrased.
+    pub paper: &'static str,
+    /// The paper's figure.
+    pub figure: &'static str,
+    /// The claim's file (from the repository root), which the report names
+    /// as where the criterion is fixed.
+    pub source: &'static str,
+}
+
+impl ClaimSpec {
+    /// The claim's result with this claim's description, the criterion and
+    /// the verdict; no evidence, table or figure (a claim adds those with
+    /// `ClaimResult { evidence, ..spec.result(..) }`).
+    pub fn result(&self, criterion: String, verdict: Verdict, why: String) -> ClaimResult {
+        ClaimResult {
+            number: self.number,
+            title: self.title.into(),
+            paper: self.paper.into(),
+            figure: self.figure.into(),
+            criterion,
+            source: self.source,
+            verdict,
+            why,
+            evidence: Vec::new(),
+            table: None,
+            figures: Vec::new(),
+        }
+    }
+}
+
+/// An estimate as "v ± se", or "-" where there is none: a table cell.
 pub fn est_or_dash(e: &Option<Est>) -> String {
     e.as_ref().map(Est::show).unwrap_or_else(|| "-".into())
 }
 
+/// The study's missing points of (dim, rho, condition) whose R passes
+/// `pred`, with their cost: the line a claim adds to say what it would need.
 pub fn missing_r(
     r: &StudyReport,
     dim: usize,
@@ -49,6 +92,8 @@ pub fn points_of(
     (out, no_err)
 }
 
+/// The verdict of a claim made of parts: contradicted if any part is,
+/// reproduced only if every part is, else inconclusive; the reasons joined.
 pub fn combine_verdicts(parts: &[(Verdict, String)]) -> (Verdict, String) {
     let why = parts
         .iter()
