@@ -227,7 +227,7 @@ fn key(p: &PointRow) -> (usize, u64, u64, String) {
     )
 }
 
-fn group(points: &[PointRow]) -> Vec<Group> {
+pub(super) fn group(points: &[PointRow]) -> Vec<Group> {
     let mut by: BTreeMap<(usize, u64, u64, String), Vec<usize>> = BTreeMap::new();
     for (i, p) in points.iter().enumerate() {
         if p.excluded.is_none() {
@@ -284,7 +284,7 @@ fn group(points: &[PointRow]) -> Vec<Group> {
     out
 }
 
-fn controls(r: &StudyReport) -> Vec<ControlRow> {
+pub(super) fn controls(r: &StudyReport) -> Vec<ControlRow> {
     let mut out = Vec::new();
     for g in r.groups.iter().filter(|g| !g.condition.is_empty()) {
         let Some(b) = r.base_of(g) else { continue };

@@ -28,6 +28,8 @@ pub mod model;
 pub mod page;
 pub mod stats;
 pub mod tables;
+#[cfg(test)]
+mod tests;
 
 pub use build::build;
 pub use model::{ClaimResult, ControlRow, Group, Missing, PointRow, Scales, StudyReport, Verdict};
