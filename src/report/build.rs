@@ -76,21 +76,10 @@ pub fn build(ws: &Workspace) -> Result<StudyReport, StudyError> {
             },
             condition: condition.join(", "),
             state: state.word().to_string(),
-            excluded: None,
-            slope: None,
-            slope_fit_se: None,
-            slope_blocks: None,
-            r2: None,
-            entrance_length: None,
-            residual_runs: None,
-            d_ref: None,
-            d_ref_block_se: None,
-            msd_exponent: None,
-            msd_particles: None,
-            interval_width: None,
             core_hours_left: cost.core_seconds * left_frac / 3600.0,
             scales: scales_of(&p.point.cfg),
-            analysis: None,
+            // Nothing measured until its analysis is read (`fill`).
+            ..PointRow::default()
         };
         match &state {
             PointState::Complete => match read_analysis(&p.file(ANALYSIS_FILE)) {

@@ -21,8 +21,9 @@ pub const PAPER_RC: f64 = 300.0;
 /// The paper's R above which contacts are said to dominate.
 pub const CONTACT_R: f64 = 400.0;
 
-/// One point as the report sees it.
-#[derive(Clone, Debug, Serialize)]
+/// One point as the report sees it. `Default` is a point with nothing
+/// measured, which its analysis then fills in.
+#[derive(Clone, Debug, Default, Serialize)]
 pub struct PointRow {
     /// Job id.
     pub id: String,

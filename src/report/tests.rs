@@ -7,7 +7,7 @@
 
 use super::build::{controls, group};
 use super::claims;
-use super::model::{ClaimResult, PointRow, Scales, StudyReport, Verdict};
+use super::model::{ClaimResult, PointRow, StudyReport, Verdict};
 use std::collections::BTreeMap;
 
 /// A point of the base condition with nothing measured: each test sets
@@ -20,23 +20,9 @@ fn point(dim: usize, reynolds: f64, rho: f64) -> PointRow {
         reynolds,
         volume_fraction: rho,
         seed: 1,
-        condition: String::new(),
         state: "complete".into(),
-        excluded: None,
-        slope: None,
-        slope_fit_se: None,
-        slope_blocks: None,
-        r2: None,
-        entrance_length: None,
-        residual_runs: None,
-        d_ref: None,
-        d_ref_block_se: None,
-        msd_exponent: None,
-        msd_particles: None,
         interval_width: Some(1.0),
-        core_hours_left: 0.0,
-        scales: Scales::default(),
-        analysis: None,
+        ..PointRow::default()
     }
 }
 
