@@ -15,8 +15,8 @@ use crate::study::StudyError;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-/// Reads the workspace and builds the report (no figures yet: see
-/// [`super::write`]).
+/// Reads the workspace and builds the report, claims and all: the model
+/// every output is drawn from (the figures are drawn when it is written).
 pub fn build(ws: &Workspace) -> Result<StudyReport, StudyError> {
     let dirs = ws.points()?;
     if dirs.is_empty() {
