@@ -8,7 +8,7 @@
 //! ```no_run
 //! use chanmix::analysis::{analyze, Options};
 //! use chanmix::config::RunConfig;
-//! use chanmix::record::{RecordOptions, Recording, RunOutcome};
+//! use chanmix::lifecycle::{RecordOptions, Recording, RunOutcome};
 //! # fn main() -> chanmix::Result<()> {
 //! let cfg = RunConfig::preset("quick-2d", &["seed=7".to_string()])?;
 //! cfg.validate(false)?;
@@ -30,21 +30,42 @@
 // implement; iterator rewrites would obscure them.
 #![allow(clippy::needless_range_loop)]
 
-pub mod analysis;
-pub mod cli;
-pub mod config;
+// In data-path order, each module using only those above it (the error
+// vocabulary and the output protocol excepted: every layer uses them);
+// rustfmt.toml keeps this order (reorder_modules = false).
+/// Errors of the whole library, and their exit codes.
 pub mod error;
-pub mod export;
+/// Fixed-size vectors and the few geometric helpers the physics shares.
 pub mod math;
-pub mod output;
+/// Counter-based random streams: one per purpose, particle and step.
+pub mod rng;
+/// The paper's constants and Table I derived from R_lambda.
 pub mod params;
-pub mod plot;
+/// A run's configuration: presets, TOML, validation, its cost.
+pub mod config;
+/// The simulation: state, forces, integration, boundaries, turbulence.
+pub mod sim;
+/// The one protocol by which every output file is written and locked.
+pub mod output;
+/// The recording file (MCAP): its channels, writer, reader, checks, recovery.
 pub mod record;
+/// A recorded run's lifecycle: create, stop, suspend, resume, finish.
+pub mod lifecycle;
+/// Re-simulating a recording: verification bit for bit, frames at any step.
 pub mod replay;
+/// Mixing statistics from a recording: Lambda, D, the MSD, at any slicing.
+pub mod analysis;
+/// Figures of one run's analysis.
+pub mod plot;
+/// Recordings in the viewers' formats: XYZ, VTU/PVD, Foxglove.
+pub mod export;
+/// This machine's speed, which every cost estimate is priced at.
+pub mod bench;
+/// Parameter sweeps as signac workspaces, run here, by row or on Slurm.
+pub mod study;
 /// The reproduction report: the paper's claims checked against a study's points.
 pub mod report;
-pub mod rng;
-pub mod sim;
-pub mod study;
+/// The command line: parses, calls the library, prints.
+pub mod cli;
 
 pub use error::{Error, ErrorKind, Result};

@@ -11,6 +11,8 @@ use super::check::Expect;
 use super::reader::Reader;
 use super::scan::{open_recording, Head};
 use super::wire::FORMAT_VERSION;
+use super::writer::RunMeta;
+use crate::config::ConfigError;
 use crate::config::RunConfig;
 use crate::error::{Error, MessageError};
 use std::collections::BTreeMap;
@@ -115,32 +117,19 @@ impl Identity {
             )),
             None => problems.push(format!("{key}: missing from the metadata")),
         };
-        want("tool", "chanmix".into());
-        want("format_version", FORMAT_VERSION.to_string());
-        want(
-            "state_version",
-            crate::sim::state::STATE_FORMAT_VERSION.to_string(),
-        );
-        want("seed", cfg.seed.to_string());
-        want("dim", cfg.dim().to_string());
-        want("dt", format!("{:e}", cfg.numerics.dt));
-        want("config_hash", cfg.hash_hex());
-        want(
-            "derived",
-            serde_json::to_string(&cfg.derived()).expect("derived parameters serialise"),
-        );
-        let cadences = cfg.cadences()?;
-        if cfg.record.all_in_steps() {
-            if meta.contains_key("cadence_steps") {
-                problems.push(
-                    "cadence_steps: in the metadata, but every cadence of the config is in steps"
-                        .into(),
-                );
+        // What the config implies is what a recorder of it writes: the one
+        // rule is `run_meta`, compared key by key (the version of the tool
+        // and the target are not implied by the config).
+        let implied = super::run_meta(&cfg, 0)?;
+        for (key, expected) in &implied.fields {
+            if key != "tool_version" && key != "target_steps" {
+                want(key, expected.clone());
             }
-        } else {
-            want(
-                "cadence_steps",
-                serde_json::to_string(&cadences).expect("cadences serialise"),
+        }
+        if !implied.fields.contains_key("cadence_steps") && meta.contains_key("cadence_steps") {
+            problems.push(
+                "cadence_steps: in the metadata, but every cadence of the config is in steps"
+                    .into(),
             );
         }
         let target = match meta.get("target_steps").map(|t| t.parse::<u64>()) {
@@ -370,4 +359,43 @@ fn eras_of(
         ));
     }
     eras
+}
+
+/// The metadata of a new recording. Cadences given in time or transits
+/// add `cadence_steps`, the step counts they were resolved to (a recording
+/// whose cadences are all in steps has no such key, as before it existed).
+pub fn run_meta(cfg: &RunConfig, target_steps: u64) -> Result<RunMeta, ConfigError> {
+    let mut f = BTreeMap::new();
+    f.insert("tool".into(), "chanmix".into());
+    f.insert("tool_version".into(), env!("CARGO_PKG_VERSION").into());
+    f.insert("format_version".into(), FORMAT_VERSION.to_string());
+    f.insert(
+        "state_version".into(),
+        crate::sim::state::STATE_FORMAT_VERSION.to_string(),
+    );
+    f.insert("seed".into(), cfg.seed.to_string());
+    f.insert("dim".into(), cfg.dim().to_string());
+    f.insert("dt".into(), format!("{:e}", cfg.numerics.dt));
+    f.insert("config_hash".into(), cfg.hash_hex());
+    f.insert("target_steps".into(), target_steps.to_string());
+    f.insert(
+        "derived".into(),
+        serde_json::to_string(&cfg.derived()).expect("derived parameters serialise"),
+    );
+    if !cfg.record.all_in_steps() {
+        f.insert(
+            "cadence_steps".into(),
+            serde_json::to_string(&cfg.cadences()?).expect("cadences serialise"),
+        );
+    }
+    Ok(RunMeta { fields: f })
+}
+
+/// The configuration of a recording (its `config.toml` attachment), parsed
+/// and validated as recorded (a dt above t_c/10 that was forced stays
+/// allowed). Its agreement with the metadata is [`Identity::check`]'s.
+pub fn recording_config(toml: &str) -> Result<RunConfig, ConfigError> {
+    let cfg = RunConfig::from_toml_with(toml, &[])?;
+    cfg.validate(true)?;
+    Ok(cfg)
 }

@@ -25,7 +25,7 @@ pub fn build(ws: &Workspace) -> Result<StudyReport, StudyError> {
             why: "it holds no points".into(),
         });
     }
-    let rate = Rate::cached().unwrap_or_else(Rate::nominal);
+    let rate = Rate::current();
     let keys = ws.study.axis_keys();
     let other: Vec<String> = keys
         .iter()

@@ -11,9 +11,7 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 
 /// The paper's R_lambda values (Table I): the sweep a full reproduction needs.
-pub const TABLE_R: [f64; 12] = [
-    50.0, 100.0, 150.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0, 900.0, 1000.0,
-];
+pub const TABLE_R: [f64; 12] = crate::params::PAPER_R;
 
 /// The paper's crossover R_c.
 pub const PAPER_RC: f64 = 300.0;
