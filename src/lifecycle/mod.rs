@@ -5,9 +5,11 @@
 //! composes the simulation ([`crate::sim`]) with the recording file
 //! ([`crate::record`]), beside [`crate::replay`], which re-simulates one.
 
+pub mod options;
 pub mod recording;
 mod resume;
 pub mod stop;
 
-pub use recording::{RecordOptions, Recording, ResumeOptions, RunOutcome, Stopped, Summary, Until};
+pub use options::{RecordOptions, ResumeOptions, Until};
+pub use recording::{Recording, RunOutcome, Stopped, Summary};
 pub use stop::{parse_duration, Deadline, StopFlag, StopReason};

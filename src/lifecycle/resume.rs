@@ -6,7 +6,7 @@
 //! reads the resume point, checks it against the plan's configuration,
 //! claims the output and copies what comes before.
 
-use super::recording::{ResumeOptions, Until};
+use super::options::{ResumeOptions, Until};
 use crate::config::RunConfig;
 use crate::error::{Error, OutOfRange, Result};
 use crate::output::partial_path;
