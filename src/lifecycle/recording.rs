@@ -26,9 +26,9 @@
 //! renamed by [`Recording::finish`]. The simulation runs on the caller's
 //! rayon pool (`pool.install(|| ...)`); results do not depend on its size.
 
-use super::options::{RecordOptions, ResumeOptions, Until};
+use super::options::{RecordOptions, ResumeOptions};
 use super::resume::{check_steps, resumable, ResumePlan};
-use super::stop::{Deadline, StopFlag, StopReason};
+use super::stop::{StopFlag, StopReason};
 use crate::config::RunConfig;
 use crate::error::{Error, Result};
 use crate::output::{lock_input, partial_path, Claim, Output, OutputError};
