@@ -119,6 +119,23 @@ pub struct Measures {
     pub d_ref: Option<f64>,
 }
 
+impl Measures {
+    /// The fitted line Lambda(x) as drawn: its two ends at the first and the
+    /// last slice *in the fit*, (x [m], Lambda). The one rule of every
+    /// figure that shows the fit (a single run's plot and the report's),
+    /// so that none extrapolates it over slices it was not fitted to.
+    pub fn lambda_fit_line(&self) -> Option<[(f64, f64); 2]> {
+        let f = self.lambda_fit.as_ref()?;
+        let xs = self.lambda.iter().filter(|l| l.in_fit).map(|l| l.x);
+        let x0 = xs.clone().fold(f64::INFINITY, f64::min);
+        let x1 = xs.fold(f64::NEG_INFINITY, f64::max);
+        (x0 <= x1).then_some([
+            (x0, f.intercept + f.slope * x0),
+            (x1, f.intercept + f.slope * x1),
+        ])
+    }
+}
+
 fn box_var(sum: u64, sumsq: u64, n: u64) -> Option<(f64, f64)> {
     if n < 2 {
         return None;

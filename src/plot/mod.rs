@@ -469,23 +469,8 @@ fn fig_lambda<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -> 
             .label("slices with empty intervals (not fitted)")
             .legend(|(a, b)| Circle::new((a + 10, b), 5, GREY.stroke_width(2)));
     }
-    if let Some(f) = &m.lambda_fit {
-        let x0 = m
-            .lambda
-            .iter()
-            .filter(|l| l.in_fit)
-            .map(|l| l.x)
-            .fold(f64::INFINITY, f64::min);
-        let x1 = m
-            .lambda
-            .iter()
-            .filter(|l| l.in_fit)
-            .map(|l| l.x)
-            .fold(f64::NEG_INFINITY, f64::max);
-        let line = vec![
-            (x0 * 1e3, f.intercept + f.slope * x0),
-            (x1 * 1e3, f.intercept + f.slope * x1),
-        ];
+    if let (Some(f), Some([a, b])) = (&m.lambda_fit, m.lambda_fit_line()) {
+        let line = vec![(a.0 * 1e3, a.1), (b.0 * 1e3, b.1)];
         let se = plus_minus(f.slope_se);
         let r2 =
             f.r2.map(|v| format!(", R\u{b2} = {}", sig(v, 3)))

@@ -41,20 +41,12 @@ fn lambda_points(g: &Group, r: &StudyReport, shift: f64) -> Option<(Points, Opti
         .iter()
         .map(|l| (l.x * 1e3, l.lambda + shift, None))
         .collect();
-    let fit = a.measures.lambda_fit.as_ref().map(|f| {
-        let (x0, x1) = (
-            a.measures.lambda.first().map(|l| l.x).unwrap_or(0.0),
-            a.measures.lambda.last().map(|l| l.x).unwrap_or(0.0),
-        );
-        Line {
-            label: None,
-            points: vec![
-                (x0 * 1e3, f.intercept + f.slope * x0 + shift),
-                (x1 * 1e3, f.intercept + f.slope * x1 + shift),
-            ],
-            colour: None,
-            dashed: true,
-        }
+    // The fit over the slices it was fitted to (`Measures::lambda_fit_line`).
+    let fit = a.measures.lambda_fit_line().map(|[p, q]| Line {
+        label: None,
+        points: vec![(p.0 * 1e3, p.1 + shift), (q.0 * 1e3, q.1 + shift)],
+        colour: None,
+        dashed: true,
     });
     Some((pts, fit))
 }
