@@ -52,16 +52,8 @@ impl OutOfRange {
     }
 }
 
-/// A number for a message: as written when short, in exponent form when
-/// its plain form would be long (1e300, not three hundred digits).
-pub fn num(v: f64) -> String {
-    let plain = v.to_string();
-    if plain.len() > 16 {
-        format!("{v:e}")
-    } else {
-        plain
-    }
-}
+/// A number for a message ([`crate::text::message`]).
+pub use crate::text::message as num;
 
 /// A message whose payload cannot be right although its chunk's CRC was:
 /// undecodable, arrays of the wrong length, a checkpoint whose state does not

@@ -33,6 +33,8 @@
 // In data-path order, each module using only those above it (the error
 // vocabulary and the output protocol excepted: every layer uses them);
 // rustfmt.toml keeps this order (reorder_modules = false).
+/// Numbers as text: one way per kind of output (tables, files, messages).
+pub mod text;
 /// Errors of the whole library, and their exit codes.
 pub mod error;
 /// Fixed-size vectors and the few geometric helpers the physics shares.

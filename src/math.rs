@@ -40,3 +40,22 @@ pub fn norm<const D: usize>(v: &Vector<D>) -> f64 {
 pub fn grid_cell(x: f64, scale: f64, n: usize) -> usize {
     ((x * scale) as usize).min(n - 1)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::grid_cell;
+
+    #[test]
+    fn a_coordinate_on_or_past_an_edge_falls_in_the_nearest_cell() {
+        let (n, l) = (8, 2e-3);
+        let scale = n as f64 / l;
+        assert_eq!(grid_cell(0.0, scale, n), 0);
+        assert_eq!(grid_cell(l / 8.0, scale, n), 1);
+        assert_eq!(grid_cell(l - 1e-12, scale, n), 7);
+        // The upper wall, beyond it, below zero and NaN: the last or first cell.
+        assert_eq!(grid_cell(l, scale, n), 7);
+        assert_eq!(grid_cell(3.0 * l, scale, n), 7);
+        assert_eq!(grid_cell(-1e-6, scale, n), 0);
+        assert_eq!(grid_cell(f64::NAN, scale, n), 0);
+    }
+}

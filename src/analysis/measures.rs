@@ -346,3 +346,56 @@ pub fn clustering(c: &Counts, source: &str) -> Clustering {
         boxes,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::analysis::stats::LineFit;
+
+    fn row(slice: usize, x: f64, in_fit: bool) -> LambdaRow {
+        LambdaRow {
+            slice,
+            x,
+            x_lo: x - 1e-4,
+            x_hi: x + 1e-4,
+            lambda: 1.0,
+            lambda_per_ns: 0.1,
+            empty: usize::from(!in_fit),
+            particles: 10.0,
+            in_fit,
+            dispersion_index: None,
+        }
+    }
+
+    #[test]
+    fn the_fit_line_spans_only_the_slices_in_the_fit() {
+        let m = Measures {
+            intervals: Vec::new(),
+            lambda: vec![
+                row(0, 1e-3, false),
+                row(1, 2e-3, true),
+                row(2, 3e-3, true),
+                row(3, 4e-3, false),
+            ],
+            lambda_fit: Some(LineFit {
+                slope: 100.0,
+                slope_se: None,
+                intercept: 0.5,
+                intercept_se: None,
+                r2: None,
+                n: 2,
+            }),
+            dispersion: Vec::new(),
+            x_ref: None,
+            d_ref: None,
+        };
+        let [a, b] = m.lambda_fit_line().unwrap();
+        assert_eq!((a.0, b.0), (2e-3, 3e-3));
+        assert_eq!((a.1, b.1), (0.5 + 100.0 * 2e-3, 0.5 + 100.0 * 3e-3));
+        let none = Measures {
+            lambda_fit: None,
+            ..m
+        };
+        assert!(none.lambda_fit_line().is_none());
+    }
+}

@@ -5,34 +5,7 @@ use super::Report;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// A number for CSV and text: plain in [1e-3, 1e6), scientific otherwise.
-pub fn num(v: f64) -> String {
-    if v == 0.0 {
-        "0".into()
-    } else if (1e-3..1e6).contains(&v.abs()) {
-        format!("{v}")
-    } else {
-        format!("{v:e}")
-    }
-}
-
-fn opt(v: Option<f64>) -> String {
-    v.map(num).unwrap_or_default()
-}
-
-/// A number with `sig` significant digits, for the summary.
-pub fn sig(v: f64, digits: usize) -> String {
-    if v == 0.0 || !v.is_finite() {
-        return format!("{v}");
-    }
-    let e = libm::floor(libm::log10(v.abs())) as i32;
-    if (-3..6).contains(&e) {
-        let dec = (digits as i32 - 1 - e).max(0) as usize;
-        format!("{v:.dec$}")
-    } else {
-        format!("{:.*e}", digits.saturating_sub(1), v)
-    }
-}
+use crate::text::{sig, table as num, table_opt as opt};
 
 fn osig(v: Option<f64>, digits: usize) -> String {
     v.map(|x| sig(x, digits)).unwrap_or_else(|| "-".into())

@@ -6,10 +6,10 @@
 use super::analyze::{write_outputs, AnalysisArgs};
 use super::run::{print_diagnostics, progress};
 use super::thread_pool;
-use crate::analysis::output::sig;
 use crate::analysis::Report;
 use crate::config::RunConfig;
 use crate::lifecycle::{RecordOptions, Recording};
+use crate::text::sig;
 use anyhow::Result;
 use clap::Args;
 use std::path::{Path, PathBuf};

@@ -286,7 +286,7 @@ fn dry_run(
         row.push(c.steps.to_string());
         row.push(format!("{:.0}", c.particles));
         row.push(format!("{:.3e}", c.particle_steps));
-        row.push(crate::analysis::output::sig(c.core_seconds / 3600.0, 3));
+        row.push(crate::text::sig(c.core_seconds / 3600.0, 3));
         println!("| {} |", row.join(" | "));
     }
     println!();

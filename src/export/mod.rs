@@ -329,8 +329,4 @@ fn frame_of(sim: &mut crate::sim::AnySim, dt: f64) -> ParticlesMsg {
 
 pub(crate) use crate::output::PartialFile;
 
-/// `{:e}`: the shortest text that reads back as the same f64, in exponent
-/// form so that no value needs hundreds of digits.
-pub(crate) fn f64_text(x: f64) -> String {
-    format!("{x:e}")
-}
+pub(crate) use crate::text::exact as f64_text;

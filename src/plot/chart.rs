@@ -5,7 +5,7 @@
 //! shape, so they share one renderer and one style.
 
 use super::{axes, e, font, frame, init_font, legend, PlotError, C1, C2, C3, C4, GREY};
-use crate::analysis::output::sig;
+use crate::text::sig;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 

@@ -9,8 +9,8 @@
 
 pub mod chart;
 
-use crate::analysis::output::sig;
 use crate::analysis::Report;
+use crate::text::sig;
 use plotters::chart::MeshStyle;
 use plotters::coord::ranged1d::ValueFormatter;
 use plotters::coord::Shift;

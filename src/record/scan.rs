@@ -340,3 +340,35 @@ pub fn incomplete(
     }
     missing
 }
+
+#[cfg(test)]
+mod tests {
+    use super::incomplete;
+
+    #[test]
+    fn complete_needs_an_intact_file_no_stop_and_a_checkpoint_at_the_target() {
+        assert!(incomplete(None, None, Some(100), 100).is_empty());
+        // No checkpoint is never complete, whatever the target (one reader
+        // once took a missing checkpoint for step 0).
+        let m = incomplete(None, None, None, 0);
+        assert_eq!(m, ["no checkpoint (the target is step 0)"]);
+        let m = incomplete(None, None, Some(40), 100);
+        assert_eq!(m, ["the checkpoints reach step 40, the target is step 100"]);
+        let m = incomplete(
+            Some("the summary or footer is damaged (x)".into()),
+            Some((40, Some("SIGTERM"))),
+            Some(40),
+            100,
+        );
+        assert_eq!(m.len(), 3, "{m:?}");
+        assert_eq!(
+            m[1],
+            "stopped early at step 40 (SIGTERM); `chanmix resume` continues it"
+        );
+        let m = incomplete(None, Some((40, None)), Some(40), 40);
+        assert_eq!(
+            m,
+            ["stopped early at step 40; `chanmix resume` continues it"]
+        );
+    }
+}

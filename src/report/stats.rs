@@ -58,10 +58,10 @@ impl Est {
 
 /// A value with 3 significant digits, as every table and figure shows it.
 pub fn sig3(v: f64) -> String {
-    crate::analysis::output::sig(v, 3)
+    crate::text::sig(v, 3)
 }
 fn sig2(v: f64) -> String {
-    crate::analysis::output::sig(v, 2)
+    crate::text::sig(v, 2)
 }
 
 /// Combines per-seed values: the mean with the seeds' standard error if

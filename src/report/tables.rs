@@ -14,9 +14,7 @@ fn csv_field(s: &str) -> String {
     }
 }
 
-fn opt(v: Option<f64>) -> String {
-    v.map(|x| format!("{x:e}")).unwrap_or_default()
-}
+use crate::text::{table, table_opt as opt};
 
 /// The CSV tables: (file name, contents).
 pub fn csv(r: &StudyReport) -> Vec<(String, String)> {
@@ -83,7 +81,7 @@ pub fn csv(r: &StudyReport) -> Vec<(String, String)> {
             opt(p.d_ref_block_se),
             opt(p.msd_exponent.map(|e| e.0)),
             opt(p.msd_exponent.and_then(|e| e.1)),
-            p.core_hours_left,
+            table(p.core_hours_left),
             csv_field(p.excluded.as_deref().unwrap_or(""))
         );
     }
@@ -113,7 +111,7 @@ pub fn csv(r: &StudyReport) -> Vec<(String, String)> {
             m.reynolds,
             m.volume_fraction,
             csv_field(&m.condition),
-            m.core_hours
+            table(m.core_hours)
         );
     }
     vec![
