@@ -3,18 +3,12 @@
 //! binning of positions (the same integer arithmetic as the recorder's, so
 //! that both sources give identical counts where both apply).
 
-use crate::error::{num, OutOfRange};
+use crate::error::{metres, num, OutOfRange};
 use crate::math::grid_cell;
 use serde::{Deserialize, Serialize};
 
 /// Relative tolerance for "on a base-grid box edge" (in units of a box).
 pub const ALIGN_TOL: f64 = 1e-6;
-
-/// A length in metres for messages, without binary noise (0.002125, not 0.0021249999999999997).
-pub fn m(v: f64) -> String {
-    let r = libm::round(v * 1e12) / 1e12;
-    format!("{r}")
-}
 
 /// The requested geometry, as given on the command line (all optional).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -202,9 +196,9 @@ fn slices_at(xs: &[f64], width: f64, base: &BaseGrid) -> Result<Vec<Slice>, OutO
                 x,
                 format!(
                     "the slice [{}, {}] m (width {} m) must lie inside the box [0, L_x = {lx}] m",
-                    m(lo),
-                    m(hi),
-                    m(width)
+                    metres(lo),
+                    metres(hi),
+                    metres(width)
                 ),
             ));
         }
@@ -302,38 +296,7 @@ pub struct BaseMap {
     pub per_z: usize,
 }
 
-/// Why a geometry cannot be summed from the base grid (it needs re-simulation).
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum OffGrid {
-    /// A slice edge is not a base-grid box edge.
-    #[error("slice {index} at x = {} m spans [{}, {}) m, which is not on the base grid's box edges (every {} m along x, {boxes} boxes)", m(*center), m(*lo), m(*hi), m(*cell))]
-    Slice {
-        /// Index of the slice.
-        index: usize,
-        /// Its centre [m].
-        center: f64,
-        /// Its lower edge [m].
-        lo: f64,
-        /// Its upper edge [m].
-        hi: f64,
-        /// The base grid's box width [m].
-        cell: f64,
-        /// The base grid's boxes along x.
-        boxes: usize,
-    },
-    /// The intervals across an axis do not group whole base boxes.
-    #[error("{option} = {n} does not divide the base grid's {base} boxes along {axis}")]
-    Intervals {
-        /// `--ny` or `--nz`.
-        option: &'static str,
-        /// The requested intervals.
-        n: usize,
-        /// The base grid's boxes.
-        base: usize,
-        /// `y` or `z`.
-        axis: &'static str,
-    },
-}
+pub use crate::error::OffGrid;
 
 /// How a geometry maps onto the base grid, or why it does not.
 pub fn base_map(g: &Geometry, base: &BaseGrid) -> Result<BaseMap, OffGrid> {

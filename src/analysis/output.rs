@@ -297,7 +297,7 @@ pub fn summary(r: &Report) -> String {
 /// Writes the tables (CSV), the summary and the JSON into `dir`, each by
 /// the output protocol ([`crate::output::write_file`]: an earlier regular
 /// file is replaced whole, anything else at a name is refused).
-pub fn write_tables(r: &Report, dir: &Path) -> Result<Vec<PathBuf>, crate::output::OutputError> {
+pub fn write_tables(r: &Report, dir: &Path) -> Result<Vec<PathBuf>, crate::error::OutputError> {
     use crate::output::write_file;
     crate::output::OutputDir::make(dir)?.keep();
     let mut out = Vec::new();

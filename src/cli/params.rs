@@ -1,8 +1,8 @@
 //! `chanmix params`: the paper's Table I derived from R_lambda, with the
 //! cells where the printed table differs from the formulas marked.
 
-use crate::config::{ConfigError, RunConfig};
-use crate::error::{num, OutOfRange};
+use crate::config::RunConfig;
+use crate::error::{num, ConfigError, OutOfRange};
 use crate::params::{paper_differences, Derived, Material, PAPER_R};
 use anyhow::Result;
 use clap::Args;

@@ -504,7 +504,7 @@ fn run_points(a: RunPointArgs) -> Result<()> {
     }
     if !busy.is_empty() {
         // Not done here: exit 5, so that a runner never counts it as complete.
-        return Err(crate::Error::from(crate::study::StudyError::Busy {
+        return Err(crate::Error::from(crate::error::StudyError::Busy {
             what: format!(
                 "{} of {} points not run: another process holds their lock (they are being run elsewhere)",
                 busy.len(),
@@ -614,7 +614,7 @@ fn run_all(a: RunArgs) -> Result<()> {
         .into());
     }
     if !sum.elsewhere.is_empty() {
-        return Err(crate::Error::from(crate::study::StudyError::Busy {
+        return Err(crate::Error::from(crate::error::StudyError::Busy {
             what: format!(
                 "study {}: {complete} of {total} points complete, {} running elsewhere (another process holds their lock; `chanmix study status {}` shows them, and `chanmix study run` again finishes what they leave)",
                 ws.study.name,

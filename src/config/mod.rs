@@ -19,7 +19,6 @@ use crate::error::OutOfRange;
 use crate::math::particle_measure;
 use crate::params::{Derived, Material};
 use serde::{Deserialize, Serialize};
-use thiserror::Error;
 
 /// The built-in presets: (name, TOML text).
 pub const PRESETS: [(&str, &str); 3] = [
@@ -28,22 +27,7 @@ pub const PRESETS: [(&str, &str); 3] = [
     ("paper-3d", include_str!("../../presets/paper-3d.toml")),
 ];
 
-/// A configuration problem, always naming the field, the value and the limit.
-#[derive(Debug, Error, Clone, PartialEq)]
-pub enum ConfigError {
-    /// A value outside its allowed range.
-    #[error(transparent)]
-    OutOfRange(#[from] OutOfRange),
-    /// Text that is not valid TOML or does not match the schema (unknown key, wrong type).
-    #[error("invalid configuration: {0}")]
-    Parse(String),
-    /// An unknown preset name.
-    #[error("unknown preset '{0}' (known: quick-2d, paper-2d, paper-3d)")]
-    UnknownPreset(String),
-    /// A malformed `--set` override.
-    #[error("bad override '{0}': expected key=value, e.g. turbulence.reynolds=300")]
-    BadOverride(String),
-}
+pub use crate::error::ConfigError;
 
 fn range_err(field: &str, value: impl std::fmt::Display, limit: impl Into<String>) -> ConfigError {
     ConfigError::OutOfRange(OutOfRange::new(field, value, limit))

@@ -13,8 +13,8 @@
 //! `.pvd` last, when the export is complete.
 
 use super::{f64_text, PartialFile, RunInfo, Sink};
-use crate::error::{Error, Result};
-use crate::output::{check_file_target, OutputError, PartialDir};
+use crate::error::{Error, OutputError, Result};
+use crate::output::{check_file_target, PartialDir};
 use crate::record::wire::ParticlesMsg;
 use base64::Engine as _;
 use std::fmt::Write as _;

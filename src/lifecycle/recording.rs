@@ -28,10 +28,10 @@
 
 use super::options::{RecordOptions, ResumeOptions};
 use super::resume::{check_steps, resumable, ResumePlan};
-use super::stop::{StopFlag, StopReason};
+use super::stop::StopFlag;
 use crate::config::RunConfig;
-use crate::error::{Error, Result};
-use crate::output::{lock_input, partial_path, Claim, Output, OutputError};
+use crate::error::{Error, OutputError, Result, StopReason};
+use crate::output::{lock_input, partial_path, Claim, Output};
 use crate::record::identity::{self, run_meta};
 use crate::record::observer::{Message, Observer};
 use crate::record::wire::{CheckpointMsg, Topic, WindowWire};
@@ -72,38 +72,7 @@ pub struct Summary {
     pub diagnostics: Diagnostics,
 }
 
-/// A recording stopped early, resumable.
-#[derive(Clone, Debug)]
-pub struct Stopped {
-    /// The step it stopped at (a `/stop` resume point there).
-    pub step: u64,
-    /// Why.
-    pub reason: StopReason,
-    /// The `.partial` to resume.
-    pub partial: PathBuf,
-}
-
-impl Stopped {
-    /// The command that continues it.
-    pub fn resume_command(&self) -> String {
-        format!("chanmix resume {}", self.partial.display())
-    }
-}
-
-impl std::error::Error for Stopped {}
-
-impl std::fmt::Display for Stopped {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "stopped at step {} ({}); {} is resumable: {}",
-            self.step,
-            self.reason,
-            self.partial.display(),
-            self.resume_command()
-        )
-    }
-}
+pub use crate::error::Stopped;
 
 /// A run being recorded.
 pub struct Recording {

@@ -22,29 +22,7 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-/// Why a run stopped early.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum StopReason {
-    /// A signal (its number).
-    Signal(i32),
-    /// A wall-time limit (where it came from).
-    WallTime(String),
-    /// Asked for through [`StopFlag::request`].
-    Requested,
-}
-
-impl std::fmt::Display for StopReason {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            StopReason::Signal(s) => match signal_hook::low_level::signal_name(*s) {
-                Some(name) => f.write_str(name),
-                None => write!(f, "signal {s}"),
-            },
-            StopReason::WallTime(src) => write!(f, "wall-time limit ({src})"),
-            StopReason::Requested => f.write_str("stop requested"),
-        }
-    }
-}
+pub use crate::error::StopReason;
 
 /// The value of a flag that was asked to stop without a signal.
 const REQUESTED: usize = usize::MAX;

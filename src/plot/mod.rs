@@ -27,16 +27,7 @@ fn init_font() {
     });
 }
 
-/// A figure that could not be drawn or written.
-#[derive(Debug, thiserror::Error)]
-pub enum PlotError {
-    /// The drawing backend failed (its message).
-    #[error("plotting failed: {0}")]
-    Draw(String),
-    /// A figure (or its directory) cannot be written.
-    #[error(transparent)]
-    Output(#[from] crate::output::OutputError),
-}
+pub use crate::error::PlotError;
 
 type Res = Result<(), PlotError>;
 

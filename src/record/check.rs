@@ -76,7 +76,7 @@ pub const WRITER_CHUNK: u64 = 8 * 1024 * 1024;
 
 impl Expect {
     /// The expectations of a validated configuration.
-    pub fn of(cfg: &RunConfig) -> Result<Self, crate::config::ConfigError> {
+    pub fn of(cfg: &RunConfig) -> Result<Self, crate::error::ConfigError> {
         let dim = cfg.dim().n();
         let grid: Vec<u32> = cfg.record.grid.iter().take(dim).copied().collect();
         Ok(Expect {

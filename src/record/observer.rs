@@ -6,8 +6,8 @@ use super::wire::{
     encode, CheckpointMsg, DiagnosticsMsg, ParticlesMsg, SlicesMsg, StopMsg, Topic, TracersMsg,
     WindowWire,
 };
-use crate::config::{Cadences, ConfigError, RunConfig};
-use crate::error::MessageError;
+use crate::config::{Cadences, RunConfig};
+use crate::error::{ConfigError, MessageError};
 use crate::sim::{AnySim, Simulation};
 
 /// A periodic trigger: fires at steps that are multiples of `period`.

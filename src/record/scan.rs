@@ -6,9 +6,10 @@
 
 use super::check::Expect;
 use super::identity::Identity;
-use super::reader::{Event, ReadError, Reader};
+use super::reader::{Event, Reader};
 use super::wire::{CheckpointMsg, DiagnosticsMsg, StopMsg, Topic};
 use super::{MessageStream, RawMessage, Recorded};
+use crate::error::ReadError;
 use crate::error::{Error, MessageError};
 use serde::Serialize;
 use std::collections::{BTreeMap, HashMap};

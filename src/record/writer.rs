@@ -52,19 +52,7 @@ pub struct Recorder<W: Write + Seek> {
     failed: bool,
 }
 
-/// Errors of the recorder.
-#[derive(Debug, thiserror::Error)]
-pub enum RecordError {
-    /// The underlying MCAP writer failed (e.g. disk full).
-    #[error("writing the recording failed: {0}")]
-    Mcap(#[from] mcap::McapError),
-    /// I/O failed (e.g. fsync).
-    #[error("writing the recording failed: {0}")]
-    Io(#[from] std::io::Error),
-    /// A previous write failed; the recorder refuses to go on.
-    #[error("the recorder stopped after an earlier write error")]
-    Poisoned,
-}
+pub use crate::error::RecordError;
 
 impl<W: Write + Seek> Recorder<W> {
     /// Starts a recording: header, metadata, config attachment, schemas and channels.

@@ -8,10 +8,10 @@ use super::claims;
 use super::model::{ControlRow, Group, Missing, PointRow, Scales, StudyReport, TABLE_R};
 use super::stats::{combine, Z};
 use crate::analysis::Report as Analysis;
+use crate::error::StudyError;
 use crate::study::cost::{point_cost, Rate};
 use crate::study::statepoint::Value;
 use crate::study::workspace::{point_state, PointState, Workspace, ANALYSIS_FILE};
-use crate::study::StudyError;
 use std::collections::BTreeMap;
 use std::path::Path;
 

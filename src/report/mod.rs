@@ -35,7 +35,7 @@ pub use build::build;
 pub use model::{ClaimResult, ControlRow, Group, Missing, PointRow, Scales, StudyReport, Verdict};
 pub use stats::Est;
 
-use crate::study::StudyError;
+use crate::error::StudyError;
 use std::path::{Path, PathBuf};
 
 /// Writes the report into `out` (created if needed); returns the files.

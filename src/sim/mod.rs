@@ -31,31 +31,9 @@ use neighbor::{BlockList, CellGrid};
 use rayon::prelude::*;
 pub use setup::Setup;
 pub use state::{Counters, Particles, State};
-use thiserror::Error;
 use turbulence::TracerPool;
 
-/// A run that cannot go on.
-#[derive(Debug, Error, Clone, PartialEq)]
-pub enum SimError {
-    /// A particle's state became NaN/infinite or left the domain.
-    #[error("simulation blew up at step {step}: particle {id} {what}")]
-    BlowUp {
-        /// Step at which it was detected.
-        step: u64,
-        /// Particle id.
-        id: u64,
-        /// What went wrong.
-        what: String,
-    },
-    /// The initial fill could not place all particles.
-    #[error("initial fill failed: placed {placed} of {wanted} particles without overlap (rho_v too high for random placement)")]
-    FillFailed {
-        /// Particles placed.
-        placed: usize,
-        /// Particles wanted.
-        wanted: usize,
-    },
-}
+pub use crate::error::SimError;
 
 /// Work data derived from the state; never serialised, never changes a result.
 #[derive(Debug)]

@@ -10,7 +10,7 @@ use super::workspace::{
     write_status, AnalysisCheck, PointDir, StatusRecord, Workspace, ANALYSIS_FILE, INPUTS_KEY,
     RUN_FILE,
 };
-use super::StudyError;
+use crate::error::StudyError;
 use crate::lifecycle::{
     Deadline, RecordOptions, Recording, ResumeOptions, RunOutcome, StopFlag, Stopped, Until,
 };

@@ -11,8 +11,8 @@
 
 use super::cost::Rate;
 use super::workspace::{open_point_log, point_state, read_status, PointDir, LOG_FILE};
-use super::{PointState, StudyError};
-use crate::error::{ErrorKind, EXIT_STOPPED};
+use super::PointState;
+use crate::error::{ErrorKind, StudyError, EXIT_STOPPED};
 use crate::lifecycle::{Deadline, StopFlag};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};

@@ -3,10 +3,10 @@
 //! expanded into its points, each a full [`RunConfig`] with its state point.
 
 use super::statepoint::{StatePoint, Value};
-use super::StudyError;
 use crate::analysis::geometry::GeometrySpec;
 use crate::analysis::Options;
 use crate::config::RunConfig;
+use crate::error::StudyError;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};

@@ -23,7 +23,7 @@
 use super::cost::{point_cost, Rate};
 use super::statepoint::Value;
 use super::workspace::{write_file, PointDir, Workspace};
-use super::StudyError;
+use crate::error::StudyError;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 

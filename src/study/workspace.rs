@@ -17,8 +17,8 @@
 use super::cost::Rate;
 use super::spec::{Point, StudyFile};
 use super::statepoint::StatePoint;
-use super::StudyError;
 use crate::config::RunConfig;
+use crate::error::StudyError;
 use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::Write as _;

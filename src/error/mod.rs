@@ -9,12 +9,33 @@
 //! adds context with `anyhow` and maps [`Error::kind`] to its documented exit
 //! codes ([`ErrorKind::exit_code`]).
 
-use crate::analysis::AnalysisError;
-use crate::config::ConfigError;
-use crate::output::OutputError;
-use crate::record::reader::ReadError;
-use crate::record::writer::RecordError;
-use crate::sim::SimError;
+//!
+//! The vocabulary is the bottom layer: this folder holds the definition of
+//! every error family (one file each), imports nothing of the library, and
+//! every module imports its errors from here, so that all imports run
+//! downward. A module's own path to its error (`config::ConfigError`) is a
+//! re-export of the definition here.
+
+mod analysis;
+mod config;
+mod output;
+mod plot;
+mod read;
+mod record;
+mod sim;
+mod stop;
+mod study;
+
+pub use analysis::{AnalysisError, OffGrid};
+pub use config::ConfigError;
+pub use output::OutputError;
+pub use plot::PlotError;
+pub use read::ReadError;
+pub use record::RecordError;
+pub use sim::SimError;
+pub use stop::{StopReason, Stopped};
+pub use study::{StudyError, StudyStopped};
+
 use std::fmt;
 use std::path::PathBuf;
 
@@ -61,6 +82,13 @@ pub fn num(v: f64) -> String {
     } else {
         plain
     }
+}
+
+/// A length in metres for a message, without binary noise (0.002125, not
+/// 0.0021249999999999997): the geometry's messages and [`OffGrid`]'s share it.
+pub fn metres(v: f64) -> String {
+    let r = libm::round(v * 1e12) / 1e12;
+    format!("{r}")
 }
 
 /// A message whose payload cannot be right although its chunk's CRC was:
@@ -176,10 +204,10 @@ pub enum Error {
     Analysis(#[from] AnalysisError),
     /// A figure that cannot be drawn or written.
     #[error(transparent)]
-    Plot(#[from] crate::plot::PlotError),
+    Plot(#[from] PlotError),
     /// A study file or workspace that cannot be used.
     #[error(transparent)]
-    Study(#[from] crate::study::StudyError),
+    Study(#[from] StudyError),
     /// The recording's metadata, configuration and checkpoints disagree.
     #[error("{}: the recording's identity records disagree (edited or damaged):\n{}", path.display(), problems.iter().map(|p| format!("  {p}")).collect::<Vec<_>>().join("\n"))]
     Identity {
@@ -327,11 +355,11 @@ pub fn kind_of(e: &anyhow::Error) -> ErrorKind {
         if let Some(x) = cause.downcast_ref::<OutputError>() {
             return x.kind();
         }
-        if let Some(x) = cause.downcast_ref::<crate::study::StudyError>() {
+        if let Some(x) = cause.downcast_ref::<StudyError>() {
             return x.kind();
         }
-        if cause.downcast_ref::<crate::lifecycle::Stopped>().is_some()
-            || cause.downcast_ref::<crate::study::StudyStopped>().is_some()
+        if cause.downcast_ref::<Stopped>().is_some()
+            || cause.downcast_ref::<StudyStopped>().is_some()
         {
             return ErrorKind::Stopped;
         }
