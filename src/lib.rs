@@ -31,7 +31,8 @@
 #![allow(clippy::needless_range_loop)]
 
 // In data-path order, each module using only those above it (the error
-// vocabulary and the output protocol excepted: every layer uses them);
+// vocabulary first: it defines every error family and imports nothing of
+// the library; the output protocol is used by every layer that writes);
 // rustfmt.toml keeps this order (reorder_modules = false).
 /// Errors of the whole library, and their exit codes.
 pub mod error;

@@ -220,7 +220,7 @@ pub fn conclude(rec: Recording, outcome: RunOutcome) -> Result<Summary> {
         RunOutcome::Reached => Ok(rec.finish()?),
         RunOutcome::StopRequested(why) => {
             let stopped: Stopped = rec.suspend(why)?;
-            Err(stopped.into())
+            Err(crate::Error::Stopped(stopped).into())
         }
     }
 }

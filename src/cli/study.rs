@@ -608,9 +608,9 @@ fn run_all(a: RunArgs) -> Result<()> {
         );
     }
     if !sum.stopped.is_empty() || sum.asked_to_stop {
-        return Err(StudyStopped {
+        return Err(crate::Error::StudyStopped(StudyStopped {
             stopped: sum.stopped.len(),
-        }
+        })
         .into());
     }
     if !sum.elsewhere.is_empty() {

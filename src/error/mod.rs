@@ -251,6 +251,14 @@ pub enum Error {
         /// What differs (topic, particle, field).
         what: String,
     },
+    /// A run stopped early on request (a signal, a wall-time limit),
+    /// resumable: an outcome a caller branches on (exit 75), so it is an
+    /// [`Error`] like every other and needs no downcast.
+    #[error(transparent)]
+    Stopped(#[from] Stopped),
+    /// A study run stopped on request with points left, resumable (exit 75).
+    #[error(transparent)]
+    StudyStopped(#[from] StudyStopped),
     /// A call that breaks the API's contract (e.g. `finish` before the target).
     #[error("{0}")]
     Usage(String),
@@ -318,6 +326,7 @@ impl Error {
             }
             Error::Output(e) => e.kind(),
             Error::Mismatch { .. } => ErrorKind::Mismatch,
+            Error::Stopped(_) | Error::StudyStopped(_) => ErrorKind::Stopped,
             Error::Study(e) => e.kind(),
             Error::Io { source, .. } => io_kind(source),
         }
@@ -339,6 +348,9 @@ pub(crate) fn io_kind(e: &std::io::Error) -> ErrorKind {
 
 /// The kind of the first chanmix error in an `anyhow` chain (the CLI's
 /// errors carry context around a library error); `Failed` if there is none.
+/// A stop is an [`Error`] ([`Error::Stopped`], [`Error::StudyStopped`]),
+/// found as such; the families are looked for too because the CLI may
+/// return one of them bare.
 pub fn kind_of(e: &anyhow::Error) -> ErrorKind {
     for cause in e.chain() {
         if let Some(x) = cause.downcast_ref::<Error>() {
@@ -358,11 +370,31 @@ pub fn kind_of(e: &anyhow::Error) -> ErrorKind {
         if let Some(x) = cause.downcast_ref::<StudyError>() {
             return x.kind();
         }
-        if cause.downcast_ref::<Stopped>().is_some()
-            || cause.downcast_ref::<StudyStopped>().is_some()
-        {
-            return ErrorKind::Stopped;
-        }
     }
     ErrorKind::Failed
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stop_is_an_error_of_kind_stopped_with_exit_75_and_its_own_text() {
+        let run = Stopped {
+            step: 40,
+            reason: StopReason::Requested,
+            partial: PathBuf::from("a.mcap.partial"),
+        };
+        let text = run.to_string();
+        let e = anyhow::Error::from(Error::from(run)).context("recording");
+        assert_eq!(kind_of(&e), ErrorKind::Stopped);
+        assert_eq!(kind_of(&e).exit_code(), EXIT_STOPPED);
+        assert_eq!(e.root_cause().to_string(), text);
+        let study = anyhow::Error::from(Error::from(StudyStopped { stopped: 2 }));
+        assert_eq!(kind_of(&study).exit_code(), EXIT_STOPPED);
+        assert_eq!(
+            study.to_string(),
+            "study stopped on request (2 points stopped resumably); `chanmix study run` continues it"
+        );
+    }
 }
