@@ -177,8 +177,8 @@ fn record(cfg: &RunConfig, n: u64, out: &Path) -> Result<PathBuf> {
 fn verify_replay(rec: &Path) -> Result<()> {
     let t0 = Instant::now();
     let v = crate::replay::verify(rec, |_| {})?;
-    if let Some((step, what)) = v.mismatch {
-        return Err(crate::Error::Mismatch { step, what }.into());
+    if let Some(m) = v.mismatch {
+        return Err(crate::Error::Mismatch(m).into());
     }
     println!(
         "2. replay --verify: {} segments, {} messages match bit for bit ({:.2} s)",

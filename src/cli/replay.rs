@@ -37,8 +37,8 @@ pub fn run(a: ReplayArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
     let report = pool.install(|| verify(&a.file, |s| eprint!("\rverified up to step {s}")))?;
     eprintln!();
-    if let Some((step, what)) = report.mismatch {
-        return Err(Error::Mismatch { step, what }.into());
+    if let Some(m) = report.mismatch {
+        return Err(Error::Mismatch(m).into());
     }
     println!(
         "verified: {} segments, {} messages match bit for bit ({:.2} s)",

@@ -18,6 +18,7 @@
 
 mod analysis;
 mod config;
+mod mismatch;
 mod output;
 mod plot;
 mod read;
@@ -28,6 +29,7 @@ mod study;
 
 pub use analysis::{AnalysisError, OffGrid};
 pub use config::ConfigError;
+pub use mismatch::Mismatch;
 pub use output::OutputError;
 pub use plot::PlotError;
 pub use read::ReadError;
@@ -243,14 +245,10 @@ pub enum Error {
         /// One line per difference.
         problems: Vec<String>,
     },
-    /// Re-simulation does not reproduce the recording.
-    #[error("MISMATCH at step {step}: {what}")]
-    Mismatch {
-        /// Step of the first difference.
-        step: u64,
-        /// What differs (topic, particle, field).
-        what: String,
-    },
+    /// Re-simulation does not reproduce the recording: where (step,
+    /// topic, particle, field) as data, and what in words.
+    #[error("{0}")]
+    Mismatch(Mismatch),
     /// A run stopped early on request (a signal, a wall-time limit),
     /// resumable: an outcome a caller branches on (exit 75), so it is an
     /// [`Error`] like every other and needs no downcast.
@@ -325,7 +323,7 @@ impl Error {
                 ErrorKind::Failed
             }
             Error::Output(e) => e.kind(),
-            Error::Mismatch { .. } => ErrorKind::Mismatch,
+            Error::Mismatch(_) => ErrorKind::Mismatch,
             Error::Stopped(_) | Error::StudyStopped(_) => ErrorKind::Stopped,
             Error::Study(e) => e.kind(),
             Error::Io { source, .. } => io_kind(source),

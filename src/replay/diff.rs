@@ -1,9 +1,54 @@
 //! Field-by-field differences between two encodings of one message, so a
 //! failed verification names the particle and the field.
 
+use crate::error::Mismatch;
 use crate::record::wire::{
     decode, CheckpointMsg, DiagnosticsMsg, ParticlesMsg, SlicesMsg, StopMsg, Topic, TracersMsg,
 };
+
+/// How two payloads of one message differ: the particle and the field at
+/// fault, where the difference is in one, beside the words, so that the
+/// replay can report a [`Mismatch`](crate::error::Mismatch) as data.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Difference {
+    /// Id of the particle whose row differs.
+    pub particle: Option<u64>,
+    /// The differing field (`pos[1]`, `state_hash`, ...).
+    pub field: Option<String>,
+    /// What differs, in words.
+    pub text: String,
+}
+
+impl Difference {
+    /// A difference of the message as a whole.
+    pub(crate) fn words(text: String) -> Self {
+        Difference {
+            particle: None,
+            field: None,
+            text,
+        }
+    }
+
+    /// The mismatch this difference in a message of `topic` at `step` is.
+    pub fn at(self, step: u64, topic: Topic) -> Mismatch {
+        Mismatch {
+            step,
+            topic: Some(topic.name()),
+            particle: self.particle,
+            field: self.field,
+            what: self.text,
+        }
+    }
+
+    /// A difference in `field`, of no one particle.
+    pub(crate) fn field(field: &str, text: String) -> Self {
+        Difference {
+            particle: None,
+            field: Some(field.to_string()),
+            text,
+        }
+    }
+}
 
 /// A value whose recorded and replayed versions are compared exactly.
 trait Exact {
@@ -44,30 +89,37 @@ fn first_diff_rows<T: Exact>(
     b: &[T],
     per: usize,
     ids: Option<&[u64]>,
-) -> Option<String> {
+) -> Option<Difference> {
     if a.len() != b.len() {
-        return Some(format!(
-            "{name} has {} values recorded, {} replayed",
-            a.len(),
-            b.len()
+        return Some(Difference::field(
+            name,
+            format!(
+                "{name} has {} values recorded, {} replayed",
+                a.len(),
+                b.len()
+            ),
         ));
     }
     let per = per.max(1);
     let k = (0..a.len()).find(|&k| !a[k].same(&b[k]))?;
     let i = k / per;
-    let who = ids
-        .and_then(|ids| ids.get(i))
-        .map_or(format!("index {i}"), |id| format!("particle {id}"));
+    let particle = ids.and_then(|ids| ids.get(i)).copied();
+    let who = particle.map_or(format!("index {i}"), |id| format!("particle {id}"));
     let field = if per > 1 {
         format!("{name}[{}]", k % per)
     } else {
         name.to_string()
     };
-    Some(format!(
+    let text = format!(
         "{who}, field {field}: recorded {}, replayed {}",
         a[k].show(),
         b[k].show()
-    ))
+    );
+    Some(Difference {
+        particle,
+        field: Some(field),
+        text,
+    })
 }
 
 fn first_diff_f64(
@@ -76,28 +128,30 @@ fn first_diff_f64(
     b: &[f64],
     per: usize,
     ids: Option<&[u64]>,
-) -> Option<String> {
+) -> Option<Difference> {
     first_diff_rows(name, a, b, per, ids)
 }
 
-fn first_diff<T: Exact>(name: &str, a: &[T], b: &[T], ids: Option<&[u64]>) -> Option<String> {
+fn first_diff<T: Exact>(name: &str, a: &[T], b: &[T], ids: Option<&[u64]>) -> Option<Difference> {
     first_diff_rows(name, a, b, 1, ids)
 }
 
 /// Describes how two payloads of `topic` differ.
-pub fn describe(t: Topic, recorded: &[u8], replayed: &[u8]) -> String {
+pub fn describe(t: Topic, recorded: &[u8], replayed: &[u8]) -> Difference {
     let fallback = || {
-        format!(
+        Difference::words(format!(
             "payloads differ ({} vs {} bytes)",
             recorded.len(),
             replayed.len()
-        )
+        ))
     };
     // The recorded payload may be forged: no array of it is decoded that is
     // longer than the longest the replay produced.
     let longest = crate::record::check::longest_array(replayed, usize::MAX).unwrap_or(0);
     if let Err(e) = crate::record::check::bounded(recorded, longest) {
-        return format!("the recorded payload holds {e} (the longest array the replay produced)");
+        return Difference::words(format!(
+            "the recorded payload holds {e} (the longest array the replay produced)"
+        ));
     }
     match t {
         Topic::Particles => match (
@@ -146,17 +200,23 @@ pub fn describe(t: Topic, recorded: &[u8], replayed: &[u8]) -> String {
                     .or_else(|| first_diff_f64("tracer_acc", &a.tracer_acc, &b.tracer_acc, d, None))
                     .or_else(|| {
                         (a.counters != b.counters).then(|| {
-                            format!(
-                                "counters: recorded {:?}, replayed {:?}",
-                                a.counters, b.counters
+                            Difference::field(
+                                "counters",
+                                format!(
+                                    "counters: recorded {:?}, replayed {:?}",
+                                    a.counters, b.counters
+                                ),
                             )
                         })
                     })
                     .or_else(|| {
                         (a.state_hash != b.state_hash).then(|| {
-                            format!(
-                                "state_hash: recorded {}, replayed {}",
-                                a.state_hash, b.state_hash
+                            Difference::field(
+                                "state_hash",
+                                format!(
+                                    "state_hash: recorded {}, replayed {}",
+                                    a.state_hash, b.state_hash
+                                ),
                             )
                         })
                     })
@@ -184,7 +244,7 @@ pub fn describe(t: Topic, recorded: &[u8], replayed: &[u8]) -> String {
             decode::<DiagnosticsMsg>(recorded),
             decode::<DiagnosticsMsg>(replayed),
         ) {
-            (Ok(a), Ok(b)) => format!("recorded {a:?}, replayed {b:?}"),
+            (Ok(a), Ok(b)) => Difference::words(format!("recorded {a:?}, replayed {b:?}")),
             _ => fallback(),
         },
         Topic::Foxglove => match (
@@ -192,27 +252,75 @@ pub fn describe(t: Topic, recorded: &[u8], replayed: &[u8]) -> String {
             crate::record::foxglove::points(replayed),
         ) {
             (Some(a), Some(b)) if a.len() != b.len() => {
-                format!("{} points recorded, {} replayed", a.len(), b.len())
+                Difference::words(format!("{} points recorded, {} replayed", a.len(), b.len()))
             }
             (Some(a), Some(b)) => a
                 .iter()
                 .zip(&b)
                 .position(|(p, q)| p != q)
                 .map(|i| {
-                    format!(
+                    Difference::words(format!(
                         "point {i}: recorded bytes {:02x?}, replayed {:02x?} (coordinates [mm] and speed [m/s] as float32, then species)",
                         a[i], b[i]
-                    )
+                    ))
                 })
-                .unwrap_or_else(|| format!("the points agree, the JSON differs: {}", fallback())),
+                .unwrap_or_else(|| {
+                    Difference::words(format!(
+                        "the points agree, the JSON differs: {}",
+                        fallback().text
+                    ))
+                }),
             _ => fallback(),
         },
         Topic::Stop => match (decode::<StopMsg>(recorded), decode::<StopMsg>(replayed)) {
-            (Ok(a), Ok(b)) if a.checkpoint.state_hash != b.checkpoint.state_hash => format!(
-                "state_hash: recorded {}, replayed {}",
-                a.checkpoint.state_hash, b.checkpoint.state_hash
-            ),
+            (Ok(a), Ok(b)) if a.checkpoint.state_hash != b.checkpoint.state_hash => {
+                Difference::field(
+                    "state_hash",
+                    format!(
+                        "state_hash: recorded {}, replayed {}",
+                        a.checkpoint.state_hash, b.checkpoint.state_hash
+                    ),
+                )
+            }
             _ => fallback(),
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::record::wire::encode;
+
+    fn frame(x: f64) -> ParticlesMsg {
+        ParticlesMsg {
+            step: 9,
+            time: 0.0,
+            id: vec![4, 7],
+            species: vec![1, 2],
+            tracer: vec![0, 1],
+            pos: vec![0.1, 0.2, 0.3, x],
+            vel: vec![0.0; 4],
+            entry_step: vec![0, 0],
+            entry_pos: vec![0.0; 4],
+            reflections: vec![0, 0],
+        }
+    }
+
+    #[test]
+    fn a_differing_position_is_named_by_particle_and_field_as_data_and_in_words() {
+        let d = describe(Topic::Particles, &encode(&frame(0.4)), &encode(&frame(0.5)));
+        assert_eq!(d.particle, Some(7));
+        assert_eq!(d.field.as_deref(), Some("pos[1]"));
+        assert_eq!(
+            d.text,
+            "particle 7, field pos[1]: recorded 4e-1, replayed 5e-1"
+        );
+        let m = d.at(9, Topic::Particles);
+        assert_eq!(m.topic, Some("/particles"));
+        assert_eq!(
+            m.to_string(),
+            "MISMATCH at step 9: particle 7, field pos[1]: recorded 4e-1, replayed 5e-1"
+        );
     }
 }

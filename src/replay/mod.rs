@@ -14,8 +14,10 @@
 
 pub mod diff;
 
+pub use diff::Difference;
+
 use crate::config::RunConfig;
-use crate::error::{Error, Result};
+use crate::error::{Error, Mismatch, Result};
 use crate::record::observer::{Message, Observer};
 use crate::record::wire::{CheckpointMsg, StopMsg, Topic};
 use crate::record::{MessageStream, Recorded};
@@ -174,13 +176,17 @@ impl Segment {
     /// re-simulated frames or counts as trustworthy as the recorded ones.
     pub fn check_end(&self, hash: &str) -> Result<()> {
         match &self.end {
-            End::Checkpoint { step, state_hash } if hash != state_hash => Err(Error::Mismatch {
-                step: *step,
-                what: format!(
-                    "re-simulation of the segment {}..{step} does not reproduce the recorded checkpoint (state hash {hash}, recorded {state_hash}): the recording and this chanmix disagree",
-                    self.start.step
-                ),
-            }),
+            End::Checkpoint { step, state_hash } if hash != state_hash => Err(Error::Mismatch(
+                Mismatch::new(
+                    *step,
+                    format!(
+                        "re-simulation of the segment {}..{step} does not reproduce the recorded checkpoint (state hash {hash}, recorded {state_hash}): the recording and this chanmix disagree",
+                        self.start.step
+                    ),
+                )
+                .in_topic(Topic::Checkpoint.name())
+                .in_field("state_hash"),
+            )),
             _ => Ok(()),
         }
     }
@@ -547,12 +553,7 @@ pub enum Verdict {
         messages: usize,
     },
     /// The first mismatch.
-    Mismatch {
-        /// Step of the first differing message.
-        step: u64,
-        /// What differs (topic, particle, field).
-        what: String,
-    },
+    Mismatch(Mismatch),
     /// The recording does not hold the configuration that made the job's
     /// steps (see [`Segment::config`]): nothing was compared.
     Unverifiable {
@@ -568,8 +569,8 @@ pub struct VerifyReport {
     pub segments: usize,
     /// Messages compared.
     pub messages: usize,
-    /// First mismatch: (step, description).
-    pub mismatch: Option<(u64, String)>,
+    /// The first mismatch.
+    pub mismatch: Option<Mismatch>,
     /// Messages after the last checkpoint (the recording ends without a
     /// closing checkpoint), re-simulated from it and compared as far as
     /// they go: (checkpoint step, last step, messages).
@@ -601,7 +602,7 @@ pub fn verify(path: &Path, progress: impl Fn(u64) + Sync) -> Result<VerifyReport
             progress(job.end_step());
             Ok((job, v))
         },
-        |(_, v)| matches!(v, Verdict::Mismatch { .. }),
+        |(_, v)| matches!(v, Verdict::Mismatch(_)),
     )?;
     let mut report = VerifyReport {
         segments: 0,
@@ -614,8 +615,8 @@ pub fn verify(path: &Path, progress: impl Fn(u64) + Sync) -> Result<VerifyReport
     };
     for (job, v) in verdicts {
         let messages = match v {
-            Verdict::Mismatch { step, what } => {
-                report.mismatch = Some((step, what));
+            Verdict::Mismatch(m) => {
+                report.mismatch = Some(m);
                 break;
             }
             Verdict::Unverifiable { why } => {
@@ -666,23 +667,26 @@ fn verify_initial(cfg: &RunConfig, recorded: &[Recorded]) -> Result<Verdict> {
     let produced = obs.observe(&mut sim, true, false);
     for (k, m) in produced.iter().enumerate() {
         let Some(r) = recorded.get(k) else {
-            return Ok(Verdict::Mismatch {
-                step: 0,
-                what: format!("the recording lacks the initial {}", m.topic),
-            });
+            return Ok(Verdict::Mismatch(
+                Mismatch::new(0, format!("the recording lacks the initial {}", m.topic))
+                    .in_topic(m.topic.name()),
+            ));
         };
-        if let Some(what) = compare(m, r) {
-            return Ok(Verdict::Mismatch { step: 0, what });
+        if let Some(d) = compare(m, r) {
+            return Ok(Verdict::Mismatch(d.at(0, m.topic)));
         }
     }
     if let Some(r) = recorded.get(produced.len()) {
-        return Ok(Verdict::Mismatch {
-            step: 0,
-            what: format!(
-                "the recording has {} at step {} that a fresh start does not produce",
-                r.topic, r.step
-            ),
-        });
+        return Ok(Verdict::Mismatch(
+            Mismatch::new(
+                0,
+                format!(
+                    "the recording has {} at step {} that a fresh start does not produce",
+                    r.topic, r.step
+                ),
+            )
+            .in_topic(r.topic.name()),
+        ));
     }
     Ok(Verdict::Match { messages: 0 })
 }
@@ -715,8 +719,8 @@ pub fn verify_segment(seg: &Segment) -> Result<Verdict> {
         for m in produced {
             match expected.next() {
                 Some(r) => match compare(&m, r) {
-                    Some(what) => {
-                        verdict = Some(Verdict::Mismatch { step, what });
+                    Some(d) => {
+                        verdict = Some(Verdict::Mismatch(d.at(step, m.topic)));
                         return Ok(Flow::Break);
                     }
                     None => compared += 1,
@@ -724,13 +728,16 @@ pub fn verify_segment(seg: &Segment) -> Result<Verdict> {
                 // An open tail may end inside its last step.
                 None if !closed && step == end => break,
                 None => {
-                    verdict = Some(Verdict::Mismatch {
-                        step,
-                        what: format!(
-                            "replay produced {} at step {step}, the recording has nothing more",
-                            m.topic
-                        ),
-                    });
+                    verdict = Some(Verdict::Mismatch(
+                        Mismatch::new(
+                            step,
+                            format!(
+                                "replay produced {} at step {step}, the recording has nothing more",
+                                m.topic
+                            ),
+                        )
+                        .in_topic(m.topic.name()),
+                    ));
                     return Ok(Flow::Break);
                 }
             }
@@ -740,10 +747,10 @@ pub fn verify_segment(seg: &Segment) -> Result<Verdict> {
     let run = seg.advance(&mut sim, after, switch);
     match run {
         Err(Error::Sim(e)) => {
-            return Ok(Verdict::Mismatch {
-                step: sim.step_index() + 1,
-                what: format!("re-simulation failed: {e}"),
-            })
+            return Ok(Verdict::Mismatch(Mismatch::new(
+                sim.step_index() + 1,
+                format!("re-simulation failed: {e}"),
+            )))
         }
         Err(e) => return Err(e),
         Ok(_) => {}
@@ -752,30 +759,41 @@ pub fn verify_segment(seg: &Segment) -> Result<Verdict> {
         return Ok(v);
     }
     if let Some(r) = expected.next() {
-        return Ok(Verdict::Mismatch {
-            step: r.step,
-            what: format!(
-                "the recording has {} at step {} that the replay did not produce",
-                r.topic, r.step
-            ),
-        });
+        return Ok(Verdict::Mismatch(
+            Mismatch::new(
+                r.step,
+                format!(
+                    "the recording has {} at step {} that the replay did not produce",
+                    r.topic, r.step
+                ),
+            )
+            .in_topic(r.topic.name()),
+        ));
     }
     if let End::Stop(stop) = &seg.end {
         let h = sim.state_hash();
         if h != stop.checkpoint.state_hash {
-            return Ok(Verdict::Mismatch {
-                step: end,
-                what: format!(
-                    "/stop: the state at the stop point hashes to {h}, recorded {}",
-                    stop.checkpoint.state_hash
-                ),
-            });
+            return Ok(Verdict::Mismatch(
+                Mismatch::new(
+                    end,
+                    format!(
+                        "/stop: the state at the stop point hashes to {h}, recorded {}",
+                        stop.checkpoint.state_hash
+                    ),
+                )
+                .in_topic(Topic::Stop.name())
+                .in_field("state_hash"),
+            ));
         }
         if obs.borrow().window() != stop.window {
-            return Ok(Verdict::Mismatch {
-                step: end,
-                what: "/stop: the open /slices window differs from the recorded one".into(),
-            });
+            return Ok(Verdict::Mismatch(
+                Mismatch::new(
+                    end,
+                    "/stop: the open /slices window differs from the recorded one",
+                )
+                .in_topic(Topic::Stop.name())
+                .in_field("window"),
+            ));
         }
         compared += 1;
     }
@@ -783,25 +801,30 @@ pub fn verify_segment(seg: &Segment) -> Result<Verdict> {
 }
 
 /// Compares a produced message with a recorded one; `None` if identical.
-pub fn compare(m: &Message, r: &Recorded) -> Option<String> {
+/// The words name the produced message's topic; [`Difference::at`] makes
+/// the mismatch of it.
+pub fn compare(m: &Message, r: &Recorded) -> Option<Difference> {
     if m.topic != r.topic || m.step != r.step {
-        return Some(format!(
+        return Some(Difference::words(format!(
             "replay produced {} at step {}, the recording has {} at step {}",
             m.topic, m.step, r.topic, r.step
-        ));
+        )));
     }
     if m.log_time != r.log_time {
-        return Some(format!(
-            "{} log_time {} differs from recorded {}",
-            m.topic, m.log_time, r.log_time
+        return Some(Difference::field(
+            "log_time",
+            format!(
+                "{} log_time {} differs from recorded {}",
+                m.topic, m.log_time, r.log_time
+            ),
         ));
     }
     if m.data == r.data {
         return None;
     }
-    Some(format!(
-        "{}: {}",
-        m.topic,
-        diff::describe(m.topic, &r.data, &m.data)
-    ))
+    let d = diff::describe(m.topic, &r.data, &m.data);
+    Some(Difference {
+        text: format!("{}: {}", m.topic, d.text),
+        ..d
+    })
 }
