@@ -167,7 +167,7 @@ impl Drop for FileLock {
 /// still being recorded or resumed); the lock is held while the guard lives.
 pub fn lock_input(input: &Path) -> Result<FileLock, crate::Error> {
     crate::record::reader::check_regular(input)?;
-    let f = File::open(input).map_err(|e| crate::Error::io(input, e))?;
+    let f = File::open(input).map_err(|e| crate::Error::io("cannot open", input, e))?;
     match f.try_lock_shared() {
         Ok(()) => Ok(FileLock { file: f }),
         Err(std::fs::TryLockError::WouldBlock) => Err(OutputError::Locked {

@@ -69,7 +69,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     cfg.validate(false)?;
     let n = demo_steps(&cfg)?;
     print_header(&cfg, n);
-    std::fs::create_dir_all(&a.out).map_err(|e| crate::Error::io(&a.out, e))?;
+    std::fs::create_dir_all(&a.out).map_err(|e| crate::Error::io("cannot create", &a.out, e))?;
     let pool = thread_pool(a.threads)?;
     let rec = pool.install(|| record(&cfg, n, &a.out.join("quick-2d.mcap")))?;
     pool.install(|| verify_replay(&rec))?;

@@ -156,8 +156,7 @@ impl ConfigArgs {
             Some(f) => {
                 crate::record::reader::check_regular(f).map_err(crate::Error::from)?;
                 let text = std::fs::read_to_string(f)
-                    .map_err(|e| crate::Error::io(f, e))
-                    .context("cannot read the config file")?;
+                    .map_err(|e| crate::Error::io("cannot read the config file", f, e))?;
                 RunConfig::from_toml_with(&text, &overrides)
                     .with_context(|| format!("in config file {}", f.display()))?
             }

@@ -269,9 +269,13 @@ pub enum Error {
         /// The error.
         source: std::io::Error,
     },
-    /// Plain I/O on a named file.
-    #[error("{}: {source}", path.display())]
+    /// I/O on a named file, with what was being done ("cannot read",
+    /// "cannot rename", ...): the words a person needs to see which step
+    /// failed, as [`OutputError::Io`] has them.
+    #[error("{what} {}: {source}", path.display())]
     Io {
+        /// What was being done.
+        what: &'static str,
         /// The file.
         path: PathBuf,
         /// The error.
@@ -301,9 +305,10 @@ pub fn chain(e: &(dyn std::error::Error + 'static)) -> String {
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 impl Error {
-    /// An I/O error on `path`.
-    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+    /// An I/O error on `path` while doing `what` ("cannot read", ...).
+    pub fn io(what: &'static str, path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Error::Io {
+            what,
             path: path.into(),
             source,
         }

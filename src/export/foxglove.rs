@@ -59,7 +59,7 @@ impl std::io::Seek for PartialWriter {
 }
 
 fn mcap_err(out: &Path, e: mcap::McapError) -> Error {
-    Error::io(out, std::io::Error::other(e.to_string()))
+    Error::io("cannot write", out, std::io::Error::other(e.to_string()))
 }
 
 impl FoxgloveSink {
@@ -159,7 +159,7 @@ impl Sink for FoxgloveSink {
         let PartialWriter(file) = w.into_inner();
         let out = file.commit()?;
         let bytes = std::fs::metadata(&out)
-            .map_err(|e| Error::io(&out, e))?
+            .map_err(|e| Error::io("cannot inspect", &out, e))?
             .len();
         Ok((vec![out], bytes))
     }

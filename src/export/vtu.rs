@@ -58,7 +58,7 @@ impl VtuSink {
                 if !overwrite {
                     return Err(OutputError::Leftover { partial: p }.into());
                 }
-                std::fs::remove_dir_all(&p).map_err(|e| Error::io(&p, e))?;
+                std::fs::remove_dir_all(&p).map_err(|e| Error::io("cannot remove", &p, e))?;
             }
         }
         let partial = PartialDir::create(&dir.join(format!("{stem}.partial")))?;
@@ -162,7 +162,7 @@ impl Sink for VtuSink {
         let name = format!("{}_{:09}.vtu", self.info.stem, m.step);
         let partial = self.partial_dir.as_ref().expect("open");
         let p = partial.path().join(&name);
-        std::fs::write(&p, self.xml.as_bytes()).map_err(|e| Error::io(&p, e))?;
+        std::fs::write(&p, self.xml.as_bytes()).map_err(|e| Error::io("cannot write", &p, e))?;
         self.bytes += self.xml.len() as u64;
         self.entries.push((m.time, name));
         Ok(())
@@ -176,9 +176,9 @@ impl Sink for VtuSink {
         // Checked again: only a frames directory of ours is replaced.
         if frames_dir(&frames, &stem)? {
             if frames_dir(&old, &stem)? {
-                std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
+                std::fs::remove_dir_all(&old).map_err(|e| Error::io("cannot remove", &old, e))?;
             }
-            std::fs::rename(&frames, &old).map_err(|e| Error::io(&frames, e))?;
+            std::fs::rename(&frames, &old).map_err(|e| Error::io("cannot rename", &frames, e))?;
         }
         partial.publish(&frames)?;
         let mut pvd = String::from(
@@ -196,7 +196,7 @@ impl Sink for VtuSink {
         f.write(pvd.as_bytes())?;
         let pvd_path = f.commit()?;
         if frames_dir(&old, &stem)? {
-            std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
+            std::fs::remove_dir_all(&old).map_err(|e| Error::io("cannot remove", &old, e))?;
         }
         Ok((vec![pvd_path, frames], self.bytes + pvd.len() as u64))
     }
@@ -210,7 +210,7 @@ fn frames_dir(p: &Path, stem: &str) -> Result<bool> {
     let m = match std::fs::symlink_metadata(p) {
         Ok(m) => m,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(false),
-        Err(e) => return Err(Error::io(p, e)),
+        Err(e) => return Err(Error::io("cannot inspect", p, e)),
     };
     if !m.is_dir() {
         return Err(OutputError::NotDirectory {
@@ -226,8 +226,8 @@ fn frames_dir(p: &Path, stem: &str) -> Result<bool> {
         .into());
     }
     let prefix = format!("{stem}_");
-    for e in std::fs::read_dir(p).map_err(|e| Error::io(p, e))? {
-        let e = e.map_err(|e| Error::io(p, e))?;
+    for e in std::fs::read_dir(p).map_err(|e| Error::io("cannot list", p, e))? {
+        let e = e.map_err(|e| Error::io("cannot list", p, e))?;
         let name = e.file_name().to_string_lossy().into_owned();
         let ours = name.starts_with(&prefix)
             && name.ends_with(".vtu")

@@ -326,7 +326,7 @@ impl Recording {
         let path = output.commit()?;
         if let Some(input) = consumed_input {
             if input.exists() {
-                std::fs::remove_file(&input).map_err(|e| Error::io(&input, e))?;
+                std::fs::remove_file(&input).map_err(|e| Error::io("cannot remove", &input, e))?;
             }
         }
         let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);

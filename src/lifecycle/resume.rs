@@ -212,8 +212,9 @@ fn resume_output(input: &Path, output: Option<&Path>) -> Result<(PathBuf, PathBu
     let same_as_input = out == input
         || (out.exists()
             && input.exists()
-            && std::fs::canonicalize(&out).map_err(|e| Error::io(&out, e))?
-                == std::fs::canonicalize(input).map_err(|e| Error::io(input, e))?);
+            && std::fs::canonicalize(&out).map_err(|e| Error::io("cannot resolve", &out, e))?
+                == std::fs::canonicalize(input)
+                    .map_err(|e| Error::io("cannot resolve", input, e))?);
     let mut partial = partial_path(&out);
     if partial == input {
         let mut p = out.as_os_str().to_owned();

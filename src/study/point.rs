@@ -79,12 +79,12 @@ fn set_aside_as(path: &Path, tag: &str) -> Result<PathBuf> {
 /// or zero-filled by a crash before its data reached the disk) holds
 /// nothing to recover.
 fn has_magic(path: &Path) -> Result<bool> {
-    let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut f = std::fs::File::open(path).map_err(|e| Error::io("cannot open", path, e))?;
     let mut m = [0u8; 8];
     match f.read_exact(&mut m) {
         Ok(()) => Ok(&m == crate::record::reader::MAGIC),
         Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => Ok(false),
-        Err(e) => Err(Error::io(path, e)),
+        Err(e) => Err(Error::io("cannot read", path, e)),
     }
 }
 
@@ -226,7 +226,7 @@ fn adopt_resume_partial(p: &PointDir) -> Result<()> {
         },
     );
     if a.is_some() && (b.is_none() || a > b) {
-        std::fs::rename(&resumed, &partial).map_err(|e| Error::io(&resumed, e))?;
+        std::fs::rename(&resumed, &partial).map_err(|e| Error::io("cannot rename", &resumed, e))?;
         log(
             p,
             &format!(
@@ -261,7 +261,7 @@ fn salvage(p: &PointDir, damaged: &Path, partial: &Path) -> Result<()> {
         Ok(r) if r.last_checkpoint.is_some() => {
             let s = crate::record::scan(&tmp)?;
             check_belongs(p, &s)?;
-            std::fs::rename(&tmp, partial).map_err(|e| Error::io(&tmp, e))?;
+            std::fs::rename(&tmp, partial).map_err(|e| Error::io("cannot rename", &tmp, e))?;
             say(format!(
                 "recovered its intact part ({} messages, last checkpoint at step {}); resuming from there",
                 r.kept,
@@ -387,7 +387,7 @@ pub fn run_point(ws: &Workspace, p: &PointDir, opts: &PointOptions) -> Result<Po
                     let partial = partial_of(p);
                     if stopped.partial != partial {
                         std::fs::rename(&stopped.partial, &partial)
-                            .map_err(|e| Error::io(&stopped.partial, e))?;
+                            .map_err(|e| Error::io("cannot rename", &stopped.partial, e))?;
                         stopped.partial = partial;
                     }
                     return Ok(PointOutcome::Stopped(stopped));
