@@ -32,11 +32,11 @@ pub use config::ConfigError;
 pub use mismatch::Mismatch;
 pub use output::OutputError;
 pub use plot::PlotError;
-pub use read::ReadError;
+pub use read::{FrameError, PayloadError, ReadError};
 pub use record::RecordError;
 pub use sim::SimError;
 pub use stop::{StopReason, Stopped};
-pub use study::{StudyError, StudyStopped};
+pub use study::{AnalysisFileError, StatePointError, StudyError, StudyStopped};
 
 use std::fmt;
 use std::path::PathBuf;

@@ -135,3 +135,87 @@ impl ReadError {
         }
     }
 }
+
+/// A record whose fields do not fit its body (the framing checks of
+/// [`crate::record::framing`], made before the MCAP parser sees a record):
+/// the detail of a [`ReadError::Corrupt`], as data.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FrameError {
+    /// A field runs past the end of the record.
+    #[error("record {opcode:#04x}: {what} needs {need} bytes at {at}, {left} are left")]
+    Short {
+        /// The record's opcode.
+        opcode: u8,
+        /// The field, in words ("a u32", "field 2 (claims 9 bytes)").
+        what: String,
+        /// Bytes it needs.
+        need: usize,
+        /// Its position in the record's body.
+        at: usize,
+        /// Bytes left there.
+        left: usize,
+    },
+    /// A map field whose key or value length is cut off.
+    #[error("record {opcode:#04x}: field {field}: a {part} length is cut off at {at}")]
+    MapCut {
+        /// The record's opcode.
+        opcode: u8,
+        /// The map's field index.
+        field: usize,
+        /// `key` or `value`.
+        part: &'static str,
+        /// Position in the map.
+        at: usize,
+    },
+    /// A map field whose key or value runs past the map's end.
+    #[error("record {opcode:#04x}: field {field}: a {part} claims {len} bytes at {at}, the map has {left} left")]
+    MapShort {
+        /// The record's opcode.
+        opcode: u8,
+        /// The map's field index.
+        field: usize,
+        /// `key` or `value`.
+        part: &'static str,
+        /// Its claimed length.
+        len: usize,
+        /// Position in the map.
+        at: usize,
+        /// Bytes left in the map.
+        left: usize,
+    },
+}
+
+/// A msgpack payload whose container headers break a limit (the checks of
+/// [`crate::record::check::bounded`], made before a payload is decoded):
+/// the first violation, as data, for the message that names the topic.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PayloadError {
+    /// The payload ends inside a value.
+    #[error("the payload ends inside a value")]
+    Short,
+    /// A byte that starts no msgpack value.
+    #[error("byte 0xc1 at the start of a value is no msgpack")]
+    NotMsgpack,
+    /// An array longer than allowed.
+    #[error("an array of {entries} entries, more than the {limit} allowed")]
+    LongArray {
+        /// Its claimed entries.
+        entries: u64,
+        /// The longest allowed.
+        limit: usize,
+    },
+    /// A map with more entries than any message has fields.
+    #[error("a map of {entries} entries, more than any message has fields ({limit})")]
+    LongMap {
+        /// Its claimed entries.
+        entries: u64,
+        /// The most fields of any message.
+        limit: usize,
+    },
+    /// Containers nested deeper than in any message.
+    #[error("values nested deeper than in any message ({limit} levels)")]
+    Deep {
+        /// The deepest nesting of any message.
+        limit: usize,
+    },
+}

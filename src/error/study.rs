@@ -130,3 +130,33 @@ pub struct StudyStopped {
     /// Points stopped resumably.
     pub stopped: usize,
 }
+
+/// A state point's JSON that is not one (`signac_statepoint.json` of a
+/// point, read by [`crate::study::StatePoint::from_json`]).
+#[derive(Debug, thiserror::Error)]
+pub enum StatePointError {
+    /// Not JSON.
+    #[error("{0}")]
+    Json(#[from] serde_json::Error),
+    /// A number that fits neither an integer nor a float.
+    #[error("a number out of range")]
+    NumberOutOfRange,
+    /// A null, which no state-point value is.
+    #[error("null is not a state-point value")]
+    Null,
+    /// JSON that is not an object.
+    #[error("a state point is a JSON object")]
+    NotAnObject,
+}
+
+/// Why the report cannot use a complete point's `analysis.json`: said in
+/// the point's row, so the reader knows what to re-run.
+#[derive(Debug, thiserror::Error)]
+pub enum AnalysisFileError {
+    /// The file cannot be read.
+    #[error("{0}")]
+    Read(std::io::Error),
+    /// The file is not an analysis this chanmix reads.
+    #[error("{0} (written by another chanmix? re-run `chanmix study run-point` on it)")]
+    Parse(serde_json::Error),
+}

@@ -14,7 +14,7 @@ use super::wire::{
 };
 use super::Recorded;
 use crate::config::{Cadences, RunConfig};
-use crate::error::MessageError;
+use crate::error::{MessageError, PayloadError};
 
 /// What the messages of one recording must look like (from its config).
 #[derive(Clone, Debug, PartialEq)]
@@ -147,17 +147,17 @@ impl Expect {
 /// fields, no deeper nesting than a wire type's. Walks the headers without
 /// allocating, so a payload of a billion one-byte zeros claimed as one
 /// array is refused at its header. The first violation, in words.
-pub fn bounded(data: &[u8], max_array: usize) -> Result<(), String> {
+pub fn bounded(data: &[u8], max_array: usize) -> Result<(), PayloadError> {
     walk(data, max_array).map(drop)
 }
 
 /// The longest array of a msgpack payload (after [`bounded`]'s checks with
 /// `max_array`).
-pub fn longest_array(data: &[u8], max_array: usize) -> Result<usize, String> {
+pub fn longest_array(data: &[u8], max_array: usize) -> Result<usize, PayloadError> {
     walk(data, max_array)
 }
 
-fn walk(data: &[u8], max_array: usize) -> Result<usize, String> {
+fn walk(data: &[u8], max_array: usize) -> Result<usize, PayloadError> {
     /// What a value's header says: entries of an array or map that
     /// follow, and bytes to skip after the header.
     enum Head {
@@ -165,9 +165,9 @@ fn walk(data: &[u8], max_array: usize) -> Result<usize, String> {
         Map(u64),
         Skip(u64),
     }
-    let short = || "the payload ends inside a value".to_string();
+    let short = || PayloadError::Short;
     // A big-endian length of `n` bytes at `p`.
-    let be = |p: usize, n: usize| -> Result<u64, String> {
+    let be = |p: usize, n: usize| -> Result<u64, PayloadError> {
         let b = data.get(p..p + n).ok_or_else(short)?;
         Ok(b.iter().fold(0u64, |a, &x| (a << 8) | x as u64))
     };
@@ -207,7 +207,7 @@ fn walk(data: &[u8], max_array: usize) -> Result<usize, String> {
             0xdd => Head::Array(be(p, 4)?),
             0xde => Head::Map(be(p, 2)?),
             0xdf => Head::Map(be(p, 4)?),
-            0xc1 => return Err("byte 0xc1 at the start of a value is no msgpack".into()),
+            0xc1 => return Err(PayloadError::NotMsgpack),
         };
         let entries = match head {
             Head::Skip(n) => {
@@ -220,9 +220,10 @@ fn walk(data: &[u8], max_array: usize) -> Result<usize, String> {
             Head::Array(n) => {
                 p += if b >= 0xdc { 2 << (b - 0xdc) } else { 0 };
                 if n > max_array as u64 {
-                    return Err(format!(
-                        "an array of {n} entries, more than the {max_array} allowed"
-                    ));
+                    return Err(PayloadError::LongArray {
+                        entries: n,
+                        limit: max_array,
+                    });
                 }
                 longest = longest.max(n as usize);
                 n
@@ -230,17 +231,16 @@ fn walk(data: &[u8], max_array: usize) -> Result<usize, String> {
             Head::Map(n) => {
                 p += if b >= 0xde { 2 << (b - 0xde) } else { 0 };
                 if n > MAP_LIMIT as u64 {
-                    return Err(format!(
-                        "a map of {n} entries, more than any message has fields ({MAP_LIMIT})"
-                    ));
+                    return Err(PayloadError::LongMap {
+                        entries: n,
+                        limit: MAP_LIMIT,
+                    });
                 }
                 2 * n
             }
         };
         if open.len() > DEPTH_LIMIT {
-            return Err(format!(
-                "values nested deeper than in any message ({DEPTH_LIMIT} levels)"
-            ));
+            return Err(PayloadError::Deep { limit: DEPTH_LIMIT });
         }
         open.push(entries);
     }

@@ -9,6 +9,7 @@
 //! specification refuses any inner length that overruns the body, so that
 //! what is allocated afterwards is bounded by the body itself.
 
+use crate::error::FrameError;
 use mcap::records::op;
 
 /// The fields of a record, in order.
@@ -59,19 +60,21 @@ fn layout(opcode: u8) -> Option<&'static [Field]> {
 /// Checks that every field of a record of type `opcode` fits in `body`
 /// (and, for the fixed-size records, that nothing is left over). The
 /// error names the field's position and its claimed length.
-pub fn check(opcode: u8, body: &[u8]) -> Result<(), String> {
+pub fn check(opcode: u8, body: &[u8]) -> Result<(), FrameError> {
     let Some(fields) = layout(opcode) else {
         return Ok(());
     };
     let mut p = 0usize;
     let n = body.len();
-    let take = |p: &mut usize, k: usize, what: &str| -> Result<(), String> {
+    let take = |p: &mut usize, k: usize, what: &str| -> Result<(), FrameError> {
         if n - *p < k {
-            return Err(format!(
-                "record {opcode:#04x}: {what} needs {k} bytes at {p}, {} are left",
-                n - *p,
-                p = *p
-            ));
+            return Err(FrameError::Short {
+                opcode,
+                what: what.to_string(),
+                need: k,
+                at: *p,
+                left: n - *p,
+            });
         }
         *p += k;
         Ok(())
@@ -101,8 +104,7 @@ pub fn check(opcode: u8, body: &[u8]) -> Result<(), String> {
                     len as usize,
                     &format!("field {i} (claims {len} bytes)"),
                 )?;
-                check_pairs(&body[start..p])
-                    .map_err(|e| format!("record {opcode:#04x}: field {i}: {e}"))?;
+                check_pairs(opcode, i, &body[start..p])?;
             }
             Bytes64 => {
                 take(&mut p, 8, "a length")?;
@@ -116,21 +118,31 @@ pub fn check(opcode: u8, body: &[u8]) -> Result<(), String> {
     Ok(())
 }
 
-/// Checks a map of (string, string) pairs that must fill `map` exactly.
-fn check_pairs(map: &[u8]) -> Result<(), String> {
+/// Checks a map of (string, string) pairs that must fill `map` exactly
+/// (field `field` of a record of type `opcode`, for the error).
+fn check_pairs(opcode: u8, field: usize, map: &[u8]) -> Result<(), FrameError> {
     let mut p = 0usize;
     while p < map.len() {
-        for what in ["key", "value"] {
+        for part in ["key", "value"] {
             if map.len() - p < 4 {
-                return Err(format!("a {what} length is cut off at {p}"));
+                return Err(FrameError::MapCut {
+                    opcode,
+                    field,
+                    part,
+                    at: p,
+                });
             }
             let len = u32::from_le_bytes(map[p..p + 4].try_into().expect("4 bytes")) as usize;
             p += 4;
             if map.len() - p < len {
-                return Err(format!(
-                    "a {what} claims {len} bytes at {p}, the map has {} left",
-                    map.len() - p
-                ));
+                return Err(FrameError::MapShort {
+                    opcode,
+                    field,
+                    part,
+                    len,
+                    at: p,
+                    left: map.len() - p,
+                });
             }
             p += len;
         }

@@ -311,7 +311,7 @@ impl Reader {
             h.update(&head);
             h.update(&body);
         }
-        framing::check(op, &body).map_err(|e| self.corrupt(at, e))?;
+        framing::check(op, &body).map_err(|e| self.corrupt(at, e.to_string()))?;
         if op == mcap::records::op::ATTACHMENT {
             let k = body.len() - 4;
             let saved = u32::from_le_bytes(body[k..].try_into().expect("4 bytes"));
@@ -401,7 +401,7 @@ impl Reader {
             if !summary_record {
                 return Err(self.corrupt(at, format!("record {opc:#04x} in the summary section")));
             }
-            framing::check(opc, &body).map_err(|e| self.corrupt(at, e))?;
+            framing::check(opc, &body).map_err(|e| self.corrupt(at, e.to_string()))?;
             mcap::parse_record(opc, &body).map_err(|e| self.corrupt(at, e.to_string()))?;
         }
     }
@@ -482,7 +482,7 @@ impl Reader {
             }
             let body = &raw[p + 9..p + 9 + n as usize];
             p += 9 + n as usize;
-            framing::check(op, body).map_err(&corrupt)?;
+            framing::check(op, body).map_err(|e| corrupt(e.to_string()))?;
             match mcap::parse_record(op, body).map_err(|e| corrupt(e.to_string()))? {
                 Record::Channel(c) => {
                     self.channels.insert(c.id, c.topic.clone());

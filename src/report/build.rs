@@ -8,7 +8,7 @@ use super::claims;
 use super::model::{ControlRow, Group, Missing, PointRow, Scales, StudyReport, TABLE_R};
 use super::stats::{combine, Z};
 use crate::analysis::Report as Analysis;
-use crate::error::StudyError;
+use crate::error::{AnalysisFileError, StudyError};
 use crate::study::cost::{point_cost, Rate};
 use crate::study::statepoint::Value;
 use crate::study::workspace::{point_state, PointState, Workspace, ANALYSIS_FILE};
@@ -153,11 +153,9 @@ fn scales_of(cfg: &crate::config::RunConfig) -> Scales {
     }
 }
 
-fn read_analysis(path: &Path) -> Result<Analysis, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| e.to_string())?;
-    serde_json::from_str(&text).map_err(|e| {
-        format!("{e} (written by another chanmix? re-run `chanmix study run-point` on it)")
-    })
+fn read_analysis(path: &Path) -> Result<Analysis, AnalysisFileError> {
+    let text = std::fs::read_to_string(path).map_err(AnalysisFileError::Read)?;
+    serde_json::from_str(&text).map_err(AnalysisFileError::Parse)
 }
 
 fn fill(row: &mut PointRow, a: Analysis) {

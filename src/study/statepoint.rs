@@ -8,6 +8,7 @@
 //! laid out by chanmix and finds each point under the id we gave it (checked
 //! against the real signac package by `tests/e2e/study.rs`).
 
+use crate::error::StatePointError;
 use md5::{Digest, Md5};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -253,8 +254,8 @@ impl StatePoint {
     }
 
     /// Reads a state point from its JSON (as signac or chanmix wrote it).
-    pub fn from_json(text: &str) -> Result<StatePoint, String> {
-        fn conv(v: &serde_json::Value) -> Result<Value, String> {
+    pub fn from_json(text: &str) -> Result<StatePoint, StatePointError> {
+        fn conv(v: &serde_json::Value) -> Result<Value, StatePointError> {
             Ok(match v {
                 serde_json::Value::Bool(b) => Value::Bool(*b),
                 serde_json::Value::Number(n) => {
@@ -266,7 +267,7 @@ impl StatePoint {
                             Value::Int(i)
                         }
                     } else {
-                        Value::Float(n.as_f64().ok_or("a number out of range")?)
+                        Value::Float(n.as_f64().ok_or(StatePointError::NumberOutOfRange)?)
                     }
                 }
                 serde_json::Value::String(s) => Value::Str(s.clone()),
@@ -276,15 +277,15 @@ impl StatePoint {
                 serde_json::Value::Object(o) => Value::Map(
                     o.iter()
                         .map(|(k, v)| Ok((k.clone(), conv(v)?)))
-                        .collect::<Result<_, String>>()?,
+                        .collect::<Result<_, StatePointError>>()?,
                 ),
-                serde_json::Value::Null => return Err("null is not a state-point value".into()),
+                serde_json::Value::Null => return Err(StatePointError::Null),
             })
         }
-        let v: serde_json::Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
+        let v: serde_json::Value = serde_json::from_str(text)?;
         match conv(&v)? {
             Value::Map(m) => Ok(StatePoint(m)),
-            _ => Err("a state point is a JSON object".into()),
+            _ => Err(StatePointError::NotAnObject),
         }
     }
 
