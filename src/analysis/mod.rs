@@ -437,7 +437,7 @@ fn measure_notes(m: &Measures, dim: usize, notes: &mut Vec<String>) {
 
 /// The configuration whose parameters label the steps (from, until]: the
 /// one that made them. A recording resumed with `--force` and another
-/// configuration holds steps of several (see `Identity::config_for`); a
+/// configuration holds steps of several (see `Identity::eras_for`); a
 /// range across a change of anything but the recording cadences is refused
 /// unless `mixed`, and then analysed with the last one's, said in a note.
 fn window_config(
@@ -450,7 +450,7 @@ fn window_config(
     if id.eras.is_empty() {
         return Ok(info.cfg.clone());
     }
-    let pieces = match id.config_for(from + 1, until) {
+    let eras = match id.eras_for(from + 1, until) {
         Ok(p) => p,
         Err(why) if mixed => {
             notes.push(format!(
@@ -459,10 +459,17 @@ fn window_config(
             ));
             return Ok(info.cfg.clone());
         }
-        Err(why) => return Err(AnalysisError::UnknownConfig { from, until, why }.into()),
+        Err(why) => {
+            return Err(AnalysisError::UnknownConfig {
+                from,
+                until,
+                why: why.to_string(),
+            }
+            .into())
+        }
     };
     let mut changes = Vec::new();
-    for w in pieces.windows(2) {
+    for w in eras.windows(2) {
         let physics: Vec<String> = w[0]
             .1
             .diff(&w[1].1)
@@ -473,7 +480,7 @@ fn window_config(
             changes.push((w[0].0, physics.join(", ")));
         }
     }
-    let last = pieces.last().map(|p| p.1.as_ref().clone());
+    let last = eras.last().map(|p| p.1.as_ref().clone());
     let cfg = last.unwrap_or_else(|| info.cfg.clone());
     let said = changes
         .iter()

@@ -118,6 +118,18 @@ impl MessageError {
     }
 }
 
+/// An era of a recording whose configuration the recording does not hold
+/// (it was resumed with `--force` by a chanmix that did not keep it): its
+/// steps cannot be re-simulated, nor analysed with their own parameters.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("steps up to {until_step} were made with an earlier configuration (hash {config_hash}) that the recording does not hold (it was resumed with --force by a chanmix that did not keep it)")]
+pub struct MissingEra {
+    /// The era's last step.
+    pub until_step: u64,
+    /// Its configuration's hash.
+    pub config_hash: String,
+}
+
 /// What kind of failure an [`Error`] is; the CLI's exit code follows from it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ErrorKind {

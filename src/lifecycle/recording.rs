@@ -212,12 +212,12 @@ impl Recording {
         // old hash, and re-simulating them needs the old config (see
         // `Identity`); so does every later resume of the result.
         let eras = id.eras_until(from, &cfg.hash_hex());
-        let earlier = identity::eras_meta(&eras, &mut meta.fields);
+        let era_configs = identity::eras_meta(&eras, &mut meta.fields);
         let start = || -> Result<Background<SyncFile>> {
             let mut rec = Recorder::create_with(
                 SyncFile::new(output.file()?),
                 &meta,
-                &earlier,
+                &era_configs,
                 &cfg.to_toml(),
             )?;
             copy_until(input, from, from_stop, &mut rec)?;

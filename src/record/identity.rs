@@ -14,7 +14,7 @@ use super::wire::FORMAT_VERSION;
 use super::writer::RunMeta;
 use crate::config::RunConfig;
 use crate::error::ConfigError;
-use crate::error::{Error, MessageError};
+use crate::error::{Error, MessageError, MissingEra};
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
@@ -40,12 +40,12 @@ pub const FORCED_HISTORY: &str = "forced_history";
 
 /// The attachment that holds the configuration of the steps up to
 /// `until_step` (before a forced resume there): what re-simulating them needs.
-pub fn earlier_config_name(until_step: u64) -> String {
+pub fn era_config_name(until_step: u64) -> String {
     format!("config.until-step-{until_step}.toml")
 }
 
-/// Whether an attachment name is one of [`earlier_config_name`]'s.
-pub fn is_earlier_config(name: &str) -> bool {
+/// Whether an attachment name is one of [`era_config_name`]'s.
+pub fn is_era_config(name: &str) -> bool {
     name.starts_with("config.until-step-") && name.ends_with(".toml")
 }
 
@@ -59,8 +59,13 @@ pub struct EraMeta {
     pub config_hash: String,
 }
 
-/// The steps of a recording made with one earlier configuration: those up
-/// to `until_step` and after the previous era's (see [`FORCED_HISTORY`]).
+/// An era: the steps of a recording made with one earlier configuration,
+/// those up to `until_step` and after the previous era's (see
+/// [`FORCED_HISTORY`]). A recording's configuration history is its eras,
+/// in the code's every name (`eras`, `eras_for`, `eras_until`,
+/// `eras_meta`, `era_config_name`); the formats keep their own words (the
+/// metadata key `forced_history`, the attachments
+/// `config.until-step-N.toml`, `info --json`'s `earlier_configs`).
 #[derive(Clone, Debug)]
 pub struct Era {
     /// See [`EraMeta`].
@@ -85,8 +90,8 @@ pub struct Identity {
     pub target: u64,
     /// What its messages must look like.
     pub expect: Expect,
-    /// The earlier configurations of a recording resumed with `--force` and
-    /// a changed configuration, in step order (empty if it never was).
+    /// The eras of a recording resumed with `--force` and a changed
+    /// configuration, in step order (empty if it never was).
     pub eras: Vec<Era>,
     /// `cfg`, shared with re-simulation jobs.
     current: Arc<RunConfig>,
@@ -105,7 +110,7 @@ impl Identity {
         let Head {
             meta,
             config_toml,
-            earlier_configs,
+            era_configs,
         } = head;
         let cfg = super::recording_config(&config_toml)
             .map_err(|e| MessageError::new("config.toml", None, e))?;
@@ -152,7 +157,7 @@ impl Identity {
                 0
             }
         };
-        let eras = eras_of(&meta, earlier_configs, &mut problems);
+        let eras = eras_of(&meta, era_configs, &mut problems);
         if !problems.is_empty() {
             return Err(Error::Identity {
                 path: path.to_path_buf(),
@@ -191,13 +196,19 @@ impl Identity {
         }
     }
 
-    /// The configurations that made steps `first..=last`, to re-simulate
-    /// them, in order: each with the last step it made (more than one where
-    /// the steps span a forced resume from a stop point, which is no segment
-    /// boundary); an error that says why if the recording lacks one.
-    pub fn config_for(&self, first: u64, last: u64) -> Result<Vec<(u64, Arc<RunConfig>)>, String> {
+    /// The eras of steps `first..=last` (the current configuration's
+    /// included), to re-simulate them, in order: each era's configuration
+    /// with the last of these steps it made (more than one where the steps
+    /// span a forced resume from a stop point, which is no segment
+    /// boundary); an error that names the era if the recording lacks its
+    /// configuration.
+    pub fn eras_for(
+        &self,
+        first: u64,
+        last: u64,
+    ) -> Result<Vec<(u64, Arc<RunConfig>)>, MissingEra> {
         let last = last.max(first);
-        let mut pieces = Vec::new();
+        let mut eras = Vec::new();
         let mut at = first;
         loop {
             let (until, cfg) = match self.era_of(at) {
@@ -208,15 +219,15 @@ impl Identity {
                     ..
                 }) => ((*until_step).min(last), c.clone()),
                 Some(e) => {
-                    return Err(format!(
-                        "steps up to {} were made with an earlier configuration (hash {}) that the recording does not hold (it was resumed with --force by a chanmix that did not keep it)",
-                        e.until_step, e.config_hash
-                    ))
+                    return Err(MissingEra {
+                        until_step: e.until_step,
+                        config_hash: e.config_hash.clone(),
+                    })
                 }
             };
-            pieces.push((until, cfg));
+            eras.push((until, cfg));
             if until >= last {
-                return Ok(pieces);
+                return Ok(eras);
             }
             at = until + 1;
         }
@@ -271,7 +282,7 @@ pub fn eras_meta(eras: &[Era], meta: &mut BTreeMap<String, String>) -> Vec<(Stri
     eras.iter()
         .filter_map(|e| {
             let (toml, _) = e.config.as_ref()?;
-            Some((earlier_config_name(e.until_step), toml.clone()))
+            Some((era_config_name(e.until_step), toml.clone()))
         })
         .collect()
 }
@@ -329,7 +340,7 @@ fn eras_of(
     };
     let mut eras = Vec::with_capacity(list.len());
     for e in list {
-        let name = earlier_config_name(e.until_step);
+        let name = era_config_name(e.until_step);
         let config = configs
             .remove(&name)
             .and_then(|toml| match super::recording_config(&toml) {

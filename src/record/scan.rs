@@ -90,7 +90,7 @@ pub struct Head {
     /// The configurations of the steps before forced resumes with a changed
     /// configuration, by attachment name (`config.until-step-F.toml`; see
     /// [`Identity`]); empty for a recording that was never forced.
-    pub earlier_configs: BTreeMap<String, String>,
+    pub era_configs: BTreeMap<String, String>,
 }
 
 /// Opens a recording and reads its metadata and config (the first records:
@@ -99,17 +99,15 @@ pub fn open_recording(path: &Path) -> Result<(Reader, Head), ReadError> {
     let mut r = Reader::open(path)?;
     let mut meta = None;
     let mut config = None;
-    let mut earlier_configs = BTreeMap::new();
+    let mut era_configs = BTreeMap::new();
     while meta.is_none() || config.is_none() {
         match r.next_event()? {
             Some(Event::Metadata { name, fields }) if name == "chanmix.run" => meta = Some(fields),
             Some(Event::Attachment { name, data, .. }) if name == "config.toml" => {
                 config = Some(String::from_utf8_lossy(&data).into_owned())
             }
-            Some(Event::Attachment { name, data, .. })
-                if super::identity::is_earlier_config(&name) =>
-            {
-                earlier_configs.insert(name, String::from_utf8_lossy(&data).into_owned());
+            Some(Event::Attachment { name, data, .. }) if super::identity::is_era_config(&name) => {
+                era_configs.insert(name, String::from_utf8_lossy(&data).into_owned());
             }
             Some(Event::Message { .. }) | Some(Event::DataEnd) | None => break,
             _ => {}
@@ -121,7 +119,7 @@ pub fn open_recording(path: &Path) -> Result<(Reader, Head), ReadError> {
             Head {
                 meta,
                 config_toml,
-                earlier_configs,
+                era_configs,
             },
         )),
         _ => Err(ReadError::Foreign {

@@ -66,7 +66,7 @@ impl<W: Write + Seek> Recorder<W> {
     pub fn create_with(
         sink: W,
         meta: &RunMeta,
-        earlier_configs: &[(String, String)],
+        era_configs: &[(String, String)],
         config_toml: &str,
     ) -> Result<Self, RecordError> {
         let opts = mcap::WriteOptions::new()
@@ -83,7 +83,7 @@ impl<W: Write + Seek> Recorder<W> {
             name: "chanmix.run".into(),
             metadata: meta.fields.clone(),
         })?;
-        for (name, toml) in earlier_configs {
+        for (name, toml) in era_configs {
             mcap.attach(&mcap::Attachment {
                 log_time: 0,
                 create_time: 0,

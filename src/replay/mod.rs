@@ -17,7 +17,7 @@ pub mod diff;
 pub use diff::Difference;
 
 use crate::config::RunConfig;
-use crate::error::{Error, Mismatch, Result};
+use crate::error::{Error, Mismatch, MissingEra, Result};
 use crate::record::observer::{Message, Observer};
 use crate::record::wire::{CheckpointMsg, StopMsg, Topic};
 use crate::record::{MessageStream, Recorded};
@@ -72,26 +72,24 @@ pub struct Segment {
     config: Made,
 }
 
-/// The configurations that made some steps of a recording, or why the
-/// recording does not hold them (see `Identity::config_for`).
+/// The eras that made some steps of a recording, or the one whose
+/// configuration the recording does not hold (see `Identity::eras_for`).
 #[derive(Clone, Debug)]
 struct Made {
-    pieces: std::result::Result<Vec<(u64, Arc<RunConfig>)>, String>,
+    eras: std::result::Result<Vec<(u64, Arc<RunConfig>)>, MissingEra>,
     path: Arc<PathBuf>,
 }
 
 impl Made {
-    fn pieces(&self) -> Result<&[(u64, Arc<RunConfig>)]> {
-        self.pieces
-            .as_deref()
-            .map_err(|why| Error::CannotResimulate {
-                path: self.path.to_path_buf(),
-                why: why.clone(),
-            })
+    fn eras(&self) -> Result<&[(u64, Arc<RunConfig>)]> {
+        self.eras.as_deref().map_err(|why| Error::CannotResimulate {
+            path: self.path.to_path_buf(),
+            why: why.to_string(),
+        })
     }
 
     fn first(&self) -> Result<&RunConfig> {
-        Ok(&self.pieces()?[0].1)
+        Ok(&self.eras()?[0].1)
     }
 }
 
@@ -133,7 +131,7 @@ impl Segment {
         mut after: impl FnMut(&mut AnySim) -> Result<Flow>,
         mut switch: impl FnMut(&RunConfig, u64) -> Result<()>,
     ) -> Result<Flow> {
-        for (k, (until, cfg)) in self.config.pieces()?.iter().enumerate() {
+        for (k, (until, cfg)) in self.config.eras()?.iter().enumerate() {
             if k > 0 {
                 *sim = reconfigured(sim, cfg)?;
                 switch(cfg, sim.step_index())?;
@@ -342,7 +340,7 @@ impl Segments {
     /// The configuration that made steps `first..=last`.
     fn made(&self, first: u64, last: u64) -> Made {
         Made {
-            pieces: self.stream.identity().config_for(first, last),
+            eras: self.stream.identity().eras_for(first, last),
             path: Arc::new(self.path.clone()),
         }
     }
