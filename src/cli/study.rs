@@ -28,7 +28,7 @@ pub enum StudyCommand {
     /// Lay out the workspace of a study file (signac project + row workflow).
     Init(InitArgs),
     /// Run every unfinished point here, longest first, N at a time.
-    Run(RunArgs),
+    Run(StudyRunArgs),
     /// Start, resume or finish the given point directories (row's action command).
     RunPoint(RunPointArgs),
     /// Where every point stands: complete, running, stopped, failed, not started.
@@ -75,7 +75,7 @@ pub struct InitArgs {
 
 /// Options of `chanmix study run`.
 #[derive(Args, Debug)]
-pub struct RunArgs {
+pub struct StudyRunArgs {
     /// The workspace.
     pub workspace: PathBuf,
     /// Points run at once (default: cores / threads-per-job).
@@ -517,7 +517,7 @@ fn run_points(a: RunPointArgs) -> Result<()> {
     Ok(())
 }
 
-fn run_all(a: RunArgs) -> Result<()> {
+fn run_all(a: StudyRunArgs) -> Result<()> {
     use crate::study::runner::{run_all, Event, RunAllOptions};
     let stop = StopFlag::on_signals()?;
     let deadline = a.stop.deadline()?;

@@ -195,16 +195,17 @@ impl Segment {
 pub enum Job {
     /// The messages of step 0, to compare with a fresh start from the
     /// config that made them.
-    Initial(Vec<Recorded>, Initial),
+    Initial(Vec<Recorded>, StepZero),
     /// A segment.
     Segment(Box<Segment>),
 }
 
-/// What step 0 was made with (see [`Job::Initial`]).
+/// What step 0 was made with (see [`Job::Initial`]); named apart from
+/// [`crate::config::Initial`], how a channel starts.
 #[derive(Clone, Debug)]
-pub struct Initial(Made);
+pub struct StepZero(Made);
 
-impl Initial {
+impl StepZero {
     /// The configuration that made step 0 (see [`Segment::config`]).
     pub fn config(&self) -> Result<&RunConfig> {
         self.0.first()
@@ -419,7 +420,7 @@ impl Segments {
             if self.opt.initial && step == 0 {
                 let mut msgs = std::mem::take(&mut self.initial);
                 msgs.push(m.clone());
-                job = Some(Job::Initial(msgs, Initial(self.made(0, 0))));
+                job = Some(Job::Initial(msgs, StepZero(self.made(0, 0))));
             }
         } else if let Some((start, mut msgs)) = self.open.take() {
             if self.wanted(start.step, step) {
@@ -542,9 +543,10 @@ pub fn run_parallel<T: Send>(
     Ok((out, jobs))
 }
 
-/// The result of re-simulating one job and comparing its messages.
+/// The result of re-simulating one job and comparing its messages (named
+/// apart from the report's `Verdict` on a claim).
 #[derive(Debug, Clone, PartialEq)]
-pub enum Verdict {
+pub enum Comparison {
     /// Every message matched.
     Match {
         /// Messages compared.
@@ -600,7 +602,7 @@ pub fn verify(path: &Path, progress: impl Fn(u64) + Sync) -> Result<VerifyReport
             progress(job.end_step());
             Ok((job, v))
         },
-        |(_, v)| matches!(v, Verdict::Mismatch(_)),
+        |(_, v)| matches!(v, Comparison::Mismatch(_)),
     )?;
     let mut report = VerifyReport {
         segments: 0,
@@ -613,11 +615,11 @@ pub fn verify(path: &Path, progress: impl Fn(u64) + Sync) -> Result<VerifyReport
     };
     for (job, v) in verdicts {
         let messages = match v {
-            Verdict::Mismatch(m) => {
+            Comparison::Mismatch(m) => {
                 report.mismatch = Some(m);
                 break;
             }
-            Verdict::Unverifiable { why } => {
+            Comparison::Unverifiable { why } => {
                 let (first, last) = match &job {
                     Job::Initial(..) => (0, 0),
                     Job::Segment(seg) => (seg.start.step + 1, seg.end_step()),
@@ -625,7 +627,7 @@ pub fn verify(path: &Path, progress: impl Fn(u64) + Sync) -> Result<VerifyReport
                 report.unverified.push((first, last, why));
                 continue;
             }
-            Verdict::Match { messages } => messages,
+            Comparison::Match { messages } => messages,
         };
         let Job::Segment(seg) = job else {
             continue; // step 0's messages are counted with its segment's
@@ -647,35 +649,35 @@ pub fn verify(path: &Path, progress: impl Fn(u64) + Sync) -> Result<VerifyReport
 }
 
 /// Verifies one job with the configuration that made its steps.
-fn verify_job(job: &Job) -> Result<Verdict> {
+fn verify_job(job: &Job) -> Result<Comparison> {
     let r = match job {
         Job::Initial(msgs, made) => made.config().and_then(|cfg| verify_initial(cfg, msgs)),
         Job::Segment(seg) => verify_segment(seg),
     };
     match r {
-        Err(Error::CannotResimulate { why, .. }) => Ok(Verdict::Unverifiable { why }),
+        Err(Error::CannotResimulate { why, .. }) => Ok(Comparison::Unverifiable { why }),
         r => r,
     }
 }
 
 /// Step 0 from the config against the recorded messages of step 0.
-fn verify_initial(cfg: &RunConfig, recorded: &[Recorded]) -> Result<Verdict> {
+fn verify_initial(cfg: &RunConfig, recorded: &[Recorded]) -> Result<Comparison> {
     let mut sim = AnySim::new(cfg)?;
     let mut obs = Observer::of(cfg)?;
     let produced = obs.observe(&mut sim, true, false);
     for (k, m) in produced.iter().enumerate() {
         let Some(r) = recorded.get(k) else {
-            return Ok(Verdict::Mismatch(
+            return Ok(Comparison::Mismatch(
                 Mismatch::new(0, format!("the recording lacks the initial {}", m.topic))
                     .in_topic(m.topic.name()),
             ));
         };
         if let Some(d) = compare(m, r) {
-            return Ok(Verdict::Mismatch(d.at(0, m.topic)));
+            return Ok(Comparison::Mismatch(d.at(0, m.topic)));
         }
     }
     if let Some(r) = recorded.get(produced.len()) {
-        return Ok(Verdict::Mismatch(
+        return Ok(Comparison::Mismatch(
             Mismatch::new(
                 0,
                 format!(
@@ -686,7 +688,7 @@ fn verify_initial(cfg: &RunConfig, recorded: &[Recorded]) -> Result<Verdict> {
             .in_topic(r.topic.name()),
         ));
     }
-    Ok(Verdict::Match { messages: 0 })
+    Ok(Comparison::Match { messages: 0 })
 }
 
 /// Re-simulates a segment and compares every message it produces with the
@@ -696,7 +698,7 @@ fn verify_initial(cfg: &RunConfig, recorded: &[Recorded]) -> Result<Verdict> {
 /// Across a forced resume from a stop point inside the segment the observer
 /// continues as the resumed run's did: with the new configuration and the
 /// open `/slices` window.
-pub fn verify_segment(seg: &Segment) -> Result<Verdict> {
+pub fn verify_segment(seg: &Segment) -> Result<Comparison> {
     let mut sim = seg.start_sim()?;
     let obs = std::cell::RefCell::new(Observer::of(seg.config()?)?);
     let end = seg.end_step();
@@ -718,7 +720,7 @@ pub fn verify_segment(seg: &Segment) -> Result<Verdict> {
             match expected.next() {
                 Some(r) => match compare(&m, r) {
                     Some(d) => {
-                        verdict = Some(Verdict::Mismatch(d.at(step, m.topic)));
+                        verdict = Some(Comparison::Mismatch(d.at(step, m.topic)));
                         return Ok(Flow::Break);
                     }
                     None => compared += 1,
@@ -726,7 +728,7 @@ pub fn verify_segment(seg: &Segment) -> Result<Verdict> {
                 // An open tail may end inside its last step.
                 None if !closed && step == end => break,
                 None => {
-                    verdict = Some(Verdict::Mismatch(
+                    verdict = Some(Comparison::Mismatch(
                         Mismatch::new(
                             step,
                             format!(
@@ -745,7 +747,7 @@ pub fn verify_segment(seg: &Segment) -> Result<Verdict> {
     let run = seg.advance(&mut sim, after, switch);
     match run {
         Err(Error::Sim(e)) => {
-            return Ok(Verdict::Mismatch(Mismatch::new(
+            return Ok(Comparison::Mismatch(Mismatch::new(
                 sim.step_index() + 1,
                 format!("re-simulation failed: {e}"),
             )))
@@ -757,7 +759,7 @@ pub fn verify_segment(seg: &Segment) -> Result<Verdict> {
         return Ok(v);
     }
     if let Some(r) = expected.next() {
-        return Ok(Verdict::Mismatch(
+        return Ok(Comparison::Mismatch(
             Mismatch::new(
                 r.step,
                 format!(
@@ -771,7 +773,7 @@ pub fn verify_segment(seg: &Segment) -> Result<Verdict> {
     if let End::Stop(stop) = &seg.end {
         let h = sim.state_hash();
         if h != stop.checkpoint.state_hash {
-            return Ok(Verdict::Mismatch(
+            return Ok(Comparison::Mismatch(
                 Mismatch::new(
                     end,
                     format!(
@@ -784,7 +786,7 @@ pub fn verify_segment(seg: &Segment) -> Result<Verdict> {
             ));
         }
         if obs.borrow().window() != stop.window {
-            return Ok(Verdict::Mismatch(
+            return Ok(Comparison::Mismatch(
                 Mismatch::new(
                     end,
                     "/stop: the open /slices window differs from the recorded one",
@@ -795,7 +797,7 @@ pub fn verify_segment(seg: &Segment) -> Result<Verdict> {
         }
         compared += 1;
     }
-    Ok(Verdict::Match { messages: compared })
+    Ok(Comparison::Match { messages: compared })
 }
 
 /// Compares a produced message with a recorded one; `None` if identical.
