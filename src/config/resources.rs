@@ -2,8 +2,8 @@
 //! this machine has (a run that cannot fit is refused unless forced, rather
 //! than aborting an hour in), and wall time (a warning above an hour).
 
-use super::{ConfigError, Dim, RunConfig};
-use crate::error::{num, OutOfRange};
+use super::{Dim, RunConfig};
+use crate::error::{num, ConfigError, OutOfRange};
 
 /// Bytes per particle of a recorded run, measured with generous margins
 /// (max RSS of `chanmix record` on paper-2d and paper-3d: about 310 and

@@ -11,8 +11,8 @@
 //! overdamped), and its advice is one that can work. Numbers in messages
 //! go through [`num`], so no error prints three hundred digits.
 
-use super::{range_err, ConfigError, Dim, RunConfig};
-use crate::error::num;
+use super::{range_err, Dim, RunConfig};
+use crate::error::{num, ConfigError};
 use crate::params::{Derived, Material};
 
 type Check = Result<(), ConfigError>;

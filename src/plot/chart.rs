@@ -4,8 +4,9 @@
 //! figures (Figs. 3-5 of the paper, the MSD, the controls) are all of this
 //! shape, so they share one renderer and one style.
 
-use super::{axes, e, font, frame, init_font, legend, PlotError, C1, C2, C3, C4, GREY};
+use super::{axes, e, font, frame, init_font, legend, C1, C2, C3, C4, GREY};
 use crate::analysis::output::sig;
+use crate::error::PlotError;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 

@@ -6,8 +6,9 @@
 //! an [`AnySim`], built once from the configuration's dimension by
 //! [`with_dim!`](crate::with_dim); its methods forward to the generic code.
 
-use super::{Diagnostics, SimError, Simulation};
+use super::{Diagnostics, Simulation};
 use crate::config::RunConfig;
+use crate::error::SimError;
 
 /// A running simulation, 2D or 3D.
 pub enum AnySim {

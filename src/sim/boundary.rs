@@ -14,7 +14,8 @@
 //! with any particle. A spot that stays blocked after `INSERT_TRIES`
 //! attempts is retried at the next step (counted as an insertion failure).
 
-use super::{SimError, Simulation, State};
+use super::{Simulation, State};
+use crate::error::SimError;
 use crate::math::Vector;
 use crate::rng::{Purpose, Stream};
 
