@@ -29,6 +29,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 pub use crate::error::OutputError;
+use crate::error::ReadError;
 
 /// The `.partial` path of an output.
 pub fn partial_path(out: &Path) -> PathBuf {
@@ -162,11 +163,41 @@ impl Drop for FileLock {
     }
 }
 
+/// Checks that an input `path` is a regular file before anything opens it
+/// (a FIFO without a writer would block for ever): here, beside the
+/// protocol's refusal of outputs that are not regular files, because
+/// [`lock_input`] and the reader of a recording both make it.
+pub fn check_regular(path: &Path) -> Result<(), ReadError> {
+    use std::os::unix::fs::FileTypeExt;
+    let m = std::fs::metadata(path).map_err(|source| ReadError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let t = m.file_type();
+    let what = if t.is_file() {
+        return Ok(());
+    } else if t.is_dir() {
+        "a directory"
+    } else if t.is_fifo() {
+        "a FIFO (named pipe)"
+    } else if t.is_socket() {
+        "a socket"
+    } else if t.is_block_device() || t.is_char_device() {
+        "a device"
+    } else {
+        "not a regular file"
+    };
+    Err(ReadError::NotAFile {
+        path: path.to_path_buf(),
+        what,
+    })
+}
+
 /// Takes a shared lock on an input that is about to be resumed or
 /// recovered, refusing one whose writer holds the exclusive lock (it is
 /// still being recorded or resumed); the lock is held while the guard lives.
 pub fn lock_input(input: &Path) -> Result<FileLock, crate::Error> {
-    crate::record::reader::check_regular(input)?;
+    check_regular(input)?;
     let f = File::open(input).map_err(|e| crate::Error::io("cannot open", input, e))?;
     match f.try_lock_shared() {
         Ok(()) => Ok(FileLock { file: f }),

@@ -154,7 +154,7 @@ impl ConfigArgs {
         }
         let cfg = match &self.config {
             Some(f) => {
-                crate::record::reader::check_regular(f).map_err(crate::Error::from)?;
+                crate::output::check_regular(f).map_err(crate::Error::from)?;
                 let text = std::fs::read_to_string(f)
                     .map_err(|e| crate::Error::io("cannot read the config file", f, e))?;
                 RunConfig::from_toml_with(&text, &overrides)

@@ -18,6 +18,7 @@ pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 pub const RECORD_LIMIT: u64 = 1 << 30;
 
 pub use crate::error::ReadError;
+pub use crate::output::check_regular;
 
 /// One event of the stream.
 #[derive(Debug, Clone)]
@@ -80,33 +81,6 @@ pub struct Reader {
     pub profile: String,
     /// Library string from the header.
     pub library: String,
-}
-
-/// Checks that `path` is a regular file before anything opens it.
-pub fn check_regular(path: &Path) -> Result<(), ReadError> {
-    use std::os::unix::fs::FileTypeExt;
-    let m = std::fs::metadata(path).map_err(|source| ReadError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let t = m.file_type();
-    let what = if t.is_file() {
-        return Ok(());
-    } else if t.is_dir() {
-        "a directory"
-    } else if t.is_fifo() {
-        "a FIFO (named pipe)"
-    } else if t.is_socket() {
-        "a socket"
-    } else if t.is_block_device() || t.is_char_device() {
-        "a device"
-    } else {
-        "not a regular file"
-    };
-    Err(ReadError::NotAFile {
-        path: path.to_path_buf(),
-        what,
-    })
 }
 
 impl Reader {
