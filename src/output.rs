@@ -21,7 +21,6 @@
 //!   registered partial and exits with the stop code when a scheduler or a
 //!   person asks the process to stop.
 
-use crate::error::ErrorKind;
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
 use std::io::Write as _;
@@ -29,93 +28,8 @@ use std::os::unix::fs::{FileTypeExt, OpenOptionsExt};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-/// Why an output cannot be claimed or committed.
-#[derive(Debug, thiserror::Error)]
-pub enum OutputError {
-    /// The output exists and `overwrite` was not given.
-    #[error("output {} exists; pass --overwrite to replace it", path.display())]
-    Exists {
-        /// The output.
-        path: PathBuf,
-    },
-    /// An interrupted writer's partial is in the way.
-    #[error("{p} exists (an interrupted recording?): continue it with `chanmix resume {p}`, or pass --overwrite to start afresh", p = partial.display())]
-    PartialExists {
-        /// The partial file.
-        partial: PathBuf,
-    },
-    /// A recording's partial that holds nothing to resume from (a run
-    /// aborted before its first durable checkpoint, or damaged there).
-    #[error("{} exists but holds no checkpoint to resume from (a run aborted before its first checkpoint, or damaged): pass --overwrite to start afresh", partial.display())]
-    PartialUnresumable {
-        /// The partial.
-        partial: PathBuf,
-    },
-    /// A partial that an earlier writer left behind (a crash, a kill).
-    #[error("{} exists, left by an interrupted writer: pass --overwrite to replace it (or remove it)", partial.display())]
-    Leftover {
-        /// The partial.
-        partial: PathBuf,
-    },
-    /// Another process is writing the output.
-    #[error("another process is writing {} (it holds the lock)", partial.display())]
-    Locked {
-        /// The partial file.
-        partial: PathBuf,
-    },
-    /// Something other than a regular file is where a file would go.
-    #[error("{} is {what}, not a regular file: chanmix writes and replaces only regular files (with --overwrite too); give another path", path.display())]
-    NotRegular {
-        /// The path.
-        path: PathBuf,
-        /// What it is ("a FIFO (named pipe)", "a symbolic link", ...).
-        what: &'static str,
-    },
-    /// Something other than a directory is where an output directory goes.
-    #[error("{} exists and is {what}, not a directory: this format writes a directory of files there (--overwrite replaces the export's own files inside it, never a file in its place); give another path", path.display())]
-    NotDirectory {
-        /// The path.
-        path: PathBuf,
-        /// What it is.
-        what: &'static str,
-    },
-    /// A directory that `--overwrite` would replace holds files that no
-    /// export wrote.
-    #[error("{} holds {entry}, which this export did not write: refusing to replace the directory (move it away, or give another path)", path.display())]
-    NotOwned {
-        /// The directory.
-        path: PathBuf,
-        /// The first foreign entry.
-        entry: String,
-    },
-    /// I/O on the partial or the output.
-    #[error("{what} {}: {source}", path.display())]
-    Io {
-        /// What was being done.
-        what: &'static str,
-        /// The file.
-        path: PathBuf,
-        /// The error.
-        source: std::io::Error,
-    },
-}
-
-impl OutputError {
-    /// The kind of failure: refusals are bad input, a held lock is busy.
-    pub fn kind(&self) -> ErrorKind {
-        match self {
-            OutputError::Exists { .. }
-            | OutputError::PartialExists { .. }
-            | OutputError::Leftover { .. }
-            | OutputError::PartialUnresumable { .. }
-            | OutputError::NotRegular { .. }
-            | OutputError::NotDirectory { .. }
-            | OutputError::NotOwned { .. } => ErrorKind::BadInput,
-            OutputError::Locked { .. } => ErrorKind::Busy,
-            OutputError::Io { source, .. } => crate::error::io_kind(source),
-        }
-    }
-}
+pub use crate::error::OutputError;
+use crate::error::ReadError;
 
 /// The `.partial` path of an output.
 pub fn partial_path(out: &Path) -> PathBuf {
@@ -249,12 +163,42 @@ impl Drop for FileLock {
     }
 }
 
+/// Checks that an input `path` is a regular file before anything opens it
+/// (a FIFO without a writer would block for ever): here, beside the
+/// protocol's refusal of outputs that are not regular files, because
+/// [`lock_input`] and the reader of a recording both make it.
+pub fn check_regular(path: &Path) -> Result<(), ReadError> {
+    use std::os::unix::fs::FileTypeExt;
+    let m = std::fs::metadata(path).map_err(|source| ReadError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let t = m.file_type();
+    let what = if t.is_file() {
+        return Ok(());
+    } else if t.is_dir() {
+        "a directory"
+    } else if t.is_fifo() {
+        "a FIFO (named pipe)"
+    } else if t.is_socket() {
+        "a socket"
+    } else if t.is_block_device() || t.is_char_device() {
+        "a device"
+    } else {
+        "not a regular file"
+    };
+    Err(ReadError::NotAFile {
+        path: path.to_path_buf(),
+        what,
+    })
+}
+
 /// Takes a shared lock on an input that is about to be resumed or
 /// recovered, refusing one whose writer holds the exclusive lock (it is
 /// still being recorded or resumed); the lock is held while the guard lives.
 pub fn lock_input(input: &Path) -> Result<FileLock, crate::Error> {
-    crate::record::reader::check_regular(input)?;
-    let f = File::open(input).map_err(|e| crate::Error::io(input, e))?;
+    check_regular(input)?;
+    let f = File::open(input).map_err(|e| crate::Error::io("cannot open", input, e))?;
     match f.try_lock_shared() {
         Ok(()) => Ok(FileLock { file: f }),
         Err(std::fs::TryLockError::WouldBlock) => Err(OutputError::Locked {

@@ -69,7 +69,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     cfg.validate(false)?;
     let n = demo_steps(&cfg)?;
     print_header(&cfg, n);
-    std::fs::create_dir_all(&a.out).map_err(|e| crate::Error::io(&a.out, e))?;
+    std::fs::create_dir_all(&a.out).map_err(|e| crate::Error::io("cannot create", &a.out, e))?;
     let pool = thread_pool(a.threads)?;
     let rec = pool.install(|| record(&cfg, n, &a.out.join("quick-2d.mcap")))?;
     pool.install(|| verify_replay(&rec))?;
@@ -177,8 +177,8 @@ fn record(cfg: &RunConfig, n: u64, out: &Path) -> Result<PathBuf> {
 fn verify_replay(rec: &Path) -> Result<()> {
     let t0 = Instant::now();
     let v = crate::replay::verify(rec, |_| {})?;
-    if let Some((step, what)) = v.mismatch {
-        return Err(crate::Error::Mismatch { step, what }.into());
+    if let Some(m) = v.mismatch {
+        return Err(crate::Error::Mismatch(m).into());
     }
     println!(
         "2. replay --verify: {} segments, {} messages match bit for bit ({:.2} s)",

@@ -154,10 +154,9 @@ impl ConfigArgs {
         }
         let cfg = match &self.config {
             Some(f) => {
-                crate::record::reader::check_regular(f).map_err(crate::Error::from)?;
+                crate::output::check_regular(f).map_err(crate::Error::from)?;
                 let text = std::fs::read_to_string(f)
-                    .map_err(|e| crate::Error::io(f, e))
-                    .context("cannot read the config file")?;
+                    .map_err(|e| crate::Error::io("cannot read the config file", f, e))?;
                 RunConfig::from_toml_with(&text, &overrides)
                     .with_context(|| format!("in config file {}", f.display()))?
             }
@@ -220,7 +219,7 @@ pub fn conclude(rec: Recording, outcome: RunOutcome) -> Result<Summary> {
         RunOutcome::Reached => Ok(rec.finish()?),
         RunOutcome::StopRequested(why) => {
             let stopped: Stopped = rec.suspend(why)?;
-            Err(stopped.into())
+            Err(crate::Error::Stopped(stopped).into())
         }
     }
 }

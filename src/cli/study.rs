@@ -28,7 +28,7 @@ pub enum StudyCommand {
     /// Lay out the workspace of a study file (signac project + row workflow).
     Init(InitArgs),
     /// Run every unfinished point here, longest first, N at a time.
-    Run(RunArgs),
+    Run(StudyRunArgs),
     /// Start, resume or finish the given point directories (row's action command).
     RunPoint(RunPointArgs),
     /// Where every point stands: complete, running, stopped, failed, not started.
@@ -75,7 +75,7 @@ pub struct InitArgs {
 
 /// Options of `chanmix study run`.
 #[derive(Args, Debug)]
-pub struct RunArgs {
+pub struct StudyRunArgs {
     /// The workspace.
     pub workspace: PathBuf,
     /// Points run at once (default: cores / threads-per-job).
@@ -504,7 +504,7 @@ fn run_points(a: RunPointArgs) -> Result<()> {
     }
     if !busy.is_empty() {
         // Not done here: exit 5, so that a runner never counts it as complete.
-        return Err(crate::Error::from(crate::study::StudyError::Busy {
+        return Err(crate::Error::from(crate::error::StudyError::Busy {
             what: format!(
                 "{} of {} points not run: another process holds their lock (they are being run elsewhere)",
                 busy.len(),
@@ -517,7 +517,7 @@ fn run_points(a: RunPointArgs) -> Result<()> {
     Ok(())
 }
 
-fn run_all(a: RunArgs) -> Result<()> {
+fn run_all(a: StudyRunArgs) -> Result<()> {
     use crate::study::runner::{run_all, Event, RunAllOptions};
     let stop = StopFlag::on_signals()?;
     let deadline = a.stop.deadline()?;
@@ -608,13 +608,13 @@ fn run_all(a: RunArgs) -> Result<()> {
         );
     }
     if !sum.stopped.is_empty() || sum.asked_to_stop {
-        return Err(StudyStopped {
+        return Err(crate::Error::StudyStopped(StudyStopped {
             stopped: sum.stopped.len(),
-        }
+        })
         .into());
     }
     if !sum.elsewhere.is_empty() {
-        return Err(crate::Error::from(crate::study::StudyError::Busy {
+        return Err(crate::Error::from(crate::error::StudyError::Busy {
             what: format!(
                 "study {}: {complete} of {total} points complete, {} running elsewhere (another process holds their lock; `chanmix study status {}` shows them, and `chanmix study run` again finishes what they leave)",
                 ws.study.name,

@@ -28,10 +28,10 @@
 
 use super::options::{RecordOptions, ResumeOptions};
 use super::resume::{check_steps, resumable, ResumePlan};
-use super::stop::{StopFlag, StopReason};
+use super::stop::StopFlag;
 use crate::config::RunConfig;
-use crate::error::{Error, Result};
-use crate::output::{lock_input, partial_path, Claim, Output, OutputError};
+use crate::error::{Error, OutputError, Result, StopReason};
+use crate::output::{lock_input, partial_path, Claim, Output};
 use crate::record::identity::{self, run_meta};
 use crate::record::observer::{Message, Observer};
 use crate::record::wire::{CheckpointMsg, Topic, WindowWire};
@@ -72,38 +72,7 @@ pub struct Summary {
     pub diagnostics: Diagnostics,
 }
 
-/// A recording stopped early, resumable.
-#[derive(Clone, Debug)]
-pub struct Stopped {
-    /// The step it stopped at (a `/stop` resume point there).
-    pub step: u64,
-    /// Why.
-    pub reason: StopReason,
-    /// The `.partial` to resume.
-    pub partial: PathBuf,
-}
-
-impl Stopped {
-    /// The command that continues it.
-    pub fn resume_command(&self) -> String {
-        format!("chanmix resume {}", self.partial.display())
-    }
-}
-
-impl std::error::Error for Stopped {}
-
-impl std::fmt::Display for Stopped {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "stopped at step {} ({}); {} is resumable: {}",
-            self.step,
-            self.reason,
-            self.partial.display(),
-            self.resume_command()
-        )
-    }
-}
+pub use crate::error::Stopped;
 
 /// A run being recorded.
 pub struct Recording {
@@ -243,12 +212,12 @@ impl Recording {
         // old hash, and re-simulating them needs the old config (see
         // `Identity`); so does every later resume of the result.
         let eras = id.eras_until(from, &cfg.hash_hex());
-        let earlier = identity::eras_meta(&eras, &mut meta.fields);
+        let era_configs = identity::eras_meta(&eras, &mut meta.fields);
         let start = || -> Result<Background<SyncFile>> {
             let mut rec = Recorder::create_with(
                 SyncFile::new(output.file()?),
                 &meta,
-                &earlier,
+                &era_configs,
                 &cfg.to_toml(),
             )?;
             copy_until(input, from, from_stop, &mut rec)?;
@@ -357,7 +326,7 @@ impl Recording {
         let path = output.commit()?;
         if let Some(input) = consumed_input {
             if input.exists() {
-                std::fs::remove_file(&input).map_err(|e| Error::io(&input, e))?;
+                std::fs::remove_file(&input).map_err(|e| Error::io("cannot remove", &input, e))?;
             }
         }
         let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);

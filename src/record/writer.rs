@@ -52,19 +52,7 @@ pub struct Recorder<W: Write + Seek> {
     failed: bool,
 }
 
-/// Errors of the recorder.
-#[derive(Debug, thiserror::Error)]
-pub enum RecordError {
-    /// The underlying MCAP writer failed (e.g. disk full).
-    #[error("writing the recording failed: {0}")]
-    Mcap(#[from] mcap::McapError),
-    /// I/O failed (e.g. fsync).
-    #[error("writing the recording failed: {0}")]
-    Io(#[from] std::io::Error),
-    /// A previous write failed; the recorder refuses to go on.
-    #[error("the recorder stopped after an earlier write error")]
-    Poisoned,
-}
+pub use crate::error::RecordError;
 
 impl<W: Write + Seek> Recorder<W> {
     /// Starts a recording: header, metadata, config attachment, schemas and channels.
@@ -78,7 +66,7 @@ impl<W: Write + Seek> Recorder<W> {
     pub fn create_with(
         sink: W,
         meta: &RunMeta,
-        earlier_configs: &[(String, String)],
+        era_configs: &[(String, String)],
         config_toml: &str,
     ) -> Result<Self, RecordError> {
         let opts = mcap::WriteOptions::new()
@@ -95,7 +83,7 @@ impl<W: Write + Seek> Recorder<W> {
             name: "chanmix.run".into(),
             metadata: meta.fields.clone(),
         })?;
-        for (name, toml) in earlier_configs {
+        for (name, toml) in era_configs {
             mcap.attach(&mcap::Attachment {
                 log_time: 0,
                 create_time: 0,

@@ -14,8 +14,10 @@
 
 pub mod diff;
 
+pub use diff::Difference;
+
 use crate::config::RunConfig;
-use crate::error::{Error, Result};
+use crate::error::{Error, Mismatch, MissingEra, Result};
 use crate::record::observer::{Message, Observer};
 use crate::record::wire::{CheckpointMsg, StopMsg, Topic};
 use crate::record::{MessageStream, Recorded};
@@ -70,26 +72,24 @@ pub struct Segment {
     config: Made,
 }
 
-/// The configurations that made some steps of a recording, or why the
-/// recording does not hold them (see `Identity::config_for`).
+/// The eras that made some steps of a recording, or the one whose
+/// configuration the recording does not hold (see `Identity::eras_for`).
 #[derive(Clone, Debug)]
 struct Made {
-    pieces: std::result::Result<Vec<(u64, Arc<RunConfig>)>, String>,
+    eras: std::result::Result<Vec<(u64, Arc<RunConfig>)>, MissingEra>,
     path: Arc<PathBuf>,
 }
 
 impl Made {
-    fn pieces(&self) -> Result<&[(u64, Arc<RunConfig>)]> {
-        self.pieces
-            .as_deref()
-            .map_err(|why| Error::CannotResimulate {
-                path: self.path.to_path_buf(),
-                why: why.clone(),
-            })
+    fn eras(&self) -> Result<&[(u64, Arc<RunConfig>)]> {
+        self.eras.as_deref().map_err(|why| Error::CannotResimulate {
+            path: self.path.to_path_buf(),
+            why: why.to_string(),
+        })
     }
 
     fn first(&self) -> Result<&RunConfig> {
-        Ok(&self.pieces()?[0].1)
+        Ok(&self.eras()?[0].1)
     }
 }
 
@@ -131,7 +131,7 @@ impl Segment {
         mut after: impl FnMut(&mut AnySim) -> Result<Flow>,
         mut switch: impl FnMut(&RunConfig, u64) -> Result<()>,
     ) -> Result<Flow> {
-        for (k, (until, cfg)) in self.config.pieces()?.iter().enumerate() {
+        for (k, (until, cfg)) in self.config.eras()?.iter().enumerate() {
             if k > 0 {
                 *sim = reconfigured(sim, cfg)?;
                 switch(cfg, sim.step_index())?;
@@ -174,13 +174,17 @@ impl Segment {
     /// re-simulated frames or counts as trustworthy as the recorded ones.
     pub fn check_end(&self, hash: &str) -> Result<()> {
         match &self.end {
-            End::Checkpoint { step, state_hash } if hash != state_hash => Err(Error::Mismatch {
-                step: *step,
-                what: format!(
-                    "re-simulation of the segment {}..{step} does not reproduce the recorded checkpoint (state hash {hash}, recorded {state_hash}): the recording and this chanmix disagree",
-                    self.start.step
-                ),
-            }),
+            End::Checkpoint { step, state_hash } if hash != state_hash => Err(Error::Mismatch(
+                Mismatch::new(
+                    *step,
+                    format!(
+                        "re-simulation of the segment {}..{step} does not reproduce the recorded checkpoint (state hash {hash}, recorded {state_hash}): the recording and this chanmix disagree",
+                        self.start.step
+                    ),
+                )
+                .in_topic(Topic::Checkpoint.name())
+                .in_field("state_hash"),
+            )),
             _ => Ok(()),
         }
     }
@@ -191,16 +195,17 @@ impl Segment {
 pub enum Job {
     /// The messages of step 0, to compare with a fresh start from the
     /// config that made them.
-    Initial(Vec<Recorded>, Initial),
+    Initial(Vec<Recorded>, StepZero),
     /// A segment.
     Segment(Box<Segment>),
 }
 
-/// What step 0 was made with (see [`Job::Initial`]).
+/// What step 0 was made with (see [`Job::Initial`]); named apart from
+/// [`crate::config::Initial`], how a channel starts.
 #[derive(Clone, Debug)]
-pub struct Initial(Made);
+pub struct StepZero(Made);
 
-impl Initial {
+impl StepZero {
     /// The configuration that made step 0 (see [`Segment::config`]).
     pub fn config(&self) -> Result<&RunConfig> {
         self.0.first()
@@ -336,7 +341,7 @@ impl Segments {
     /// The configuration that made steps `first..=last`.
     fn made(&self, first: u64, last: u64) -> Made {
         Made {
-            pieces: self.stream.identity().config_for(first, last),
+            eras: self.stream.identity().eras_for(first, last),
             path: Arc::new(self.path.clone()),
         }
     }
@@ -415,7 +420,7 @@ impl Segments {
             if self.opt.initial && step == 0 {
                 let mut msgs = std::mem::take(&mut self.initial);
                 msgs.push(m.clone());
-                job = Some(Job::Initial(msgs, Initial(self.made(0, 0))));
+                job = Some(Job::Initial(msgs, StepZero(self.made(0, 0))));
             }
         } else if let Some((start, mut msgs)) = self.open.take() {
             if self.wanted(start.step, step) {
@@ -538,21 +543,17 @@ pub fn run_parallel<T: Send>(
     Ok((out, jobs))
 }
 
-/// The result of re-simulating one job and comparing its messages.
+/// The result of re-simulating one job and comparing its messages (named
+/// apart from the report's `Verdict` on a claim).
 #[derive(Debug, Clone, PartialEq)]
-pub enum Verdict {
+pub enum Comparison {
     /// Every message matched.
     Match {
         /// Messages compared.
         messages: usize,
     },
     /// The first mismatch.
-    Mismatch {
-        /// Step of the first differing message.
-        step: u64,
-        /// What differs (topic, particle, field).
-        what: String,
-    },
+    Mismatch(Mismatch),
     /// The recording does not hold the configuration that made the job's
     /// steps (see [`Segment::config`]): nothing was compared.
     Unverifiable {
@@ -568,8 +569,8 @@ pub struct VerifyReport {
     pub segments: usize,
     /// Messages compared.
     pub messages: usize,
-    /// First mismatch: (step, description).
-    pub mismatch: Option<(u64, String)>,
+    /// The first mismatch.
+    pub mismatch: Option<Mismatch>,
     /// Messages after the last checkpoint (the recording ends without a
     /// closing checkpoint), re-simulated from it and compared as far as
     /// they go: (checkpoint step, last step, messages).
@@ -601,7 +602,7 @@ pub fn verify(path: &Path, progress: impl Fn(u64) + Sync) -> Result<VerifyReport
             progress(job.end_step());
             Ok((job, v))
         },
-        |(_, v)| matches!(v, Verdict::Mismatch { .. }),
+        |(_, v)| matches!(v, Comparison::Mismatch(_)),
     )?;
     let mut report = VerifyReport {
         segments: 0,
@@ -614,11 +615,11 @@ pub fn verify(path: &Path, progress: impl Fn(u64) + Sync) -> Result<VerifyReport
     };
     for (job, v) in verdicts {
         let messages = match v {
-            Verdict::Mismatch { step, what } => {
-                report.mismatch = Some((step, what));
+            Comparison::Mismatch(m) => {
+                report.mismatch = Some(m);
                 break;
             }
-            Verdict::Unverifiable { why } => {
+            Comparison::Unverifiable { why } => {
                 let (first, last) = match &job {
                     Job::Initial(..) => (0, 0),
                     Job::Segment(seg) => (seg.start.step + 1, seg.end_step()),
@@ -626,7 +627,7 @@ pub fn verify(path: &Path, progress: impl Fn(u64) + Sync) -> Result<VerifyReport
                 report.unverified.push((first, last, why));
                 continue;
             }
-            Verdict::Match { messages } => messages,
+            Comparison::Match { messages } => messages,
         };
         let Job::Segment(seg) = job else {
             continue; // step 0's messages are counted with its segment's
@@ -648,43 +649,46 @@ pub fn verify(path: &Path, progress: impl Fn(u64) + Sync) -> Result<VerifyReport
 }
 
 /// Verifies one job with the configuration that made its steps.
-fn verify_job(job: &Job) -> Result<Verdict> {
+fn verify_job(job: &Job) -> Result<Comparison> {
     let r = match job {
         Job::Initial(msgs, made) => made.config().and_then(|cfg| verify_initial(cfg, msgs)),
         Job::Segment(seg) => verify_segment(seg),
     };
     match r {
-        Err(Error::CannotResimulate { why, .. }) => Ok(Verdict::Unverifiable { why }),
+        Err(Error::CannotResimulate { why, .. }) => Ok(Comparison::Unverifiable { why }),
         r => r,
     }
 }
 
 /// Step 0 from the config against the recorded messages of step 0.
-fn verify_initial(cfg: &RunConfig, recorded: &[Recorded]) -> Result<Verdict> {
+fn verify_initial(cfg: &RunConfig, recorded: &[Recorded]) -> Result<Comparison> {
     let mut sim = AnySim::new(cfg)?;
     let mut obs = Observer::of(cfg)?;
     let produced = obs.observe(&mut sim, true, false);
     for (k, m) in produced.iter().enumerate() {
         let Some(r) = recorded.get(k) else {
-            return Ok(Verdict::Mismatch {
-                step: 0,
-                what: format!("the recording lacks the initial {}", m.topic),
-            });
+            return Ok(Comparison::Mismatch(
+                Mismatch::new(0, format!("the recording lacks the initial {}", m.topic))
+                    .in_topic(m.topic.name()),
+            ));
         };
-        if let Some(what) = compare(m, r) {
-            return Ok(Verdict::Mismatch { step: 0, what });
+        if let Some(d) = compare(m, r) {
+            return Ok(Comparison::Mismatch(d.at(0, m.topic)));
         }
     }
     if let Some(r) = recorded.get(produced.len()) {
-        return Ok(Verdict::Mismatch {
-            step: 0,
-            what: format!(
-                "the recording has {} at step {} that a fresh start does not produce",
-                r.topic, r.step
-            ),
-        });
+        return Ok(Comparison::Mismatch(
+            Mismatch::new(
+                0,
+                format!(
+                    "the recording has {} at step {} that a fresh start does not produce",
+                    r.topic, r.step
+                ),
+            )
+            .in_topic(r.topic.name()),
+        ));
     }
-    Ok(Verdict::Match { messages: 0 })
+    Ok(Comparison::Match { messages: 0 })
 }
 
 /// Re-simulates a segment and compares every message it produces with the
@@ -694,7 +698,7 @@ fn verify_initial(cfg: &RunConfig, recorded: &[Recorded]) -> Result<Verdict> {
 /// Across a forced resume from a stop point inside the segment the observer
 /// continues as the resumed run's did: with the new configuration and the
 /// open `/slices` window.
-pub fn verify_segment(seg: &Segment) -> Result<Verdict> {
+pub fn verify_segment(seg: &Segment) -> Result<Comparison> {
     let mut sim = seg.start_sim()?;
     let obs = std::cell::RefCell::new(Observer::of(seg.config()?)?);
     let end = seg.end_step();
@@ -715,8 +719,8 @@ pub fn verify_segment(seg: &Segment) -> Result<Verdict> {
         for m in produced {
             match expected.next() {
                 Some(r) => match compare(&m, r) {
-                    Some(what) => {
-                        verdict = Some(Verdict::Mismatch { step, what });
+                    Some(d) => {
+                        verdict = Some(Comparison::Mismatch(d.at(step, m.topic)));
                         return Ok(Flow::Break);
                     }
                     None => compared += 1,
@@ -724,13 +728,16 @@ pub fn verify_segment(seg: &Segment) -> Result<Verdict> {
                 // An open tail may end inside its last step.
                 None if !closed && step == end => break,
                 None => {
-                    verdict = Some(Verdict::Mismatch {
-                        step,
-                        what: format!(
-                            "replay produced {} at step {step}, the recording has nothing more",
-                            m.topic
-                        ),
-                    });
+                    verdict = Some(Comparison::Mismatch(
+                        Mismatch::new(
+                            step,
+                            format!(
+                                "replay produced {} at step {step}, the recording has nothing more",
+                                m.topic
+                            ),
+                        )
+                        .in_topic(m.topic.name()),
+                    ));
                     return Ok(Flow::Break);
                 }
             }
@@ -740,10 +747,10 @@ pub fn verify_segment(seg: &Segment) -> Result<Verdict> {
     let run = seg.advance(&mut sim, after, switch);
     match run {
         Err(Error::Sim(e)) => {
-            return Ok(Verdict::Mismatch {
-                step: sim.step_index() + 1,
-                what: format!("re-simulation failed: {e}"),
-            })
+            return Ok(Comparison::Mismatch(Mismatch::new(
+                sim.step_index() + 1,
+                format!("re-simulation failed: {e}"),
+            )))
         }
         Err(e) => return Err(e),
         Ok(_) => {}
@@ -752,56 +759,72 @@ pub fn verify_segment(seg: &Segment) -> Result<Verdict> {
         return Ok(v);
     }
     if let Some(r) = expected.next() {
-        return Ok(Verdict::Mismatch {
-            step: r.step,
-            what: format!(
-                "the recording has {} at step {} that the replay did not produce",
-                r.topic, r.step
-            ),
-        });
+        return Ok(Comparison::Mismatch(
+            Mismatch::new(
+                r.step,
+                format!(
+                    "the recording has {} at step {} that the replay did not produce",
+                    r.topic, r.step
+                ),
+            )
+            .in_topic(r.topic.name()),
+        ));
     }
     if let End::Stop(stop) = &seg.end {
         let h = sim.state_hash();
         if h != stop.checkpoint.state_hash {
-            return Ok(Verdict::Mismatch {
-                step: end,
-                what: format!(
-                    "/stop: the state at the stop point hashes to {h}, recorded {}",
-                    stop.checkpoint.state_hash
-                ),
-            });
+            return Ok(Comparison::Mismatch(
+                Mismatch::new(
+                    end,
+                    format!(
+                        "/stop: the state at the stop point hashes to {h}, recorded {}",
+                        stop.checkpoint.state_hash
+                    ),
+                )
+                .in_topic(Topic::Stop.name())
+                .in_field("state_hash"),
+            ));
         }
         if obs.borrow().window() != stop.window {
-            return Ok(Verdict::Mismatch {
-                step: end,
-                what: "/stop: the open /slices window differs from the recorded one".into(),
-            });
+            return Ok(Comparison::Mismatch(
+                Mismatch::new(
+                    end,
+                    "/stop: the open /slices window differs from the recorded one",
+                )
+                .in_topic(Topic::Stop.name())
+                .in_field("window"),
+            ));
         }
         compared += 1;
     }
-    Ok(Verdict::Match { messages: compared })
+    Ok(Comparison::Match { messages: compared })
 }
 
 /// Compares a produced message with a recorded one; `None` if identical.
-pub fn compare(m: &Message, r: &Recorded) -> Option<String> {
+/// The words name the produced message's topic; [`Difference::at`] makes
+/// the mismatch of it.
+pub fn compare(m: &Message, r: &Recorded) -> Option<Difference> {
     if m.topic != r.topic || m.step != r.step {
-        return Some(format!(
+        return Some(Difference::words(format!(
             "replay produced {} at step {}, the recording has {} at step {}",
             m.topic, m.step, r.topic, r.step
-        ));
+        )));
     }
     if m.log_time != r.log_time {
-        return Some(format!(
-            "{} log_time {} differs from recorded {}",
-            m.topic, m.log_time, r.log_time
+        return Some(Difference::field(
+            "log_time",
+            format!(
+                "{} log_time {} differs from recorded {}",
+                m.topic, m.log_time, r.log_time
+            ),
         ));
     }
     if m.data == r.data {
         return None;
     }
-    Some(format!(
-        "{}: {}",
-        m.topic,
-        diff::describe(m.topic, &r.data, &m.data)
-    ))
+    let d = diff::describe(m.topic, &r.data, &m.data);
+    Some(Difference {
+        text: format!("{}: {}", m.topic, d.text),
+        ..d
+    })
 }

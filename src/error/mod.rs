@@ -9,12 +9,35 @@
 //! adds context with `anyhow` and maps [`Error::kind`] to its documented exit
 //! codes ([`ErrorKind::exit_code`]).
 
-use crate::analysis::AnalysisError;
-use crate::config::ConfigError;
-use crate::output::OutputError;
-use crate::record::reader::ReadError;
-use crate::record::writer::RecordError;
-use crate::sim::SimError;
+//!
+//! The vocabulary is the bottom layer: this folder holds the definition of
+//! every error family (one file each), imports nothing of the library, and
+//! every module imports its errors from here, so that all imports run
+//! downward. A module's own path to its error (`config::ConfigError`) is a
+//! re-export of the definition here.
+
+mod analysis;
+mod config;
+mod mismatch;
+mod output;
+mod plot;
+mod read;
+mod record;
+mod sim;
+mod stop;
+mod study;
+
+pub use analysis::{AnalysisError, OffGrid};
+pub use config::ConfigError;
+pub use mismatch::Mismatch;
+pub use output::OutputError;
+pub use plot::PlotError;
+pub use read::{FrameError, PayloadError, ReadError};
+pub use record::RecordError;
+pub use sim::SimError;
+pub use stop::{StopReason, Stopped};
+pub use study::{AnalysisFileError, StatePointError, StudyError, StudyStopped};
+
 use std::fmt;
 use std::path::PathBuf;
 
@@ -55,6 +78,13 @@ impl OutOfRange {
 /// A number for a message ([`crate::text::message`]).
 pub use crate::text::message as num;
 
+/// A length in metres for a message, without binary noise (0.002125, not
+/// 0.0021249999999999997): the geometry's messages and [`OffGrid`]'s share it.
+pub fn metres(v: f64) -> String {
+    let r = libm::round(v * 1e12) / 1e12;
+    format!("{r}")
+}
+
 /// A message whose payload cannot be right although its chunk's CRC was:
 /// undecodable, arrays of the wrong length, a checkpoint whose state does not
 /// hash to its recorded hash. Names the topic and, where known, the step.
@@ -78,6 +108,18 @@ impl MessageError {
             detail: detail.to_string(),
         }
     }
+}
+
+/// An era of a recording whose configuration the recording does not hold
+/// (it was resumed with `--force` by a chanmix that did not keep it): its
+/// steps cannot be re-simulated, nor analysed with their own parameters.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("steps up to {until_step} were made with an earlier configuration (hash {config_hash}) that the recording does not hold (it was resumed with --force by a chanmix that did not keep it)")]
+pub struct MissingEra {
+    /// The era's last step.
+    pub until_step: u64,
+    /// Its configuration's hash.
+    pub config_hash: String,
 }
 
 /// What kind of failure an [`Error`] is; the CLI's exit code follows from it.
@@ -168,10 +210,10 @@ pub enum Error {
     Analysis(#[from] AnalysisError),
     /// A figure that cannot be drawn or written.
     #[error(transparent)]
-    Plot(#[from] crate::plot::PlotError),
+    Plot(#[from] PlotError),
     /// A study file or workspace that cannot be used.
     #[error(transparent)]
-    Study(#[from] crate::study::StudyError),
+    Study(#[from] StudyError),
     /// The recording's metadata, configuration and checkpoints disagree.
     #[error("{}: the recording's identity records disagree (edited or damaged):\n{}", path.display(), problems.iter().map(|p| format!("  {p}")).collect::<Vec<_>>().join("\n"))]
     Identity {
@@ -207,14 +249,18 @@ pub enum Error {
         /// One line per difference.
         problems: Vec<String>,
     },
-    /// Re-simulation does not reproduce the recording.
-    #[error("MISMATCH at step {step}: {what}")]
-    Mismatch {
-        /// Step of the first difference.
-        step: u64,
-        /// What differs (topic, particle, field).
-        what: String,
-    },
+    /// Re-simulation does not reproduce the recording: where (step,
+    /// topic, particle, field) as data, and what in words.
+    #[error("{0}")]
+    Mismatch(Mismatch),
+    /// A run stopped early on request (a signal, a wall-time limit),
+    /// resumable: an outcome a caller branches on (exit 75), so it is an
+    /// [`Error`] like every other and needs no downcast.
+    #[error(transparent)]
+    Stopped(#[from] Stopped),
+    /// A study run stopped on request with points left, resumable (exit 75).
+    #[error(transparent)]
+    StudyStopped(#[from] StudyStopped),
     /// A call that breaks the API's contract (e.g. `finish` before the target).
     #[error("{0}")]
     Usage(String),
@@ -227,9 +273,13 @@ pub enum Error {
         /// The error.
         source: std::io::Error,
     },
-    /// Plain I/O on a named file.
-    #[error("{}: {source}", path.display())]
+    /// I/O on a named file, with what was being done ("cannot read",
+    /// "cannot rename", ...): the words a person needs to see which step
+    /// failed, as [`OutputError::Io`] has them.
+    #[error("{what} {}: {source}", path.display())]
     Io {
+        /// What was being done.
+        what: &'static str,
         /// The file.
         path: PathBuf,
         /// The error.
@@ -259,9 +309,10 @@ pub fn chain(e: &(dyn std::error::Error + 'static)) -> String {
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 impl Error {
-    /// An I/O error on `path`.
-    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+    /// An I/O error on `path` while doing `what` ("cannot read", ...).
+    pub fn io(what: &'static str, path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Error::Io {
+            what,
             path: path.into(),
             source,
         }
@@ -281,7 +332,8 @@ impl Error {
                 ErrorKind::Failed
             }
             Error::Output(e) => e.kind(),
-            Error::Mismatch { .. } => ErrorKind::Mismatch,
+            Error::Mismatch(_) => ErrorKind::Mismatch,
+            Error::Stopped(_) | Error::StudyStopped(_) => ErrorKind::Stopped,
             Error::Study(e) => e.kind(),
             Error::Io { source, .. } => io_kind(source),
         }
@@ -303,6 +355,9 @@ pub(crate) fn io_kind(e: &std::io::Error) -> ErrorKind {
 
 /// The kind of the first chanmix error in an `anyhow` chain (the CLI's
 /// errors carry context around a library error); `Failed` if there is none.
+/// A stop is an [`Error`] ([`Error::Stopped`], [`Error::StudyStopped`]),
+/// found as such; the families are looked for too because the CLI may
+/// return one of them bare.
 pub fn kind_of(e: &anyhow::Error) -> ErrorKind {
     for cause in e.chain() {
         if let Some(x) = cause.downcast_ref::<Error>() {
@@ -319,14 +374,34 @@ pub fn kind_of(e: &anyhow::Error) -> ErrorKind {
         if let Some(x) = cause.downcast_ref::<OutputError>() {
             return x.kind();
         }
-        if let Some(x) = cause.downcast_ref::<crate::study::StudyError>() {
+        if let Some(x) = cause.downcast_ref::<StudyError>() {
             return x.kind();
-        }
-        if cause.downcast_ref::<crate::lifecycle::Stopped>().is_some()
-            || cause.downcast_ref::<crate::study::StudyStopped>().is_some()
-        {
-            return ErrorKind::Stopped;
         }
     }
     ErrorKind::Failed
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stop_is_an_error_of_kind_stopped_with_exit_75_and_its_own_text() {
+        let run = Stopped {
+            step: 40,
+            reason: StopReason::Requested,
+            partial: PathBuf::from("a.mcap.partial"),
+        };
+        let text = run.to_string();
+        let e = anyhow::Error::from(Error::from(run)).context("recording");
+        assert_eq!(kind_of(&e), ErrorKind::Stopped);
+        assert_eq!(kind_of(&e).exit_code(), EXIT_STOPPED);
+        assert_eq!(e.root_cause().to_string(), text);
+        let study = anyhow::Error::from(Error::from(StudyStopped { stopped: 2 }));
+        assert_eq!(kind_of(&study).exit_code(), EXIT_STOPPED);
+        assert_eq!(
+            study.to_string(),
+            "study stopped on request (2 points stopped resumably); `chanmix study run` continues it"
+        );
+    }
 }
