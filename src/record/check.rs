@@ -259,7 +259,7 @@ pub fn check_message(m: &Recorded, e: &Expect) -> Result<(), MessageError> {
         Topic::Diagnostics => m.decode_checked::<DiagnosticsMsg>(e).map(drop),
         Topic::Checkpoint => m.decode_checked::<CheckpointMsg>(e).map(drop),
         Topic::Stop => m.decode_checked::<StopMsg>(e).map(drop),
-        Topic::Foxglove => super::foxglove::check(&m.data, e),
+        Topic::Foxglove => super::foxglove::check(&m.data, e.dt, e.dim),
     }
 }
 

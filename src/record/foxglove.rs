@@ -24,21 +24,20 @@
 //! (it has no `additionalProperties: false`), so the JSON carries `step`
 //! too; Foxglove ignores it, and its raw-message panel shows it.
 
-use super::check::Expect;
-use super::observer::log_time;
+use super::wire::log_time;
 use crate::error::MessageError;
 use crate::sim::State;
 use base64::Engine as _;
 
 /// Foxglove's JSON Schema of `foxglove.PointCloud` (from `@foxglove/schemas`).
-pub const POINT_CLOUD_SCHEMA: &str = include_str!("../../schemas/foxglove/PointCloud.json");
+pub const POINT_CLOUD_SCHEMA: &str = super::wire::FOXGLOVE_SCHEMA;
 /// Foxglove's JSON Schema of `foxglove.FrameTransform`.
 pub const FRAME_TRANSFORM_SCHEMA: &str = include_str!("../../schemas/foxglove/FrameTransform.json");
 /// The `@foxglove/schemas` version the two schemas come from.
 pub const SCHEMAS_VERSION: &str = include_str!("../../schemas/foxglove/VERSION");
 
 /// The point-cloud topic.
-pub const PARTICLES_TOPIC: &str = "/foxglove/particles";
+pub const PARTICLES_TOPIC: &str = super::wire::FOXGLOVE_TOPIC;
 /// The transform topic (exports only).
 pub const TRANSFORMS_TOPIC: &str = "/foxglove/transforms";
 /// The frame the points are in (millimetres).
@@ -138,14 +137,7 @@ pub fn frame_transform(t: f64) -> String {
     .to_string()
 }
 
-/// The step of a point-cloud message (its `step` field).
-pub fn message_step(data: &[u8]) -> Option<u64> {
-    #[derive(serde::Deserialize)]
-    struct S {
-        step: u64,
-    }
-    serde_json::from_slice::<S>(data).ok().map(|s| s.step)
-}
+pub use super::wire::json_step as message_step;
 
 #[derive(serde::Deserialize)]
 struct Stamp {
@@ -174,8 +166,10 @@ struct Head {
 
 /// Checks a point cloud of a recording with expectations `e`: the layout
 /// chanmix writes (frame, stride, fields), the timestamp equal to step x dt,
-/// whole points, finite coordinates and speeds, species in {1, 2}.
-pub fn check(data: &[u8], e: &Expect) -> Result<(), MessageError> {
+/// whole points, finite coordinates and speeds, species in {1, 2}. Takes
+/// the recording's `dt` and dimension (not `check::Expect`, which is above
+/// this channel's format).
+pub fn check(data: &[u8], dt: f64, dim: usize) -> Result<(), MessageError> {
     let bad = |step, detail: String| Err(MessageError::new(PARTICLES_TOPIC, step, detail));
     let h: Head = match serde_json::from_slice(data) {
         Ok(h) => h,
@@ -188,7 +182,7 @@ pub fn check(data: &[u8], e: &Expect) -> Result<(), MessageError> {
     };
     let step = Some(h.step);
     let ns = h.timestamp.sec as u128 * 1_000_000_000 + h.timestamp.nsec as u128;
-    if h.timestamp.nsec >= 1_000_000_000 || ns != log_time(h.step, e.dt) as u128 {
+    if h.timestamp.nsec >= 1_000_000_000 || ns != log_time(h.step, dt) as u128 {
         return bad(
             step,
             format!(
@@ -196,7 +190,7 @@ pub fn check(data: &[u8], e: &Expect) -> Result<(), MessageError> {
                 h.timestamp.sec,
                 h.timestamp.nsec,
                 h.step,
-                log_time(h.step, e.dt)
+                log_time(h.step, dt)
             ),
         );
     }
@@ -206,17 +200,17 @@ pub fn check(data: &[u8], e: &Expect) -> Result<(), MessageError> {
             format!("frame_id = {:?}, expected {FRAME_ID:?}", h.frame_id),
         );
     }
-    let stride = point_stride(e.dim);
+    let stride = point_stride(dim);
     if h.point_stride != stride as u64 {
         return bad(
             step,
             format!(
                 "point_stride = {}, expected {stride} in {}D",
-                h.point_stride, e.dim
+                h.point_stride, dim
             ),
         );
     }
-    let want = layout(e.dim);
+    let want = layout(dim);
     let same = h.fields.len() == want.len()
         && h.fields
             .iter()
@@ -244,7 +238,7 @@ pub fn check(data: &[u8], e: &Expect) -> Result<(), MessageError> {
             ),
         );
     }
-    let d = e.dim;
+    let d = dim;
     for (i, p) in bytes.chunks_exact(stride).enumerate() {
         let f = |k: usize| f32::from_le_bytes(p[4 * k..4 * k + 4].try_into().expect("4 bytes"));
         for (k, axis) in ["x", "y", "z"][..d].iter().enumerate() {

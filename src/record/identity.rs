@@ -8,12 +8,12 @@
 //! disagreement is an error that names each field.
 
 use super::check::Expect;
-use super::reader::Reader;
-use super::scan::{open_recording, Head};
+use super::reader::{Event, Reader};
 use super::wire::FORMAT_VERSION;
 use super::writer::RunMeta;
 use crate::config::RunConfig;
 use crate::error::ConfigError;
+use crate::error::ReadError;
 use crate::error::{Error, MessageError, MissingEra};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -409,4 +409,55 @@ pub fn recording_config(toml: &str) -> Result<RunConfig, ConfigError> {
     let cfg = RunConfig::from_toml_with(toml, &[])?;
     cfg.validate(true)?;
     Ok(cfg)
+}
+
+/// The records a recording starts with: what [`open_recording`] reads
+/// before the first message.
+#[derive(Clone, Debug)]
+pub struct Head {
+    /// The `chanmix.run` metadata.
+    pub meta: BTreeMap<String, String>,
+    /// The configuration TOML (attachment `config.toml`).
+    pub config_toml: String,
+    /// The configurations of the steps before forced resumes with a changed
+    /// configuration, by attachment name (`config.until-step-F.toml`; see
+    /// [`Identity`]); empty for a recording that was never forced.
+    pub era_configs: BTreeMap<String, String>,
+}
+
+/// Opens a recording and reads its metadata and config (the first records:
+/// the metadata, then any earlier configurations, then `config.toml`).
+pub fn open_recording(path: &Path) -> Result<(Reader, Head), ReadError> {
+    let mut r = Reader::open(path)?;
+    let mut meta = None;
+    let mut config = None;
+    let mut era_configs = BTreeMap::new();
+    while meta.is_none() || config.is_none() {
+        match r.next_event()? {
+            Some(Event::Metadata { name, fields }) if name == "chanmix.run" => meta = Some(fields),
+            Some(Event::Attachment { name, data, .. }) if name == "config.toml" => {
+                config = Some(String::from_utf8_lossy(&data).into_owned())
+            }
+            Some(Event::Attachment { name, data, .. }) if is_era_config(&name) => {
+                era_configs.insert(name, String::from_utf8_lossy(&data).into_owned());
+            }
+            Some(Event::Message { .. }) | Some(Event::DataEnd) | None => break,
+            _ => {}
+        }
+    }
+    match (meta, config) {
+        (Some(meta), Some(config_toml)) => Ok((
+            r,
+            Head {
+                meta,
+                config_toml,
+                era_configs,
+            },
+        )),
+        _ => Err(ReadError::Foreign {
+            path: path.to_path_buf(),
+            why: "no chanmix.run metadata or config.toml attachment before the first message"
+                .into(),
+        }),
+    }
 }

@@ -16,9 +16,9 @@ mod stream;
 pub mod wire;
 pub mod writer;
 
-pub use identity::{recording_config, run_meta};
+pub use identity::{open_recording, recording_config, run_meta, Head};
 pub use identity::{Identity, MAX_STEPS};
-pub use scan::{open_recording, scan, Head, Scan, StopPoint};
+pub use scan::{scan, Scan, StopPoint};
 pub use stream::{
     for_each_message, for_each_on, for_each_raw, MessageStream, RawMessage, Recorded,
 };

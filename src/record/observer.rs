@@ -52,10 +52,7 @@ pub struct Observer {
     first_step: u64,
 }
 
-/// Simulated time of a step in integer nanoseconds.
-pub fn log_time(step: u64, dt: f64) -> u64 {
-    (step as f64 * dt * 1e9).round() as u64
-}
+use super::wire::log_time;
 
 impl Observer {
     /// An observer for a run with these cadences, starting at a checkpoint

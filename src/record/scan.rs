@@ -6,10 +6,9 @@
 
 use super::check::Expect;
 use super::identity::Identity;
-use super::reader::{Event, Reader};
+use super::reader::Reader;
 use super::wire::{CheckpointMsg, DiagnosticsMsg, StopMsg, Topic};
 use super::{MessageStream, RawMessage, Recorded};
-use crate::error::ReadError;
 use crate::error::{Error, MessageError};
 use serde::Serialize;
 use std::collections::{BTreeMap, HashMap};
@@ -77,57 +76,6 @@ pub struct Scan {
     /// The checked identity (kept, so that later reads need not check it again).
     #[serde(skip)]
     identity: Option<Identity>,
-}
-
-/// The records a recording starts with: what [`open_recording`] reads
-/// before the first message.
-#[derive(Clone, Debug)]
-pub struct Head {
-    /// The `chanmix.run` metadata.
-    pub meta: BTreeMap<String, String>,
-    /// The configuration TOML (attachment `config.toml`).
-    pub config_toml: String,
-    /// The configurations of the steps before forced resumes with a changed
-    /// configuration, by attachment name (`config.until-step-F.toml`; see
-    /// [`Identity`]); empty for a recording that was never forced.
-    pub era_configs: BTreeMap<String, String>,
-}
-
-/// Opens a recording and reads its metadata and config (the first records:
-/// the metadata, then any earlier configurations, then `config.toml`).
-pub fn open_recording(path: &Path) -> Result<(Reader, Head), ReadError> {
-    let mut r = Reader::open(path)?;
-    let mut meta = None;
-    let mut config = None;
-    let mut era_configs = BTreeMap::new();
-    while meta.is_none() || config.is_none() {
-        match r.next_event()? {
-            Some(Event::Metadata { name, fields }) if name == "chanmix.run" => meta = Some(fields),
-            Some(Event::Attachment { name, data, .. }) if name == "config.toml" => {
-                config = Some(String::from_utf8_lossy(&data).into_owned())
-            }
-            Some(Event::Attachment { name, data, .. }) if super::identity::is_era_config(&name) => {
-                era_configs.insert(name, String::from_utf8_lossy(&data).into_owned());
-            }
-            Some(Event::Message { .. }) | Some(Event::DataEnd) | None => break,
-            _ => {}
-        }
-    }
-    match (meta, config) {
-        (Some(meta), Some(config_toml)) => Ok((
-            r,
-            Head {
-                meta,
-                config_toml,
-                era_configs,
-            },
-        )),
-        _ => Err(ReadError::Foreign {
-            path: path.to_path_buf(),
-            why: "no chanmix.run metadata or config.toml attachment before the first message"
-                .into(),
-        }),
-    }
 }
 
 /// Scans a whole recording (streaming). Its identity records must agree

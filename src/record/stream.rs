@@ -4,9 +4,9 @@
 //! and the `for_each_*` passes are built on it.
 
 use super::reader::{Event, Reader};
-use super::wire::{decode, message_step, Topic};
+use super::wire::{decode, log_time, message_step, Topic};
 use super::Identity;
-use super::{check, identity, observer};
+use super::{check, identity};
 use crate::error::{Error, MessageError};
 use std::path::Path;
 
@@ -86,7 +86,7 @@ impl RawMessage {
             .topic
             .step_of(&self.data)
             .ok_or_else(|| MessageError::new(self.topic.name(), None, "message without a step"))?;
-        if self.sequence != step as u32 || self.log_time != observer::log_time(step, dt) {
+        if self.sequence != step as u32 || self.log_time != log_time(step, dt) {
             return Err(MessageError::new(
                 self.topic.name(),
                 Some(step),
@@ -95,7 +95,7 @@ impl RawMessage {
                     self.sequence,
                     self.log_time,
                     step as u32,
-                    observer::log_time(step, dt)
+                    log_time(step, dt)
                 ),
             ));
         }
@@ -141,7 +141,7 @@ impl Order {
     fn new(id: &Identity, from_start: bool) -> Self {
         let c = &id.expect.cadences;
         let dt = id.expect.dt;
-        let gap = |steps: u64| observer::log_time(steps, dt) + 1;
+        let gap = |steps: u64| log_time(steps, dt) + 1;
         let t0 = from_start.then_some(0);
         let mut per_topic = vec![
             (Topic::Particles, t0, gap(c.frame_every)),
@@ -157,12 +157,12 @@ impl Order {
             last: None,
             checkpointed: !from_start,
             per_topic,
-            end: observer::log_time(id.target, dt) + 1,
+            end: log_time(id.target, dt) + 1,
             relaxed_until: id
                 .meta
                 .get(identity::FORCED_FROM_STEP)
                 .and_then(|s| s.parse().ok())
-                .map(|s| observer::log_time(s, dt)),
+                .map(|s| log_time(s, dt)),
         }
     }
 

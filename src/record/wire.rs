@@ -67,7 +67,7 @@ impl Topic {
             Topic::Tracers => "/tracers",
             Topic::Slices => "/slices",
             Topic::Diagnostics => "/diagnostics",
-            Topic::Foxglove => super::foxglove::PARTICLES_TOPIC,
+            Topic::Foxglove => FOXGLOVE_TOPIC,
             Topic::Checkpoint => "/checkpoint",
             Topic::Stop => "/stop",
         }
@@ -85,7 +85,7 @@ impl Topic {
             Topic::Tracers => include_str!("../../schemas/tracers.json"),
             Topic::Slices => include_str!("../../schemas/slices.json"),
             Topic::Diagnostics => include_str!("../../schemas/diagnostics.json"),
-            Topic::Foxglove => super::foxglove::POINT_CLOUD_SCHEMA,
+            Topic::Foxglove => FOXGLOVE_SCHEMA,
             Topic::Checkpoint => include_str!("../../schemas/checkpoint.json"),
             Topic::Stop => include_str!("../../schemas/stop.json"),
         }
@@ -118,8 +118,8 @@ impl Topic {
     /// carries it), `None` if it has none.
     pub fn step_of(self, data: &[u8]) -> Option<u64> {
         match self {
-            Topic::Foxglove => super::foxglove::message_step(data),
-            _ => super::message_step(data),
+            Topic::Foxglove => json_step(data),
+            _ => message_step(data),
         }
     }
 
@@ -604,4 +604,27 @@ pub fn message_step(data: &[u8]) -> Option<u64> {
         step: u64,
     }
     decode::<S>(data).ok().map(|s| s.step)
+}
+
+/// The topic of the optional Foxglove channel ([`super::foxglove`] writes
+/// its payloads); defined here, with every other topic's name.
+pub const FOXGLOVE_TOPIC: &str = "/foxglove/particles";
+
+/// Foxglove's JSON Schema of `foxglove.PointCloud` (from `@foxglove/schemas`),
+/// the schema of [`FOXGLOVE_TOPIC`].
+pub const FOXGLOVE_SCHEMA: &str = include_str!("../../schemas/foxglove/PointCloud.json");
+
+/// The step of a JSON message (its `step` field): the Foxglove channel's.
+pub fn json_step(data: &[u8]) -> Option<u64> {
+    #[derive(serde::Deserialize)]
+    struct S {
+        step: u64,
+    }
+    serde_json::from_slice::<S>(data).ok().map(|s| s.step)
+}
+
+/// Simulated time of a step in integer nanoseconds: every message's
+/// log_time, and the Foxglove channel's timestamps.
+pub fn log_time(step: u64, dt: f64) -> u64 {
+    (step as f64 * dt * 1e9).round() as u64
 }
