@@ -6,7 +6,7 @@
 //! a message field changed (by our own writer and by the Python `mcap`
 //! writer) — each given, in-process, to what `info`, `replay --verify`,
 //! `analyze` and `recover` run. Asserted: no panic, no hang (a watchdog
-//! aborts a case after 30 s), memory under a cap (RLIMIT_AS of this test
+//! aborts a case after 30 s of CPU or 10 min of wall time), memory under a cap (RLIMIT_AS of this test
 //! process), no mutant whose data section differs from the original accepted
 //! as intact by verification or analysis, and `recover` never keeping
 //! damaged content without saying what it dropped. The campaign's table is
@@ -39,8 +39,14 @@ const BYTE_MUTANTS: usize = 1000;
 const REENCODED: usize = 60;
 /// Re-encoded mutants (the Python writer) per base recording.
 const PYTHON: usize = 12;
-/// Seconds a case may take before the watchdog aborts the campaign.
+/// CPU seconds (of this whole process) a case may use before the watchdog
+/// aborts the campaign as hung in a loop. CPU time, not wall time: on a
+/// loaded machine a case that takes 1 s of CPU can take 30 s of wall time,
+/// and a wall-time limit then fails at random (it did once, under three
+/// test suites and a build on 2 cores); a loop spins the CPU whatever the load.
 const CASE_LIMIT: u64 = 30;
+/// Wall seconds a case may take (a case blocked without using the CPU).
+const CASE_WALL_LIMIT: u64 = 600;
 /// The address-space cap of this process [bytes].
 const MEMORY_CAP: u64 = 4 << 30;
 
@@ -434,7 +440,10 @@ struct Row {
     findings: Vec<String>,
 }
 
+/// When the current case started: wall time [ms] (0: no case running) and
+/// this process's CPU time [ms].
 static CASE_START: AtomicU64 = AtomicU64::new(0);
+static CASE_CPU_START: AtomicU64 = AtomicU64::new(0);
 
 fn now_ms() -> u64 {
     std::time::SystemTime::now()
@@ -443,14 +452,42 @@ fn now_ms() -> u64 {
         .as_millis() as u64
 }
 
+/// The CPU time of this process (all threads) [ms].
+fn cpu_ms() -> u64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes into the timespec we own.
+    let r = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut t) };
+    assert_eq!(r, 0, "clock_gettime");
+    t.tv_sec as u64 * 1000 + t.tv_nsec as u64 / 1_000_000
+}
+
+fn start_case() {
+    CASE_CPU_START.store(cpu_ms(), Ordering::Relaxed);
+    CASE_START.store(now_ms(), Ordering::Relaxed);
+}
+
 fn watchdog(label: std::sync::Arc<std::sync::Mutex<String>>) {
     std::thread::spawn(move || loop {
         std::thread::sleep(Duration::from_secs(1));
         let s = CASE_START.load(Ordering::Relaxed);
-        if s > 0 && now_ms() - s > CASE_LIMIT * 1000 {
-            eprintln!(
-                "HANG: case {} ran for more than {CASE_LIMIT} s",
-                label.lock().unwrap()
+        if s == 0 {
+            continue;
+        }
+        let cpu = cpu_ms().saturating_sub(CASE_CPU_START.load(Ordering::Relaxed));
+        let wall = now_ms().saturating_sub(s);
+        if cpu > CASE_LIMIT * 1000 || wall > CASE_WALL_LIMIT * 1000 {
+            // Straight to the process's stderr: the test harness captures
+            // eprintln!, and its capture dies with the abort.
+            use std::io::Write as _;
+            let _ = writeln!(
+                std::io::stderr(),
+                "HANG: case {} used {:.1} s of CPU in {:.1} s (limits {CASE_LIMIT} s of CPU, {CASE_WALL_LIMIT} s of wall time)",
+                label.lock().unwrap(),
+                cpu as f64 / 1e3,
+                wall as f64 / 1e3
             );
             std::process::abort();
         }
@@ -553,7 +590,7 @@ fn mutation_campaign() {
             let mutant = std::fs::read(&p).unwrap();
             let case = format!("{} #{k} {kind:?} {what}", b.name);
             *label.lock().unwrap() = case.clone();
-            CASE_START.store(now_ms(), Ordering::Relaxed);
+            start_case();
             let out = root.join(format!("{}-r.mcap", b.name));
             let o = attack(&p, &out);
             CASE_START.store(0, Ordering::Relaxed);
