@@ -488,7 +488,7 @@ fn run_points(a: RunPointArgs) -> Result<()> {
         }
     }
     if let Some(s) = stopped {
-        return Err(s.into());
+        return Err(crate::Error::Stopped(s).into());
     }
     if failed > 0 {
         let what = format!(

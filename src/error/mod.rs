@@ -377,6 +377,13 @@ pub fn kind_of(e: &anyhow::Error) -> ErrorKind {
         if let Some(x) = cause.downcast_ref::<StudyError>() {
             return x.kind();
         }
+        // A stop returned as itself (not inside `Error::Stopped`) is still
+        // a stop: exit 75, never "failed".
+        if cause.downcast_ref::<Stopped>().is_some()
+            || cause.downcast_ref::<StudyStopped>().is_some()
+        {
+            return ErrorKind::Stopped;
+        }
     }
     ErrorKind::Failed
 }
@@ -403,5 +410,15 @@ mod tests {
             study.to_string(),
             "study stopped on request (2 points stopped resumably); `chanmix study run` continues it"
         );
+        // Returned as itself, not inside `Error` (as `study run-point` once
+        // did, which made a stopped point exit 1): still a stop.
+        let bare = anyhow::Error::from(Stopped {
+            step: 40,
+            reason: StopReason::Requested,
+            partial: PathBuf::from("a.mcap.partial"),
+        });
+        assert_eq!(kind_of(&bare).exit_code(), EXIT_STOPPED);
+        let bare = anyhow::Error::from(StudyStopped { stopped: 1 });
+        assert_eq!(kind_of(&bare).exit_code(), EXIT_STOPPED);
     }
 }
