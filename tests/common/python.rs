@@ -1,5 +1,8 @@
-//! The Python environment of the third-party checks: made once under
-//! target/tmp/pyenv from PyPI, with pinned versions (no manual step).
+//! The Python environment of the third-party checks: made once per machine
+//! from PyPI, with pinned versions (no manual step), in the per-user cache
+//! beside row (`${XDG_CACHE_HOME:-~/.cache}/chanmix-test-tools/pyenv-<hash
+//! of the pins>`): it is about 1 GB, and a fresh clone would otherwise
+//! spend a minute of CI installing it again. Changing a pin makes a new one.
 //! Included with `#[path = "common/python.rs"] mod python;`.
 #![allow(dead_code)]
 
@@ -28,17 +31,28 @@ pub fn venv() -> PathBuf {
     use std::os::fd::AsRawFd;
     static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
     let _in_process = LOCK.lock().unwrap_or_else(|e| e.into_inner());
-    let base = Path::new(env!("CARGO_TARGET_TMPDIR"));
+    let want = PACKAGES.join(" ");
+    let cache = std::env::var_os("XDG_CACHE_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")));
+    let base = match cache {
+        Some(c) => c.join("chanmix-test-tools"),
+        None => PathBuf::from(env!("CARGO_TARGET_TMPDIR")),
+    };
+    let base = base.as_path();
     std::fs::create_dir_all(base).unwrap();
     let lock = std::fs::File::create(base.join("pyenv.lock")).unwrap();
     // SAFETY: flock on the open descriptor of `lock`, released when it is
     // closed at the end of this function.
     let r = unsafe { libc::flock(lock.as_raw_fd(), libc::LOCK_EX) };
     assert_eq!(r, 0, "flock {}", base.join("pyenv.lock").display());
-    let dir = base.join("pyenv");
+    // FNV-1a of the pins: a new set of pins gets its own environment.
+    let key = want.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
+    });
+    let dir = base.join(format!("pyenv-{key:016x}"));
     let py = dir.join("bin/python");
     let stamp = dir.join(".installed");
-    let want = PACKAGES.join(" ");
     if std::fs::read_to_string(&stamp).ok().as_deref() != Some(want.as_str()) {
         let ok = Command::new("python3")
             .args(["-m", "venv"])

@@ -2,7 +2,7 @@
 //! packages decode every channel (tests/python/check_mcap.py; the optional
 //! Foxglove channel is validated with `jsonschema`), and
 //! `pymcap-cli doctor` reports no error. The virtual environment is made
-//! here (target/tmp/pyenv), from PyPI, with pinned versions: no manual step.
+//! here (once per machine, in ~/.cache/chanmix-test-tools), from PyPI, with pinned versions: no manual step.
 
 use crate::python;
 use python::venv;
