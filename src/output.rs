@@ -605,8 +605,27 @@ impl PartialDir {
         self.path.as_deref().expect("not published")
     }
 
+    /// Writes the file `name` in the directory. Under the registry's lock,
+    /// so that a stop's cleanup and this write are ordered: a file is never
+    /// created in the directory while the cleanup removes it (which would
+    /// leave the directory, and the output directory holding it, behind).
+    pub fn write(&self, name: &str, bytes: &[u8]) -> Result<PathBuf, OutputError> {
+        let _reg = Registry::lock();
+        let p = self.path().join(name);
+        std::fs::write(&p, bytes).map_err(|source| OutputError::Io {
+            what: "cannot write",
+            path: p.clone(),
+            source,
+        })?;
+        Ok(p)
+    }
+
     /// Syncs the directory and renames it to `to` (which must not exist).
-    pub fn publish(mut self, to: &Path) -> Result<(), OutputError> {
+    /// Until the returned guard is kept ([`Published::keep`]), a stop
+    /// removes the published directory as it would have removed the
+    /// partial: the writer's output is not whole until what refers to it
+    /// (a VTU series' `.pvd`) is written too.
+    pub fn publish(mut self, to: &Path) -> Result<Published, OutputError> {
         let p = self.path.take().expect("published once");
         let mut reg = Registry::lock();
         let io = |what, path: &Path, source| OutputError::Io {
@@ -622,9 +641,40 @@ impl PartialDir {
             let _ = std::fs::remove_dir_all(&p);
         }
         reg.remove(&p);
+        if r.is_ok() {
+            reg.add(to, Leftover::Tree);
+        }
         drop(reg);
         sync_parent(to);
-        r
+        r.map(|()| Published {
+            path: Some(to.to_path_buf()),
+        })
+    }
+}
+
+/// A directory published by [`PartialDir::publish`], still removed by a
+/// stop until [`Published::keep`].
+#[derive(Debug)]
+pub struct Published {
+    path: Option<PathBuf>,
+}
+
+impl Published {
+    /// The output is whole: a stop leaves the directory alone.
+    pub fn keep(mut self) {
+        if let Some(p) = self.path.take() {
+            Registry::lock().remove(&p);
+        }
+    }
+}
+
+impl Drop for Published {
+    /// Dropped unkept (the writer failed after publishing): the directory
+    /// stays, as a published one, and is no longer the stop's to remove.
+    fn drop(&mut self) {
+        if let Some(p) = self.path.take() {
+            Registry::lock().remove(&p);
+        }
     }
 }
 

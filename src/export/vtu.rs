@@ -161,8 +161,7 @@ impl Sink for VtuSink {
             .push_str("      </Cells>\n    </Piece>\n  </UnstructuredGrid>\n</VTKFile>\n");
         let name = format!("{}_{:09}.vtu", self.info.stem, m.step);
         let partial = self.partial_dir.as_ref().expect("open");
-        let p = partial.path().join(&name);
-        std::fs::write(&p, self.xml.as_bytes()).map_err(|e| Error::io("cannot write", &p, e))?;
+        partial.write(&name, self.xml.as_bytes())?;
         self.bytes += self.xml.len() as u64;
         self.entries.push((m.time, name));
         Ok(())
@@ -180,7 +179,7 @@ impl Sink for VtuSink {
             }
             std::fs::rename(&frames, &old).map_err(|e| Error::io("cannot rename", &frames, e))?;
         }
-        partial.publish(&frames)?;
+        let published = partial.publish(&frames)?;
         let mut pvd = String::from(
             "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n  <Collection>\n",
         );
@@ -195,6 +194,7 @@ impl Sink for VtuSink {
         let mut f = PartialFile::create(&self.dir.join(format!("{stem}.pvd")), self.overwrite)?;
         f.write(pvd.as_bytes())?;
         let pvd_path = f.commit()?;
+        published.keep();
         if frames_dir(&old, &stem)? {
             std::fs::remove_dir_all(&old).map_err(|e| Error::io("cannot remove", &old, e))?;
         }

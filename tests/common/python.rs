@@ -6,7 +6,7 @@
 //! Included with `#[path = "common/python.rs"] mod python;`.
 #![allow(dead_code)]
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
 /// The packages, pinned.
