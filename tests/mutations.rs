@@ -10,7 +10,8 @@
 //! process), no mutant whose data section differs from the original accepted
 //! as intact by verification or analysis, and `recover` never keeping
 //! damaged content without saying what it dropped. The campaign's table is
-//! printed (`cargo test --test mutations -- --nocapture`).
+//! printed (`cargo test --profile ci --test mutations -- --nocapture`); the
+//! 2D and the 3D campaigns are two tests, which the harness runs side by side.
 
 #[path = "common/python.rs"]
 mod python;
@@ -440,10 +441,15 @@ struct Row {
     findings: Vec<String>,
 }
 
-/// When the current case started: wall time [ms] (0: no case running) and
-/// this process's CPU time [ms].
-static CASE_START: AtomicU64 = AtomicU64::new(0);
-static CASE_CPU_START: AtomicU64 = AtomicU64::new(0);
+/// When a campaign's current case started: wall time [ms] (0: no case
+/// running) and this process's CPU time [ms], and which case it is. One per
+/// campaign: the 2D and the 3D campaigns run side by side.
+#[derive(Default)]
+struct Clock {
+    wall: AtomicU64,
+    cpu: AtomicU64,
+    label: std::sync::Mutex<String>,
+}
 
 fn now_ms() -> u64 {
     std::time::SystemTime::now()
@@ -464,19 +470,49 @@ fn cpu_ms() -> u64 {
     t.tv_sec as u64 * 1000 + t.tv_nsec as u64 / 1_000_000
 }
 
-fn start_case() {
-    CASE_CPU_START.store(cpu_ms(), Ordering::Relaxed);
-    CASE_START.store(now_ms(), Ordering::Relaxed);
+thread_local! {
+    /// Whether this thread is attacking a mutant (its panics are caught and
+    /// counted, and their report would only be noise).
+    static IN_CASE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
 
-fn watchdog(label: std::sync::Arc<std::sync::Mutex<String>>) {
+/// Silences the panic report of a thread attacking a mutant, once per
+/// process; every other panic (a campaign's failed assertion) is reported
+/// as usual. Set once, never restored: the two campaigns run side by side.
+fn quiet_cases() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let default = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !IN_CASE.get() {
+                default(info)
+            }
+        }));
+    });
+}
+
+impl Clock {
+    fn start(&self, label: String) {
+        *self.label.lock().unwrap() = label;
+        self.cpu.store(cpu_ms(), Ordering::Relaxed);
+        self.wall.store(now_ms(), Ordering::Relaxed);
+    }
+
+    fn stop(&self) {
+        self.wall.store(0, Ordering::Relaxed);
+    }
+}
+
+fn watchdog(clock: std::sync::Arc<Clock>) {
     std::thread::spawn(move || loop {
         std::thread::sleep(Duration::from_secs(1));
-        let s = CASE_START.load(Ordering::Relaxed);
+        let s = clock.wall.load(Ordering::Relaxed);
         if s == 0 {
             continue;
         }
-        let cpu = cpu_ms().saturating_sub(CASE_CPU_START.load(Ordering::Relaxed));
+        // The process's CPU: with two campaigns side by side it counts
+        // both, which a case of about 1 s of CPU leaves far below the limit.
+        let cpu = cpu_ms().saturating_sub(clock.cpu.load(Ordering::Relaxed));
         let wall = now_ms().saturating_sub(s);
         if cpu > CASE_LIMIT * 1000 || wall > CASE_WALL_LIMIT * 1000 {
             // Straight to the process's stderr: the test harness captures
@@ -485,7 +521,7 @@ fn watchdog(label: std::sync::Arc<std::sync::Mutex<String>>) {
             let _ = writeln!(
                 std::io::stderr(),
                 "HANG: case {} used {:.1} s of CPU in {:.1} s (limits {CASE_LIMIT} s of CPU, {CASE_WALL_LIMIT} s of wall time)",
-                label.lock().unwrap(),
+                clock.label.lock().unwrap(),
                 cpu as f64 / 1e3,
                 wall as f64 / 1e3
             );
@@ -494,8 +530,20 @@ fn watchdog(label: std::sync::Arc<std::sync::Mutex<String>>) {
     });
 }
 
+/// The campaign on the small 2D recording.
 #[test]
-fn mutation_campaign() {
+fn mutation_campaign_2d() {
+    campaign(0);
+}
+
+/// The campaign on the small 3D recording (beside the 2D one: the harness
+/// runs the two on the two cores).
+#[test]
+fn mutation_campaign_3d() {
+    campaign(1);
+}
+
+fn campaign(which: usize) {
     // SAFETY: setrlimit on this process with a valid struct.
     unsafe {
         let lim = libc::rlimit {
@@ -506,15 +554,15 @@ fn mutation_campaign() {
     }
     let shm = Path::new("/dev/shm");
     let root = if shm.is_dir() {
-        shm.join(format!("chanmix-mutations-{}", std::process::id()))
+        shm.join(format!("chanmix-mutations-{}-{which}", std::process::id()))
     } else {
-        Path::new(env!("CARGO_TARGET_TMPDIR")).join("mutations")
+        Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("mutations-{which}"))
     };
     std::fs::remove_dir_all(&root).ok();
     std::fs::create_dir_all(&root).unwrap();
     let t0 = Instant::now();
-    let bases = [
-        base(
+    let bases = [match which {
+        0 => base(
             &root,
             "tiny-2d",
             "quick-2d",
@@ -530,7 +578,7 @@ fn mutation_campaign() {
             ],
             600,
         ),
-        base(
+        _ => base(
             &root,
             "tiny-3d",
             "paper-3d",
@@ -548,17 +596,14 @@ fn mutation_campaign() {
             ],
             300,
         ),
-    ];
-    let label = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
-    watchdog(label.clone());
-    // Panics are caught and counted per case; their default report would
-    // only be noise here.
-    let hook = std::panic::take_hook();
-    std::panic::set_hook(Box::new(|_| {}));
+    }];
+    let clock = std::sync::Arc::new(Clock::default());
+    watchdog(clock.clone());
+    quiet_cases();
     let py = python::venv().join("bin/python");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/reencode.py");
     let mut rows: BTreeMap<Kind, Row> = BTreeMap::new();
-    let mut g = Rng(0x6d75_7461_6e74); // "mutant"
+    let mut g = Rng(0x6d75_7461_6e74 ^ which as u64); // "mutant"
     let mut total = 0usize;
     for b in &bases {
         let mut cases: Vec<Kind> = (0..BYTE_MUTANTS)
@@ -589,11 +634,12 @@ fn mutation_campaign() {
             };
             let mutant = std::fs::read(&p).unwrap();
             let case = format!("{} #{k} {kind:?} {what}", b.name);
-            *label.lock().unwrap() = case.clone();
-            start_case();
+            clock.start(case.clone());
             let out = root.join(format!("{}-r.mcap", b.name));
+            IN_CASE.set(true);
             let o = attack(&p, &out);
-            CASE_START.store(0, Ordering::Relaxed);
+            IN_CASE.set(false);
+            clock.stop();
             total += 1;
             let data_intact =
                 mutant.len() >= b.data_end && mutant[..b.data_end] == b.bytes[..b.data_end];
@@ -641,9 +687,11 @@ fn mutation_campaign() {
             }
         }
     }
-    std::panic::set_hook(hook);
     let secs = t0.elapsed().as_secs_f64();
-    println!("mutation campaign: {total} mutants of 2 recordings in {secs:.1} s");
+    println!(
+        "mutation campaign: {total} mutants of {} in {secs:.1} s",
+        bases[0].name
+    );
     println!("| mutation | tried | data intact, accepted | damage refused or flagged by verify and analyze | valid re-encoding: verify caught it, analyze read it | recover kept an intact prefix | findings |");
     println!("|---|---|---|---|---|---|---|");
     let mut findings = Vec::new();
@@ -675,6 +723,6 @@ fn mutation_campaign() {
         findings.len()
     );
     std::fs::remove_dir_all(&root).ok();
-    assert!(total >= 2000, "only {total} mutants");
+    assert!(total >= 1000, "only {total} mutants");
     assert!(findings.is_empty(), "findings:\n{}", findings.join("\n"));
 }
