@@ -11,13 +11,36 @@
 //! locally without interruption. Where Slurm cannot run (no root, no
 //! apt-get) it says so loudly, and fails when CI=true.
 
-#[path = "common/rec.rs"]
-mod rec;
-
+use crate::rec;
 use rec::{bin, TmpDir};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
+
+thread_local! {
+    /// The environment this test's commands get beyond the process's own
+    /// (SLURM_CONF, PATH with the Slurm daemons, row's cluster, the rate
+    /// file): per test thread, never `set_var`, because this test shares its
+    /// process with the other end-to-end tests, which run beside it.
+    static ENV: std::cell::RefCell<Vec<(String, String)>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Adds `key=value` to the environment of this test's later commands.
+fn set_env(key: &str, value: impl Into<String>) {
+    ENV.with(|e| e.borrow_mut().push((key.to_string(), value.into())));
+}
+
+/// A command with this test's environment ([`set_env`]); a PATH set there
+/// is also where the program is looked up.
+fn cmd(program: impl AsRef<std::ffi::OsStr>) -> Command {
+    let mut c = Command::new(program);
+    ENV.with(|e| {
+        for (k, v) in e.borrow().iter() {
+            c.env(k, v);
+        }
+    });
+    c
+}
 
 fn repo() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -47,7 +70,7 @@ fn last_line(s: &str) -> String {
 /// row, installed once per machine (tests/cluster/row-install.sh).
 fn row_binary() -> PathBuf {
     PathBuf::from(last_line(&sh(
-        Command::new("bash").arg(repo().join("tests/cluster/row-install.sh"))
+        cmd("bash").arg(repo().join("tests/cluster/row-install.sh"))
     )))
 }
 
@@ -63,7 +86,7 @@ fn rate_file(t: &TmpDir) -> PathBuf {
 
 /// A `row` command in project `proj` with its own ROW_HOME.
 fn row(rowbin: &Path, proj: &Path, home: &Path, args: &[&str]) -> Command {
-    let mut c = Command::new(rowbin);
+    let mut c = cmd(rowbin);
     c.args(args)
         .current_dir(proj)
         .env("ROW_HOME", home)
@@ -91,15 +114,13 @@ fn row_column(status: &str, action: &str, col: usize) -> u64 {
 
 /// Whether Slurm's queue is empty.
 fn queue_empty() -> bool {
-    String::from_utf8_lossy(&Command::new("squeue").args(["-h"]).output().unwrap().stdout)
+    String::from_utf8_lossy(&cmd("squeue").args(["-h"]).output().unwrap().stdout)
         .trim()
         .is_empty()
 }
 
 fn chanmix(t: &TmpDir, args: &[&str]) -> String {
-    sh(Command::new(bin())
-        .args(args)
-        .env("CHANMIX_RATE_FILE", rate_file(t)))
+    sh(cmd(bin()).args(args).env("CHANMIX_RATE_FILE", rate_file(t)))
 }
 
 fn read_json(p: &Path) -> serde_json::Value {
@@ -257,7 +278,7 @@ struct Cluster(PathBuf);
 
 impl Drop for Cluster {
     fn drop(&mut self) {
-        let _ = Command::new("bash")
+        let _ = cmd("bash")
             .arg(repo().join("tests/cluster/slurm-down.sh"))
             .arg(&self.0)
             .status();
@@ -270,7 +291,7 @@ fn can_run_slurm() -> Result<(), String> {
         return Err("not root (slurmd and the munge key need root)".into());
     }
     let has = |c: &str| {
-        Command::new("sh")
+        cmd("sh")
             .args(["-c", &format!("command -v {c}")])
             .output()
             .is_ok_and(|o| o.status.success())
@@ -282,7 +303,7 @@ fn can_run_slurm() -> Result<(), String> {
 }
 
 fn squeue_state(job: &str) -> String {
-    let out = Command::new("squeue")
+    let out = cmd("squeue")
         .args(["-h", "-j", job, "-o", "%T"])
         .output()
         .unwrap();
@@ -292,7 +313,7 @@ fn squeue_state(job: &str) -> String {
 fn job_of(dir: &Path) -> Option<String> {
     // squeue lists each job's name and id; row names jobs after the action
     // and its first directory, so find the job whose record point is running.
-    let out = Command::new("squeue")
+    let out = cmd("squeue")
         .args(["-h", "-o", "%A %.200j"])
         .output()
         .ok()?;
@@ -318,7 +339,7 @@ fn slurm_preemption_and_cancellation_lose_nothing_and_change_no_bit() {
     let t0 = Instant::now();
     let t = TmpDir::new("slurm");
     let scratch = Path::new(env!("CARGO_TARGET_TMPDIR")).join("slurm-cluster");
-    let up = sh(Command::new("bash")
+    let up = sh(cmd("bash")
         .arg(repo().join("tests/cluster/slurm-up.sh"))
         .arg(&scratch));
     let _cluster = Cluster(scratch.clone());
@@ -326,8 +347,8 @@ fn slurm_preemption_and_cancellation_lose_nothing_and_change_no_bit() {
         .strip_prefix("export SLURM_CONF=")
         .expect("slurm-up.sh prints the SLURM_CONF line")
         .to_string();
-    std::env::set_var("SLURM_CONF", &conf);
-    std::env::set_var(
+    set_env("SLURM_CONF", conf.clone());
+    set_env(
         "PATH",
         format!("{}:/usr/sbin:/sbin", std::env::var("PATH").unwrap()),
     );
@@ -342,8 +363,11 @@ fn slurm_preemption_and_cancellation_lose_nothing_and_change_no_bit() {
         "[[cluster]]\nname = \"chanmix-test\"\nidentify.by_environment = [\"CHANMIX_ROW_CLUSTER\", \"chanmix-test\"]\nscheduler = \"slurm\"\n[[cluster.partition]]\nname = \"test\"\nmaximum_cpus_per_job = 2\n",
     )
     .unwrap();
-    std::env::set_var("CHANMIX_ROW_CLUSTER", "chanmix-test");
-    std::env::set_var("CHANMIX_RATE_FILE", rate_file(&t));
+    set_env("CHANMIX_ROW_CLUSTER", "chanmix-test");
+    set_env(
+        "CHANMIX_RATE_FILE",
+        rate_file(&t).to_string_lossy().into_owned(),
+    );
     let ws = t.join("quick");
     chanmix(
         &t,
@@ -380,8 +404,8 @@ fn slurm_preemption_and_cancellation_lose_nothing_and_change_no_bit() {
     assert_ne!(ja, jb);
     std::thread::sleep(Duration::from_millis(1500));
     // Preempt A, cancel B, mid-run.
-    sh(Command::new("scontrol").args(["requeue", &ja]));
-    sh(Command::new("scancel").args(["--signal=TERM", "--full", &jb]));
+    sh(cmd("scontrol").args(["requeue", &ja]));
+    sh(cmd("scancel").args(["--signal=TERM", "--full", &jb]));
     wait_for(60, "both first points stopped", || {
         state_of(&a[0]) == "stopped" && state_of(&b[0]) == "stopped"
     });
