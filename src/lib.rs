@@ -30,10 +30,10 @@
 // implement; iterator rewrites would obscure them.
 #![allow(clippy::needless_range_loop)]
 
-// In data-path order, each module using only those above it (the error
-// vocabulary first: it defines every error family and imports nothing of
-// the library; the output protocol is used by every layer that writes);
-// rustfmt.toml keeps this order (reorder_modules = false).
+// In data-path order, each module using only those above it (number
+// formatting first, then the error vocabulary, which defines every error
+// family and uses nothing else of the library); rustfmt.toml keeps this
+// order (reorder_modules = false).
 /// Numbers as text: one way per kind of output (tables, files, messages).
 pub mod text;
 /// Errors of the whole library, and their exit codes.
