@@ -78,6 +78,8 @@ pub struct Outcome {
     pub seconds: f64,
     /// Steps run.
     pub steps: u64,
+    /// What the multistep integrator did (`None` for the fixed step).
+    pub multistep: Option<crate::sim::MultistepStats>,
 }
 
 /// Runs `cfg` for `n` steps.
@@ -94,10 +96,12 @@ pub fn simulate(cfg: &RunConfig, n: u64, pb: &ProgressBar) -> Result<Outcome> {
     }
     pb.finish_and_clear();
     let seconds = t0.elapsed().as_secs_f64();
+    let ms = (!cfg.numerics.integrator.is_fixed()).then(|| sim.multistep_stats());
     Ok(Outcome {
         diagnostics: sim.diagnostics(),
         seconds,
         steps: n,
+        multistep: ms,
     })
 }
 
@@ -154,6 +158,17 @@ pub fn run(a: RunArgs) -> Result<()> {
         out.steps as f64 / out.seconds,
         out.steps as f64 * np / out.seconds
     );
+    if let Some(m) = &out.multistep {
+        eprintln!(
+            "multistep: {} coarse steps of up to {} steps; on the fine step at a coarse step's start {:.2} % of the particles ({:.2} % for a wall, the outlet or a fast reach), {} promoted; fine-step work {:.2} % of the fixed step's",
+            m.coarse_steps,
+            cfg.coarse_steps(),
+            100.0 * m.fine_fraction(),
+            100.0 * m.fine_for_boundary as f64 / (m.particles as f64).max(1.0),
+            m.promoted,
+            100.0 * m.fine_work_fraction()
+        );
+    }
     print_diagnostics(&out.diagnostics, cfg.material.radius);
     Ok(())
 }

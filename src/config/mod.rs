@@ -252,7 +252,53 @@ pub struct NumericsConfig {
     /// Verlet-list skin in particle radii. It changes speed only, never results.
     #[serde(default = "skin")]
     pub skin: f64,
+    /// The integrator: `"fixed"` (every particle takes dt at every step, the
+    /// default) or `"multistep"` (individual time steps: a particle takes
+    /// dt only near a contact, a wall or the outlet, and otherwise flies
+    /// freely, in closed form, for up to `coarse_steps` steps). Left out of
+    /// a fixed-step configuration's text, so that its hash, and every
+    /// recording made before the choice existed, stay what they were.
+    #[serde(default, skip_serializing_if = "Integrator::is_fixed")]
+    pub integrator: Integrator,
+    /// The multistep integrator's coarse step in DEM steps: the longest free
+    /// flight between two synchronised steps (default
+    /// [`DEFAULT_COARSE_STEPS`]). Only with `integrator = "multistep"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coarse_steps: Option<u64>,
 }
+
+/// How the particles are advanced in time.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum Integrator {
+    /// Velocity Verlet with one step dt for every particle (the paper's).
+    #[default]
+    Fixed,
+    /// Individual time steps: velocity Verlet with dt for the particles
+    /// within reach of a contact, a side wall or the outlet within the
+    /// coarse step, the exact solution of free flight under drag for the
+    /// others (`sim/multistep.rs`).
+    Multistep,
+}
+
+impl Integrator {
+    /// Whether this is the default fixed step (then it is not written out).
+    pub fn is_fixed(&self) -> bool {
+        *self == Integrator::Fixed
+    }
+
+    /// The name used in the configuration.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Integrator::Fixed => "fixed",
+            Integrator::Multistep => "multistep",
+        }
+    }
+}
+
+/// The multistep integrator's default coarse step [DEM steps] (see
+/// BENCHMARKS.md "Individual time steps" for the measurement behind it).
+pub const DEFAULT_COARSE_STEPS: u64 = 64;
 
 fn yes() -> bool {
     true
@@ -736,6 +782,24 @@ impl RunConfig {
             let te = self.derived().t_eta;
             ((0.1 * te / self.numerics.dt).floor() as u64).max(1)
         })
+    }
+
+    /// The multistep integrator's coarse step in DEM steps (1 for the fixed
+    /// step, where every step is synchronised).
+    pub fn coarse_steps(&self) -> u64 {
+        match self.numerics.integrator {
+            Integrator::Fixed => 1,
+            Integrator::Multistep => self.numerics.coarse_steps.unwrap_or(DEFAULT_COARSE_STEPS),
+        }
+    }
+
+    /// The first step at or after `step` at which every particle is
+    /// synchronised by construction, wherever the run started: a multiple
+    /// of the coarse step (every step for the fixed integrator). A run's end
+    /// is rounded up to one, so that a run extended from its end takes the
+    /// same steps as a longer run.
+    pub fn synchronised_at_or_after(&self, step: u64) -> u64 {
+        step.next_multiple_of(self.coarse_steps())
     }
 
     /// Insertion density limit of random non-overlapping insertion

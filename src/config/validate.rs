@@ -57,6 +57,9 @@ const MIN_DT: f64 = 1e-9;
 /// The most tracer steps a burn-in may take before the first DEM step.
 const MAX_BURN_IN_STEPS: f64 = 1e8;
 
+/// The longest coarse step of the multistep integrator [DEM steps].
+pub const MAX_COARSE_STEPS: u64 = 1 << 20;
+
 /// The largest Verlet skin [particle radii]. The skin never changes a
 /// result; it trades list rebuilds (one whenever a particle has moved
 /// skin/2) for candidates, about rho_v (2 + skin)^D per particle. The speed
@@ -380,6 +383,23 @@ impl RunConfig {
                 )
             };
             return Err(range_err("numerics.skin", num(skin), why));
+        }
+        match (self.numerics.integrator, self.numerics.coarse_steps) {
+            (super::Integrator::Fixed, Some(m)) => {
+                return Err(range_err(
+                    "numerics.coarse_steps",
+                    m,
+                    "is only used by the multistep integrator: set numerics.integrator = \"multistep\" or leave it out",
+                ))
+            }
+            (super::Integrator::Multistep, Some(m)) if !(1..=MAX_COARSE_STEPS).contains(&m) => {
+                return Err(range_err(
+                    "numerics.coarse_steps",
+                    m,
+                    format!("must be between 1 and {MAX_COARSE_STEPS} DEM steps (a free flight longer than that saves nothing: every recorded cadence and tracer update ends one)"),
+                ))
+            }
+            _ => {}
         }
         if self.physics.contacts {
             let cells = self.neighbour_cells();

@@ -116,6 +116,7 @@ impl Recording {
     pub fn create(out: &Path, cfg: &RunConfig, target: u64, opts: RecordOptions) -> Result<Self> {
         let mut warnings = cfg.validate(true)?;
         check_steps("steps", target)?;
+        let target = cfg.synchronised_at_or_after(target);
         warnings.extend(cfg.check_cost(target, rayon::current_num_threads(), opts.force)?);
         let meta = run_meta(cfg, target)?;
         let mut obs = Observer::of(cfg)?;
@@ -258,9 +259,12 @@ impl Recording {
 
     /// Steps the run to `step` (at most the target), writing every observed
     /// message; `progress` gets the step every 1000 steps. Returns early,
-    /// after finishing the current step, when a stop is requested.
+    /// after finishing the current step, when a stop is requested. With the
+    /// multistep integrator, `step` and the stop are carried to the next
+    /// synchronised step (`RunConfig::synchronised_at_or_after`).
     pub fn run_until(&mut self, step: u64, progress: &mut dyn FnMut(u64)) -> Result<RunOutcome> {
         let target = self.target;
+        let step = self.cfg.synchronised_at_or_after(step);
         let (obs, writer) = (&mut self.obs, &mut self.writer);
         let (stop, deadline) = (&self.opts.stop, &self.opts.deadline);
         let mut reason = None;
@@ -276,7 +280,9 @@ impl Recording {
             if s == target {
                 return Ok(Flow::Continue);
             }
-            reason = stop.as_ref().and_then(StopFlag::requested);
+            if reason.is_none() {
+                reason = stop.as_ref().and_then(StopFlag::requested);
+            }
             polls += 1;
             if reason.is_none() && polls.is_multiple_of(DEADLINE_POLL_STEPS) {
                 reason = deadline
@@ -284,7 +290,7 @@ impl Recording {
                     .filter(|d| d.passed())
                     .map(|d| StopReason::WallTime(d.source.clone()));
             }
-            Ok(if reason.is_some() {
+            Ok(if reason.is_some() && sim.synchronised() {
                 Flow::Break
             } else {
                 Flow::Continue

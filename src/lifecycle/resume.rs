@@ -191,6 +191,7 @@ fn resume_until(s: &Scan, until: Until, from: u64, cfg: &RunConfig) -> Result<u6
             target.max(last_ck) + steps.round() as u64
         }
     };
+    let u = cfg.synchronised_at_or_after(u);
     check_steps("the resumed run's last step", u)?;
     if u < from {
         return Err(OutOfRange::new(

@@ -58,6 +58,17 @@ impl AnySim {
         on_sim!(self, s => s.run(n))
     }
 
+    /// Whether every particle is at the current step (see
+    /// [`Simulation::synchronised`]): where a run may stop or checkpoint.
+    pub fn synchronised(&self) -> bool {
+        on_sim!(self, s => s.synchronised())
+    }
+
+    /// What the multistep integrator did (zero for the fixed step).
+    pub fn multistep_stats(&self) -> super::MultistepStats {
+        on_sim!(self, s => s.multistep_stats())
+    }
+
     /// Current step.
     pub fn step_index(&self) -> u64 {
         on_sim!(self, s => s.step_index())

@@ -22,7 +22,7 @@ use crate::rng::{Purpose, Stream};
 /// Attempts per owed particle and step.
 pub const INSERT_TRIES: usize = 16;
 
-fn species_of(y: f64, ly: f64) -> u8 {
+pub(super) fn species_of(y: f64, ly: f64) -> u8 {
     if y < 0.5 * ly {
         1
     } else {
@@ -30,7 +30,7 @@ fn species_of(y: f64, ly: f64) -> u8 {
     }
 }
 
-fn tracer_for(seed: u64, id: u64, pool: usize) -> u32 {
+pub(super) fn tracer_for(seed: u64, id: u64, pool: usize) -> u32 {
     if pool == 0 {
         0
     } else {

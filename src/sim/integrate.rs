@@ -8,11 +8,23 @@ use super::*;
 
 /// How a particle blew up in a drift.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Escape {
+pub(super) enum Escape {
     /// It crossed a side wall and its reflection (moved more than the box width).
     ThroughWall,
     /// Its position or velocity is not finite.
     NonFinite,
+}
+
+impl Escape {
+    /// What happened, for [`SimError::BlowUp`].
+    pub(super) fn what(self) -> &'static str {
+        match self {
+            Escape::ThroughWall => {
+                "left the domain through a side wall (moved more than the box width in one step)"
+            }
+            Escape::NonFinite => "has a non-finite position or velocity",
+        }
+    }
 }
 
 /// Outcome of the drift pass over a chunk.
@@ -132,7 +144,11 @@ impl<const D: usize> DriftCtx<'_, D> {
 /// Reflects a position (and velocity) at the side walls y = 0, L_y (and
 /// z = 0, L_z); whether it hit one.
 #[inline(always)]
-fn reflect<const D: usize>(x: &mut Vector<D>, v: &mut Vector<D>, lengths: &[f64; D]) -> bool {
+pub(super) fn reflect<const D: usize>(
+    x: &mut Vector<D>,
+    v: &mut Vector<D>,
+    lengths: &[f64; D],
+) -> bool {
     let mut hit = false;
     for d in 1..D {
         let l = lengths[d];
@@ -153,7 +169,11 @@ fn reflect<const D: usize>(x: &mut Vector<D>, v: &mut Vector<D>, lengths: &[f64;
 /// finite). A non-finite velocity makes the position non-finite in the very
 /// drift, so checking positions catches both.
 #[inline(always)]
-fn escaped<const D: usize>(x: &Vector<D>, v: &Vector<D>, lengths: &[f64; D]) -> Option<Escape> {
+pub(super) fn escaped<const D: usize>(
+    x: &Vector<D>,
+    v: &Vector<D>,
+    lengths: &[f64; D],
+) -> Option<Escape> {
     let mut inside = x[0].is_finite();
     for d in 1..D {
         inside &= x[d] >= 0.0 && x[d] <= lengths[d];
@@ -257,10 +277,7 @@ impl<const D: usize> Simulation<D> {
             return Err(SimError::BlowUp {
                 step,
                 id,
-                what: match kind {
-                    Escape::ThroughWall => "left the domain through a side wall (moved more than the box width in one step)".into(),
-                    Escape::NonFinite => "has a non-finite position or velocity".into(),
-                },
+                what: kind.what().into(),
             });
         }
         self.state.counters.wall_hits += out.walls;

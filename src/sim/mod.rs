@@ -18,6 +18,7 @@ pub mod contact;
 pub mod drag;
 mod forces;
 mod integrate;
+pub mod multistep;
 pub mod neighbor;
 pub mod setup;
 pub mod state;
@@ -27,6 +28,7 @@ use crate::config::{Initial, RunConfig};
 use crate::math::Vector;
 pub use any::{AnySim, Flow};
 use contact::{FixedForce, OVERLAP_SCALE};
+pub use multistep::{free_flight, MultistepSetup, MultistepStats};
 use neighbor::{BlockList, CellGrid};
 use rayon::prelude::*;
 pub use setup::Setup;
@@ -78,6 +80,14 @@ struct Work<const D: usize> {
     fluid: Vec<Vector<D>>,
     /// Whether `fluid` matches the particles and the pool.
     fluid_ok: bool,
+    /// The multistep integrator's open coarse step (`None` when every
+    /// particle is at the current step).
+    coarse: Option<multistep::Coarse<D>>,
+    /// What the multistep integrator did.
+    ms_stats: MultistepStats,
+    /// The synchronised view of the state between synchronised steps
+    /// (what `state()` returns then).
+    view: Option<State<D>>,
 }
 
 /// Wall time spent in each phase of the step, for `chanmix bench`'s
@@ -117,6 +127,9 @@ impl<const D: usize> Default for Work<D> {
             timing: None,
             fluid: Vec::new(),
             fluid_ok: false,
+            coarse: None,
+            ms_stats: MultistepStats::default(),
+            view: None,
         }
     }
 }
@@ -250,19 +263,32 @@ impl<const D: usize> Simulation<D> {
 
     /// The state in canonical form: dead particles dropped (id order kept),
     /// the owed half kick applied, so velocities are at the full step.
+    ///
+    /// Between the multistep integrator's synchronised steps, the state
+    /// that a synchronisation at this step would give (see
+    /// `multistep::synchronised_view`); the run is not changed.
     pub fn state(&mut self) -> &State<D> {
+        if let Some(v) = self.synchronised_view() {
+            return self.work.view.insert(v);
+        }
         self.canonical();
         &self.state
     }
 
-    /// Consumes the simulation, returning its canonical state.
+    /// Consumes the simulation, returning its canonical state (see `state`).
     pub fn into_state(mut self) -> State<D> {
+        if let Some(v) = self.synchronised_view() {
+            return v;
+        }
         self.canonical();
         self.state
     }
 
     /// Particles in the box (alive).
     pub fn particle_count(&self) -> usize {
+        if let Some(n) = self.coarse_particle_count() {
+            return n;
+        }
         self.state.particles.len() - self.work.dead
     }
 
@@ -420,6 +446,9 @@ impl<const D: usize> Simulation<D> {
 
     /// One step (see the module doc for the order).
     pub fn step(&mut self) -> Result<(), SimError> {
+        if self.setup.multistep.is_some() {
+            return self.multistep();
+        }
         let timed = self.work.timing.is_some();
         let mut clock = timed.then(std::time::Instant::now);
         // Adds the time since the last lap to one phase's total.
@@ -474,6 +503,16 @@ impl<const D: usize> Simulation<D> {
     /// without canonicalising it: a recording takes diagnostics every
     /// window, and compaction would cost a neighbour-list rebuild each time.
     pub fn diagnostics(&mut self) -> Diagnostics {
+        if let Some(v) = self.synchronised_view() {
+            return Diagnostics {
+                step: v.step,
+                time: v.step as f64 * self.setup.dt,
+                species: v.species_counts(),
+                counters: v.counters.clone(),
+                kinetic_energy: v.kinetic_energy(self.setup.mass),
+                state_hash: v.hash_hex(),
+            };
+        }
         let (mass, dt) = (self.setup.mass, self.setup.dt);
         let st = &self.state;
         let alive = Some(self.work.alive.as_slice());
@@ -533,6 +572,9 @@ impl<const D: usize> Simulation<D> {
     /// Calls `f(species, position)` for every particle in the box, in
     /// storage order, without compacting (observers sample often).
     pub fn for_each_alive(&self, mut f: impl FnMut(u8, &Vector<D>)) {
+        if self.for_each_alive_in_coarse(&mut f) {
+            return;
+        }
         let p = &self.state.particles;
         for ((&alive, &species), x) in self.work.alive.iter().zip(&p.species).zip(&p.pos) {
             if alive {

@@ -41,6 +41,8 @@ pub struct Setup<const D: usize> {
     pub skin: f64,
     /// Parameters derived from R_lambda.
     pub derived: Derived,
+    /// The multistep integrator's constants, or `None` for the fixed step.
+    pub multistep: Option<super::multistep::MultistepSetup>,
 }
 
 impl<const D: usize> Setup<D> {
@@ -85,6 +87,7 @@ impl<const D: usize> Setup<D> {
             },
             skin: cfg.numerics.skin * m.radius,
             derived,
+            multistep: multistep_setup(cfg, sde_every),
         }
     }
 
@@ -92,4 +95,34 @@ impl<const D: usize> Setup<D> {
     pub fn tracer_h(&self) -> f64 {
         self.sde_every as f64 * self.dt
     }
+}
+
+/// The multistep constants of a validated configuration: its coarse step and
+/// the cadences whose multiples are synchronised steps (see `multistep`).
+fn multistep_setup(cfg: &RunConfig, sde_every: u64) -> Option<super::multistep::MultistepSetup> {
+    if cfg.numerics.integrator.is_fixed() {
+        return None;
+    }
+    let mut sync = vec![cfg.coarse_steps()];
+    if cfg.turbulence.enabled {
+        sync.push(sde_every);
+    }
+    // (A validated configuration's cadences resolve.)
+    if let Ok(c) = cfg.cadences() {
+        sync.extend([
+            c.checkpoint_every,
+            c.slice_window,
+            c.frame_every,
+            c.tracer_frame_every,
+        ]);
+        sync.extend(c.foxglove_every);
+    }
+    sync.retain(|&c| c > 0);
+    sync.sort_unstable();
+    sync.dedup();
+    Some(super::multistep::MultistepSetup {
+        coarse: cfg.coarse_steps(),
+        sync,
+        reach_factor: 1.0,
+    })
 }

@@ -1,0 +1,1193 @@
+//! The multistep integrator (individual time steps, `numerics.integrator =
+//! "multistep"`): a particle takes the DEM step dt only while it is within
+//! reach of a contact, a side wall or the outlet; the others fly freely
+//! under drag, in closed form, through a *coarse step* of up to
+//! `numerics.coarse_steps` DEM steps.
+//!
+//! # One coarse step, from a synchronised step b to the next one e
+//! 1. Tracers: at a multiple of `sde_every` the pool advances, as in the
+//!    fixed step (coarse steps end at every tracer update, so the fluid
+//!    velocity of a free particle is constant through its flight).
+//! 2. Classification, from the state at b (every particle synchronised,
+//!    velocities at the full step). With H = (e - b) dt, a particle's drag
+//!    acceleration a_i bounds its velocity change (under drag toward a
+//!    constant u, |u - v| only shrinks, so |dv/dt| <= a_i at all times), and
+//!    so its displacement: |x_i(t) - x_i(b) - v_i(b) t| <= a_i t^2 / 2. A
+//!    pair can then close by at most
+//!    `rho_ij = |v_i(b) - v_j(b)| H + (a_i + a_j) H^2 / 2`
+//!    in the coarse step, and a particle is put on the fine step when, for
+//!    some j, `|x_i(b) - x_j(b)| < 2r + rho_ij` (a contact now or possible),
+//!    or when its own reach could take it to a side wall, past the outlet
+//!    or behind the inlet, or beyond `MAX_REACH_RADII` radii (which keeps
+//!    the search grid small). Two free particles therefore cannot touch
+//!    before e: the bound is a theorem of the drag law, not a tolerance.
+//! 3. Fine steps s = b .. e-1 for the particles on the fine step only, in
+//!    the fixed step's order and with its contact law: half kick, drift,
+//!    side walls (a new tracer), outflow; then each free particle that now
+//!    overlaps a fine-step particle joins the fine step at its exact
+//!    free-flight position (*promotion*; the contact begins at the first
+//!    step with an overlap, as in the fixed step); the inflow (the same
+//!    rate, streams and positions per step as the fixed step); contact
+//!    forces among the fine-step particles (fixed-point sums, so no order
+//!    or thread count matters) and drag; second half kick.
+//! 4. At e, each free particle takes its closed-form position and velocity
+//!    at H, and the fine-step particles are written back: the state is
+//!    synchronised again, in id order, with the removed particles dropped.
+//!
+//! Free flight under a constant fluid velocity u has a closed form: with
+//! w = v - u, quadratic drag gives dw/dt = -beta |w| w, so w keeps its
+//! direction and |w| = |w0| / (1 + beta |w0| t), and
+//! x(t) = x0 + u t + w0 ln(1 + beta |w0| t) / (beta |w0|); Stokes drag
+//! gives w = w0 e^{-t/tau} and x(t) = x0 + u t + w0 tau (1 - e^{-t/tau}).
+//! They are evaluated with `libm` (log1p, expm1), the same bits everywhere.
+//!
+//! Synchronised steps are the multiples of the coarse step, of
+//! `sde_every` and of every recorded cadence except the sampling one:
+//! checkpoints, windows, frames, tracer frames and Foxglove frames. A run's
+//! end is rounded up to a multiple of the coarse step and a stop waits for
+//! the next synchronised step, so that a run stopped, resumed or extended
+//! takes the same coarse steps as one run straight through. The `/slices`
+//! samples, and any observation between synchronised steps (an export or
+//! an analysis that re-simulates at its own cadence), see each free
+//! particle at its closed-form position at that step: the very numbers a
+//! synchronisation there would give, without changing the run.
+
+use super::drag::Drag;
+use super::*;
+use crate::rng::{Purpose, Stream};
+
+/// The multistep constants of a run (in [`Setup`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MultistepSetup {
+    /// The coarse step [DEM steps].
+    pub coarse: u64,
+    /// Cadences [DEM steps] whose multiples are synchronised steps (the
+    /// coarse step, the tracer update, the recorded cadences).
+    pub sync: Vec<u64>,
+    /// Multiplies every reach bound: 1 is the bound as stated in the module
+    /// documentation. Only a test sets another value, to show that a weaker
+    /// bound misses contacts.
+    pub reach_factor: f64,
+}
+
+impl MultistepSetup {
+    /// The first synchronised step after `step`.
+    pub fn next_sync(&self, step: u64) -> u64 {
+        self.sync
+            .iter()
+            .map(|&c| (step / c + 1) * c)
+            .min()
+            .unwrap_or(step + 1)
+    }
+}
+
+/// The largest distance [particle radii] that a free particle may move
+/// (relative to the mean flow) in one coarse step; a faster one takes the
+/// fine step. It sets the search grid's cell side, 2r + 2 reaches.
+pub const MAX_REACH_RADII: f64 = 0.5;
+
+/// Compact index of a particle that flies freely.
+const FREE: u32 = u32::MAX;
+
+/// What the multistep integrator did (for `chanmix bench` and the
+/// measurements of BENCHMARKS.md; never part of the state).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct MultistepStats {
+    /// Coarse steps taken.
+    pub coarse_steps: u64,
+    /// Sum over coarse steps of the particles at their start.
+    pub particles: u64,
+    /// Sum over coarse steps of the particles put on the fine step at their start.
+    pub fine_at_start: u64,
+    /// ... of them, for a wall, the outlet, the inlet or a large reach.
+    pub fine_for_boundary: u64,
+    /// Free particles that joined the fine step in a coarse step (promotions).
+    pub promoted: u64,
+    /// Particle-steps taken with the fine step (inserted particles included).
+    pub fine_particle_steps: u64,
+    /// DEM steps covered.
+    pub steps: u64,
+}
+
+impl MultistepStats {
+    /// The fraction of particles on the fine step at a coarse step's start.
+    pub fn fine_fraction(&self) -> f64 {
+        self.fine_at_start as f64 / (self.particles as f64).max(1.0)
+    }
+
+    /// Particle-steps taken with dt over all particle-steps: the share of
+    /// the fixed step's work that is left.
+    pub fn fine_work_fraction(&self) -> f64 {
+        let all = self.particles as f64 / (self.coarse_steps as f64).max(1.0) * self.steps as f64;
+        self.fine_particle_steps as f64 / all.max(1.0)
+    }
+}
+
+/// The particles on the fine step during a coarse step.
+#[derive(Debug, Default)]
+struct Fine<const D: usize> {
+    p: Particles<D>,
+    /// Index in the main arrays (`FREE` for a particle inserted during this
+    /// coarse step, which is appended at its end).
+    main: Vec<u32>,
+    /// Fluid velocity <u_s> e_x + u_t of its tracer.
+    fluid: Vec<Vector<D>>,
+    alive: Vec<bool>,
+}
+
+impl<const D: usize> Fine<D> {
+    fn push_from(&mut self, p: &Particles<D>, i: usize, main: u32, fluid: Vector<D>) {
+        self.p.id.push(p.id[i]);
+        self.p.species.push(p.species[i]);
+        self.p.tracer.push(p.tracer[i]);
+        self.p.pos.push(p.pos[i]);
+        self.p.vel.push(p.vel[i]);
+        self.p.acc.push(p.acc[i]);
+        self.p.entry_step.push(p.entry_step[i]);
+        self.p.entry_pos.push(p.entry_pos[i]);
+        self.p.reflections.push(p.reflections[i]);
+        self.main.push(main);
+        self.fluid.push(fluid);
+        self.alive.push(true);
+    }
+}
+
+/// A coarse step in progress (see the module documentation).
+#[derive(Debug)]
+pub(super) struct Coarse<const D: usize> {
+    /// Its first step b and its end e (synchronised steps).
+    start: u64,
+    end: u64,
+    /// Per main particle: its index in `fine`, or `FREE`.
+    slot: Vec<u32>,
+    /// Per main particle: the fluid velocity of its tracer.
+    fluid: Vec<Vector<D>>,
+    /// Per main particle: the bound of its drag acceleration [m/s^2].
+    acc_bound: Vec<f64>,
+    /// The main particles' positions at b, by cells.
+    grid: CellGrid<D>,
+    fine: Fine<D>,
+    /// Fine-step particles sorted by their cell of side 2r (rebuilt every
+    /// fine step): (cell key, index in `fine`).
+    keys: Vec<(u64, u32)>,
+    removed: usize,
+}
+
+/// Closed-form free flight for time `t` under the drag `drag` toward the
+/// constant fluid velocity `u`, from position `x0` and velocity `v0`: the
+/// position and the velocity at `t` (see the module documentation).
+#[inline]
+pub fn free_flight<const D: usize>(
+    drag: &Drag,
+    u: &Vector<D>,
+    x0: &Vector<D>,
+    v0: &Vector<D>,
+    t: f64,
+) -> (Vector<D>, Vector<D>) {
+    match *drag {
+        Drag::Quadratic { beta } => {
+            let w0 = v0 - u;
+            let k = beta * libm::sqrt(w0.dot(&w0));
+            if k == 0.0 {
+                return (x0 + u * t, *u);
+            }
+            let kt = k * t;
+            (x0 + u * t + w0 * (libm::log1p(kt) / k), u + w0 / (1.0 + kt))
+        }
+        Drag::Stokes { inv_tau } => {
+            let w0 = v0 - u;
+            // e^{-t/tau} - 1, exact near t = 0.
+            let e = libm::expm1(-t * inv_tau);
+            (x0 + u * t - w0 * (e / inv_tau), u + w0 * (1.0 + e))
+        }
+        Drag::None => (x0 + v0 * t, *v0),
+    }
+}
+
+fn norm<const D: usize>(v: &Vector<D>) -> f64 {
+    libm::sqrt(v.dot(v))
+}
+
+impl<const D: usize> Simulation<D> {
+    /// Whether every particle is at the current step (always, for the fixed
+    /// step; between coarse steps, for the multistep integrator). Only a
+    /// synchronised state can be checkpointed or stopped at.
+    pub fn synchronised(&self) -> bool {
+        self.work.coarse.is_none()
+    }
+
+    /// What the multistep integrator did so far (zero for the fixed step).
+    pub fn multistep_stats(&self) -> MultistepStats {
+        self.work.ms_stats
+    }
+
+    /// One DEM step of the multistep integrator: starts a coarse step at a
+    /// synchronised step, advances the fine-step particles, and ends the
+    /// coarse step at its last step.
+    pub(super) fn multistep(&mut self) -> Result<(), SimError> {
+        if self.work.coarse.is_none() {
+            self.begin_coarse();
+        }
+        self.fine_step()?;
+        self.state.step += 1;
+        self.work.ms_stats.steps += 1;
+        let end = self.work.coarse.as_ref().map(|c| c.end);
+        if end == Some(self.state.step) {
+            self.end_coarse();
+        }
+        Ok(())
+    }
+
+    fn ms(&self) -> &MultistepSetup {
+        self.setup
+            .multistep
+            .as_ref()
+            .expect("the multistep integrator has its setup")
+    }
+
+    /// The fluid velocity <u_s> e_x + u_t of tracer `t`.
+    fn fluid_of(&self, t: u32) -> Vector<D> {
+        let mut u = Vector::<D>::zeros();
+        u[0] = self.setup.mean_velocity;
+        if self.setup.turbulence.is_some() && !self.state.tracers.vel.is_empty() {
+            u += self.state.tracers.vel[t as usize];
+        }
+        u
+    }
+
+    /// Steps 1-2 of the module documentation.
+    fn begin_coarse(&mut self) {
+        let step = self.state.step;
+        if let Some(p) = &self.setup.turbulence {
+            if step.is_multiple_of(self.setup.sde_every) {
+                self.state
+                    .tracers
+                    .step(p, self.setup.seed, self.setup.tracer_h());
+            }
+        }
+        // (Id order, velocities at the full step: the fixed step's
+        // initial forces may have sorted the particles by cell.)
+        self.canonical();
+        let ms = self.ms().clone();
+        let end = ms.next_sync(step);
+        let s = &self.setup;
+        let h = (end - step) as f64 * s.dt;
+        let f = ms.reach_factor;
+        let cap = MAX_REACH_RADII * s.radius;
+        let sigma = 2.0 * s.radius;
+        let mean = s.mean_velocity;
+        let lengths = s.lengths;
+        let contacts = s.contact.is_some();
+        let n = self.state.particles.len();
+        let tvel = &self.state.tracers.vel;
+        let turbulent = s.turbulence.is_some() && !tvel.is_empty();
+        let fluid: Vec<Vector<D>> = self
+            .state
+            .particles
+            .tracer
+            .par_iter()
+            .with_min_len(4096)
+            .map(|&t| {
+                let mut u = Vector::<D>::zeros();
+                u[0] = mean;
+                if turbulent {
+                    u += tvel[t as usize];
+                }
+                u
+            })
+            .collect();
+        let p = &self.state.particles;
+        let drag = s.drag;
+        let acc_bound: Vec<f64> = (0..n)
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|i| norm(&drag.accel(&fluid[i], &p.vel[i])))
+            .collect();
+        // Forced onto the fine step: a reach beyond the cap, or a side wall,
+        // the outlet or the inlet within reach.
+        let forced: Vec<bool> = (0..n)
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|i| {
+                let (x, v) = (&p.pos[i], &p.vel[i]);
+                let curve = 0.5 * acc_bound[i] * h * h;
+                let mut rel = *v;
+                rel[0] -= mean;
+                let reach = f * (norm(&rel) * h + curve);
+                let disp = f * (norm(v) * h + curve);
+                let mut near = reach > cap || x[0] + disp > lengths[0] || x[0] - disp < 0.0;
+                for d in 1..D {
+                    near |= x[d] - disp < 0.0 || x[d] + disp > lengths[d];
+                }
+                near
+            })
+            .collect();
+        let mut grid = CellGrid::new(lengths, sigma + 2.0 * cap);
+        grid.fill(&p.pos, None);
+        let fine_flag: Vec<bool> = (0..n)
+            .into_par_iter()
+            .with_min_len(1024)
+            .map(|i| {
+                if forced[i] {
+                    return true;
+                }
+                if !contacts {
+                    return false;
+                }
+                let (xi, vi, ai) = (&p.pos[i], &p.vel[i], acc_bound[i]);
+                let mut hit = false;
+                grid.for_each_near(xi, |j| {
+                    let j = j as usize;
+                    if hit || j == i || forced[j] {
+                        return;
+                    }
+                    let rho = f * (norm(&(vi - p.vel[j])) * h + 0.5 * (ai + acc_bound[j]) * h * h);
+                    let d = xi - p.pos[j];
+                    let reach = sigma + rho;
+                    if d.dot(&d) < reach * reach {
+                        hit = true;
+                    }
+                });
+                hit
+            })
+            .collect();
+        let mut fine = Fine::default();
+        let mut slot = vec![FREE; n];
+        let mut boundary = 0u64;
+        for i in 0..n {
+            if fine_flag[i] {
+                slot[i] = fine.main.len() as u32;
+                fine.push_from(p, i, i as u32, fluid[i]);
+                boundary += u64::from(forced[i]);
+            }
+        }
+        let st = &mut self.work.ms_stats;
+        st.coarse_steps += 1;
+        st.particles += n as u64;
+        st.fine_at_start += fine.main.len() as u64;
+        st.fine_for_boundary += boundary;
+        self.work.coarse = Some(Coarse {
+            start: step,
+            end,
+            slot,
+            fluid,
+            acc_bound,
+            grid,
+            fine,
+            keys: Vec::new(),
+            removed: 0,
+        });
+    }
+
+    /// Step 3 of the module documentation, for the step `self.state.step`.
+    fn fine_step(&mut self) -> Result<(), SimError> {
+        let mut c = self.work.coarse.take().expect("a coarse step is open");
+        let r = self.fine_step_in(&mut c);
+        self.work.coarse = Some(c);
+        r
+    }
+
+    fn fine_step_in(&mut self, c: &mut Coarse<D>) -> Result<(), SimError> {
+        let f = self.ms().reach_factor;
+        let s = &self.setup;
+        let step = self.state.step;
+        let (dt, half) = (s.dt, 0.5 * s.dt);
+        let t = (step + 1 - c.start) as f64 * dt;
+        let lengths = s.lengths;
+        let seed = s.seed;
+        let pool = self.state.tracers.len() as u64;
+        let tvel = &self.state.tracers.vel;
+        let mean = s.mean_velocity;
+        let drag = s.drag;
+        // 3a. half kick, drift, side walls, outflow.
+        let fine = &mut c.fine;
+        let mut walls = 0u64;
+        let mut removed = 0u64;
+        let mut bad: Option<(u64, &'static str)> = None;
+        for k in 0..fine.main.len() {
+            if !fine.alive[k] {
+                continue;
+            }
+            let (x, v, a) = (&mut fine.p.pos[k], &mut fine.p.vel[k], &fine.p.acc[k]);
+            *v += *a * half;
+            *x += *v * dt;
+            let hit = super::integrate::reflect(x, v, &lengths);
+            let id = fine.p.id[k];
+            if hit || !x.iter().sum::<f64>().is_finite() {
+                if let Some(kind) = super::integrate::escaped(x, v, &lengths) {
+                    if bad.is_none_or(|(b, _)| id < b) {
+                        bad = Some((id, kind.what()));
+                    }
+                    continue;
+                }
+            }
+            if hit {
+                walls += 1;
+                fine.p.reflections[k] = fine.p.reflections[k].saturating_add(1);
+                if pool > 0 {
+                    let mut r = Stream::new(seed, Purpose::WallTracer, id, step);
+                    let tr = r.below(pool) as u32;
+                    fine.p.tracer[k] = tr;
+                    let mut u = tvel[tr as usize];
+                    u[0] += mean;
+                    fine.fluid[k] = u;
+                }
+            }
+            if x[0] > lengths[0] || x[0] < 0.0 {
+                fine.alive[k] = false;
+                x[0] = f64::INFINITY;
+                removed += 1;
+            }
+        }
+        if let Some((id, what)) = bad {
+            return Err(SimError::BlowUp {
+                step,
+                id,
+                what: what.into(),
+            });
+        }
+        self.state.counters.wall_hits += walls;
+        self.state.counters.removed += removed;
+        c.removed += removed as usize;
+        // 3b. promotions: free particles that overlap a fine-step particle.
+        let contacts = s.contact.is_some();
+        let sigma = 2.0 * s.radius;
+        let p = &self.state.particles;
+        if contacts {
+            let mut promote: Vec<u32> = Vec::new();
+            for k in 0..fine.main.len() {
+                if !fine.alive[k] {
+                    continue;
+                }
+                let xi = fine.p.pos[k];
+                let mut q = xi;
+                q[0] -= mean * t;
+                c.grid.for_each_near(&q, |j| {
+                    let ju = j as usize;
+                    if c.slot[ju] != FREE {
+                        return;
+                    }
+                    let pred = p.pos[ju] + p.vel[ju] * t;
+                    let d = xi - pred;
+                    let lim = sigma + f * 0.5 * c.acc_bound[ju] * t * t;
+                    if d.dot(&d) >= lim * lim {
+                        return;
+                    }
+                    let (xj, _) = free_flight(&drag, &c.fluid[ju], &p.pos[ju], &p.vel[ju], t);
+                    let d = xi - xj;
+                    if d.dot(&d) < sigma * sigma {
+                        promote.push(j);
+                    }
+                });
+            }
+            promote.sort_unstable();
+            promote.dedup();
+            for j in promote {
+                let ju = j as usize;
+                let u = c.fluid[ju];
+                let (x, _) = free_flight(&drag, &u, &p.pos[ju], &p.vel[ju], t);
+                // The velocity the force pass reads is the half-step one.
+                let (_, vh) = free_flight(&drag, &u, &p.pos[ju], &p.vel[ju], t - half);
+                c.slot[ju] = fine.main.len() as u32;
+                fine.push_from(p, ju, j, u);
+                let k = fine.main.len() - 1;
+                fine.p.pos[k] = x;
+                fine.p.vel[k] = vh;
+                self.work.ms_stats.promoted += 1;
+            }
+        }
+        // 3c. inflow.
+        self.ms_inflow(c, t);
+        // 3d. forces among the fine-step particles, and drag; 3e. kick.
+        let s = &self.setup;
+        let fine = &mut c.fine;
+        let inv_cell = 1.0 / (sigma * (1.0 + 1e-9));
+        let cell_of = |x: &Vector<D>| -> [i64; D] {
+            let mut k = [0i64; D];
+            for d in 0..D {
+                k[d] = libm::floor(x[d] * inv_cell) as i64;
+            }
+            k
+        };
+        let key_of = |k: &[i64; D]| -> u64 {
+            let mut h = 0u64;
+            for &v in k.iter() {
+                h = h.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (v as u64);
+            }
+            h
+        };
+        c.keys.clear();
+        for k in 0..fine.main.len() {
+            if fine.alive[k] {
+                c.keys.push((key_of(&cell_of(&fine.p.pos[k])), k as u32));
+            }
+        }
+        c.keys.sort_unstable();
+        let keys = &c.keys;
+        let law = s.contact;
+        let inv_m = 1.0 / s.mass;
+        let (pos, vel, ids) = (&fine.p.pos, &fine.p.vel, &fine.p.id);
+        let (alive, fluid) = (&fine.alive, &fine.fluid);
+        let m = fine.main.len();
+        let results: Vec<(Vector<D>, ContactStatsLite)> = (0..m)
+            .into_par_iter()
+            .with_min_len(256)
+            .map(|i| {
+                let mut st = ContactStatsLite::default();
+                if !alive[i] {
+                    return (Vector::<D>::zeros(), st);
+                }
+                let mut a = drag.accel(&fluid[i], &vel[i]);
+                if let Some(law) = law {
+                    let mut sum = FixedForce::<D>::default();
+                    let mut touched = false;
+                    let home = cell_of(&pos[i]);
+                    let mut visit = |cell: [i64; D]| {
+                        let key = key_of(&cell);
+                        let from = keys.partition_point(|e| e.0 < key);
+                        for &(kk, j) in &keys[from..] {
+                            if kk != key {
+                                break;
+                            }
+                            let j = j as usize;
+                            if j == i {
+                                continue;
+                            }
+                            let sign = if ids[i] < ids[j] { 1.0 } else { -1.0 };
+                            if let Some(pf) = law.pair(&pos[i], &pos[j], &vel[i], &vel[j], sign) {
+                                sum.add(&pf.f);
+                                touched = true;
+                                if ids[i] < ids[j] {
+                                    st.pairs += 1;
+                                    st.overlap_sum += ((pf.overlap * OVERLAP_SCALE) as u64) as u128;
+                                    st.overlap_max = st.overlap_max.max(pf.overlap);
+                                }
+                            }
+                        }
+                    };
+                    // The 3^D cells around the particle's own (a key may
+                    // stand for two cells far apart, which the pair law
+                    // then finds apart: a hash collision costs, never errs).
+                    let mut seen: [u64; 27] = [u64::MAX; 27];
+                    let mut nseen = 0;
+                    let mut off = [0i64; D];
+                    loop {
+                        let mut cell = home;
+                        for d in 0..D {
+                            cell[d] += off[d] - 1;
+                        }
+                        let key = key_of(&cell);
+                        if !seen[..nseen].contains(&key) {
+                            seen[nseen] = key;
+                            nseen += 1;
+                            visit(cell);
+                        }
+                        let mut d = 0;
+                        while d < D {
+                            off[d] += 1;
+                            if off[d] < 3 {
+                                break;
+                            }
+                            off[d] = 0;
+                            d += 1;
+                        }
+                        if d == D {
+                            break;
+                        }
+                    }
+                    if touched {
+                        a += sum.value() * inv_m;
+                    }
+                }
+                (a, st)
+            })
+            .collect();
+        let mut total = ContactStatsLite::default();
+        for (k, (a, st)) in results.into_iter().enumerate() {
+            if fine.alive[k] {
+                fine.p.acc[k] = a;
+                fine.p.vel[k] += a * half;
+                total.pairs += st.pairs;
+                total.overlap_sum += st.overlap_sum;
+                total.overlap_max = total.overlap_max.max(st.overlap_max);
+            }
+        }
+        let cn = &mut self.state.counters;
+        cn.contact_pair_steps += total.pairs;
+        cn.contacts_now = total.pairs;
+        cn.overlap_sum_fixed += total.overlap_sum << 16;
+        if total.overlap_max > cn.overlap_max() {
+            cn.overlap_max_bits = total.overlap_max.to_bits();
+        }
+        self.work.ms_stats.fine_particle_steps += c.keys.len() as u64;
+        Ok(())
+    }
+
+    /// The inflow of one fine step: the fixed step's rule (rate, streams,
+    /// positions and the no-overlap test against every particle at this
+    /// step), with free particles seen at their closed-form positions.
+    fn ms_inflow(&mut self, c: &mut Coarse<D>, t: f64) {
+        let s = &self.setup;
+        let per = s.inflow_per_step;
+        if per <= 0.0 {
+            return;
+        }
+        let (seed, r, dt, u) = (s.seed, s.radius, s.dt, s.mean_velocity);
+        let lengths = s.lengths;
+        let contacts = s.contact.is_some();
+        let pool = s.pool_size.min(self.state.tracers.len());
+        let drag = s.drag;
+        let f = self.ms().reach_factor;
+        self.state.inflow_debt += per;
+        while self.state.inflow_debt >= 1.0 {
+            let (step, id) = (self.state.step, self.state.next_id);
+            let mut rs = Stream::new(seed, Purpose::Insert, id, step);
+            let mut placed = None;
+            let lim = 4.0 * r * r;
+            for _ in 0..super::boundary::INSERT_TRIES {
+                let mut x = Vector::<D>::zeros();
+                x[0] = r + u * dt * rs.uniform();
+                for d in 1..D {
+                    x[d] = rs.range(0.0, lengths[d]);
+                }
+                let blocked = contacts && {
+                    let p = &self.state.particles;
+                    let mut b = false;
+                    let mut q = x;
+                    q[0] -= u * t;
+                    c.grid.for_each_near(&q, |j| {
+                        let j = j as usize;
+                        if b || c.slot[j] != FREE {
+                            return;
+                        }
+                        let pred = p.pos[j] + p.vel[j] * t;
+                        let d = x - pred;
+                        let reach = 2.0 * r + f * 0.5 * c.acc_bound[j] * t * t;
+                        if d.dot(&d) >= reach * reach {
+                            return;
+                        }
+                        let (xj, _) = free_flight(&drag, &c.fluid[j], &p.pos[j], &p.vel[j], t);
+                        let d = x - xj;
+                        b = d.dot(&d) < lim;
+                    });
+                    let fine = &c.fine;
+                    b || (0..fine.main.len()).any(|k| {
+                        let d = x - fine.p.pos[k];
+                        fine.alive[k] && d.dot(&d) < lim
+                    })
+                };
+                if !blocked {
+                    placed = Some(x);
+                    break;
+                }
+            }
+            match placed {
+                Some(x) => {
+                    let mut v = Vector::<D>::zeros();
+                    v[0] = u;
+                    let tracer = super::boundary::tracer_for(seed, id, pool);
+                    let mut one = Particles::default();
+                    one.push(
+                        id,
+                        super::boundary::species_of(x[1], lengths[1]),
+                        tracer,
+                        x,
+                        v,
+                        step + 1,
+                    );
+                    let fl = self.fluid_of(tracer);
+                    c.fine.push_from(&one, 0, FREE, fl);
+                    let st = &mut self.state;
+                    st.next_id += 1;
+                    st.counters.inserted += 1;
+                    st.inflow_debt -= 1.0;
+                }
+                None => {
+                    self.state.counters.insert_failures += 1;
+                    break;
+                }
+            }
+        }
+    }
+
+    /// Step 4 of the module documentation.
+    fn end_coarse(&mut self) {
+        let c = self.work.coarse.take().expect("a coarse step is open");
+        let h = (c.end - c.start) as f64 * self.setup.dt;
+        let drag = self.setup.drag;
+        let p = &mut self.state.particles;
+        let (slot, fluid) = (&c.slot, &c.fluid);
+        p.pos
+            .par_iter_mut()
+            .zip(p.vel.par_iter_mut())
+            .zip(p.acc.par_iter_mut())
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(i, ((x, v), a))| {
+                if slot[i] == FREE {
+                    let (xe, ve) = free_flight(&drag, &fluid[i], x, v, h);
+                    *x = xe;
+                    *v = ve;
+                    *a = drag.accel(&fluid[i], &ve);
+                }
+            });
+        let mut keep = vec![true; p.len()];
+        let fine = c.fine;
+        for k in 0..fine.main.len() {
+            let i = fine.main[k];
+            if i == FREE {
+                continue;
+            }
+            let i = i as usize;
+            keep[i] = fine.alive[k];
+            p.pos[i] = fine.p.pos[k];
+            p.vel[i] = fine.p.vel[k];
+            p.acc[i] = fine.p.acc[k];
+            p.tracer[i] = fine.p.tracer[k];
+            p.reflections[i] = fine.p.reflections[k];
+        }
+        p.retain(&keep);
+        for k in 0..fine.main.len() {
+            if fine.main[k] == FREE && fine.alive[k] {
+                let f = &fine.p;
+                p.id.push(f.id[k]);
+                p.species.push(f.species[k]);
+                p.tracer.push(f.tracer[k]);
+                p.pos.push(f.pos[k]);
+                p.vel.push(f.vel[k]);
+                p.acc.push(f.acc[k]);
+                p.entry_step.push(f.entry_step[k]);
+                p.entry_pos.push(f.entry_pos[k]);
+                p.reflections.push(f.reflections[k]);
+            }
+        }
+        let n = p.len();
+        self.work.alive.clear();
+        self.work.alive.resize(n, true);
+        self.work.dead = 0;
+        self.work.valid = false;
+        self.work.fluid_ok = false;
+    }
+
+    /// The state at the current step while a coarse step is open: each free
+    /// particle at its closed-form position and velocity (and the drag
+    /// there as its acceleration), the fine-step particles as they are, in
+    /// id order, without the removed ones. What `end_coarse` would give if
+    /// the coarse step ended here; the run itself is not changed.
+    pub(super) fn synchronised_view(&self) -> Option<State<D>> {
+        let c = self.work.coarse.as_ref()?;
+        let t = (self.state.step - c.start) as f64 * self.setup.dt;
+        let drag = self.setup.drag;
+        let mut st = State {
+            step: self.state.step,
+            particles: self.state.particles.clone(),
+            tracers: self.state.tracers.clone(),
+            inflow_debt: self.state.inflow_debt,
+            next_id: self.state.next_id,
+            counters: self.state.counters.clone(),
+        };
+        let p = &mut st.particles;
+        for i in 0..p.len() {
+            if c.slot[i] == FREE {
+                let (x, v) = free_flight(&drag, &c.fluid[i], &p.pos[i], &p.vel[i], t);
+                p.pos[i] = x;
+                p.vel[i] = v;
+                p.acc[i] = drag.accel(&c.fluid[i], &v);
+            }
+        }
+        let mut keep = vec![true; p.len()];
+        let fine = &c.fine;
+        for k in 0..fine.main.len() {
+            if fine.main[k] == FREE {
+                continue;
+            }
+            let i = fine.main[k] as usize;
+            keep[i] = fine.alive[k];
+            p.pos[i] = fine.p.pos[k];
+            p.vel[i] = fine.p.vel[k];
+            p.acc[i] = fine.p.acc[k];
+            p.tracer[i] = fine.p.tracer[k];
+            p.reflections[i] = fine.p.reflections[k];
+        }
+        p.retain(&keep);
+        for k in 0..fine.main.len() {
+            if fine.main[k] == FREE && fine.alive[k] {
+                let f = &fine.p;
+                p.id.push(f.id[k]);
+                p.species.push(f.species[k]);
+                p.tracer.push(f.tracer[k]);
+                p.pos.push(f.pos[k]);
+                p.vel.push(f.vel[k]);
+                p.acc.push(f.acc[k]);
+                p.entry_step.push(f.entry_step[k]);
+                p.entry_pos.push(f.entry_pos[k]);
+                p.reflections.push(f.reflections[k]);
+            }
+        }
+        Some(st)
+    }
+
+    /// Calls `f(species, position)` for every particle in the box at the
+    /// current step while a coarse step is open (free particles at their
+    /// closed-form positions); whether a coarse step was open.
+    pub(super) fn for_each_alive_in_coarse(&self, f: &mut dyn FnMut(u8, &Vector<D>)) -> bool {
+        let Some(c) = self.work.coarse.as_ref() else {
+            return false;
+        };
+        let t = (self.state.step - c.start) as f64 * self.setup.dt;
+        let drag = self.setup.drag;
+        let p = &self.state.particles;
+        for i in 0..p.len() {
+            if c.slot[i] == FREE {
+                let (x, _) = free_flight(&drag, &c.fluid[i], &p.pos[i], &p.vel[i], t);
+                f(p.species[i], &x);
+            }
+        }
+        let fine = &c.fine;
+        for k in 0..fine.main.len() {
+            if fine.alive[k] {
+                f(fine.p.species[k], &fine.p.pos[k]);
+            }
+        }
+        true
+    }
+
+    /// Particles in the box while a coarse step is open.
+    pub(super) fn coarse_particle_count(&self) -> Option<usize> {
+        let c = self.work.coarse.as_ref()?;
+        let inserted = c.fine.main.iter().filter(|&&m| m == FREE).count();
+        Some(self.state.particles.len() + inserted - c.removed)
+    }
+
+    /// For tests: every pair that overlaps at the current step with a free
+    /// member (the bound promises none), by testing all pairs.
+    #[cfg(test)]
+    pub(super) fn overlaps_with_a_free_particle(&self) -> usize {
+        let Some(c) = self.work.coarse.as_ref() else {
+            return 0;
+        };
+        let t = (self.state.step - c.start) as f64 * self.setup.dt;
+        let drag = self.setup.drag;
+        let p = &self.state.particles;
+        let sigma = 2.0 * self.setup.radius;
+        let mut pts: Vec<(Vector<D>, bool)> = Vec::new();
+        for i in 0..p.len() {
+            if c.slot[i] == FREE {
+                let (x, _) = free_flight(&drag, &c.fluid[i], &p.pos[i], &p.vel[i], t);
+                pts.push((x, true));
+            }
+        }
+        for k in 0..c.fine.main.len() {
+            if c.fine.alive[k] {
+                pts.push((c.fine.p.pos[k], false));
+            }
+        }
+        let mut bad = 0;
+        for a in 0..pts.len() {
+            for b in a + 1..pts.len() {
+                if (pts[a].1 || pts[b].1) && (pts[a].0 - pts[b].0).norm() < sigma {
+                    bad += 1;
+                }
+            }
+        }
+        bad
+    }
+}
+
+/// A fine step's contact statistics (as `forces::ContactStats`).
+#[derive(Clone, Copy, Debug, Default)]
+struct ContactStatsLite {
+    pairs: u64,
+    overlap_sum: u128,
+    overlap_max: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    //! The multistep integrator against the closed form, the fixed step and
+    //! its own promises (no missed contact, the same bits for any thread
+    //! count and across a resume).
+    use super::*;
+    use crate::config::RunConfig;
+    use crate::rng::{Purpose, Stream};
+
+    fn config(preset: &str, set: &[&str]) -> RunConfig {
+        let mut all: Vec<String> = vec!["numerics.integrator=\"multistep\"".into()];
+        all.extend(set.iter().map(|s| s.to_string()));
+        RunConfig::preset(preset, &all).unwrap()
+    }
+
+    /// Integrates dv/dt = beta |u - v| (u - v) with many small RK4 steps.
+    fn rk4_quadratic(beta: f64, u: [f64; 2], x: [f64; 2], v: [f64; 2], t: f64) -> [f64; 4] {
+        let f = |s: [f64; 4]| -> [f64; 4] {
+            let (wx, wy) = (u[0] - s[2], u[1] - s[3]);
+            let m = (wx * wx + wy * wy).sqrt();
+            [s[2], s[3], beta * m * wx, beta * m * wy]
+        };
+        let n = 200_000;
+        let h = t / n as f64;
+        let mut s = [x[0], x[1], v[0], v[1]];
+        let add = |a: [f64; 4], b: [f64; 4], k: f64| -> [f64; 4] {
+            [
+                a[0] + k * b[0],
+                a[1] + k * b[1],
+                a[2] + k * b[2],
+                a[3] + k * b[3],
+            ]
+        };
+        for _ in 0..n {
+            let k1 = f(s);
+            let k2 = f(add(s, k1, h / 2.0));
+            let k3 = f(add(s, k2, h / 2.0));
+            let k4 = f(add(s, k3, h));
+            for d in 0..4 {
+                s[d] += h / 6.0 * (k1[d] + 2.0 * k2[d] + 2.0 * k3[d] + k4[d]);
+            }
+        }
+        s
+    }
+
+    #[test]
+    fn the_closed_form_solves_the_drag_equations() {
+        let (u, x, v) = ([0.3, -0.1], [1e-3, 2e-4], [0.05, 0.2]);
+        let (uu, xx, vv) = (
+            Vector::<2>::from(u),
+            Vector::<2>::from(x),
+            Vector::<2>::from(v),
+        );
+        // Quadratic drag at three response times (beta |w0| t = 0.01 .. 10).
+        let beta = 50.0;
+        for t in [4e-4, 4e-3, 0.4] {
+            let want = rk4_quadratic(beta, u, x, v, t);
+            let (xe, ve) = free_flight(&Drag::Quadratic { beta }, &uu, &xx, &vv, t);
+            for d in 0..2 {
+                assert!(
+                    (xe[d] - want[d]).abs() < 1e-12,
+                    "t {t}: x {xe:?} vs {want:?}"
+                );
+                assert!(
+                    (ve[d] - want[2 + d]).abs() < 1e-10,
+                    "t {t}: v {ve:?} vs {want:?}"
+                );
+            }
+        }
+        // Stokes: w = w0 e^{-t/tau}, x = x0 + u t + w0 tau (1 - e^{-t/tau}).
+        let tau = 2e-3;
+        let t = 3e-3;
+        let (xe, ve) = free_flight(&Drag::Stokes { inv_tau: 1.0 / tau }, &uu, &xx, &vv, t);
+        for d in 0..2 {
+            let w0 = v[d] - u[d];
+            let want_v = u[d] + w0 * (-t / tau).exp();
+            let want_x = x[d] + u[d] * t + w0 * tau * (1.0 - (-t / tau).exp());
+            assert!((ve[d] - want_v).abs() < 1e-15 && (xe[d] - want_x).abs() < 1e-15);
+        }
+        // No drag: a straight line.
+        let (xe, ve) = free_flight(&Drag::None, &uu, &xx, &vv, 0.5);
+        assert_eq!((xe, ve), (xx + vv * 0.5, vv));
+    }
+
+    /// A lone particle flies freely through whole coarse steps, and its state
+    /// at each synchronised step is the closed form from the last one.
+    #[test]
+    fn a_free_particle_follows_the_closed_form() {
+        let cfg = config(
+            "quick-2d",
+            &["particles.initial=\"empty\"", "physics.inflow=false"],
+        );
+        let setup = Setup::<2>::new(&cfg);
+        let mut sim = Simulation::<2>::with_setup(&cfg, setup).unwrap();
+        let mut st = sim.state().clone();
+        st.particles.push(
+            0,
+            1,
+            7,
+            Vector::<2>::from([2e-4, 2.5e-4]),
+            Vector::<2>::from([0.3 * sim.setup.mean_velocity, 0.01]),
+            0,
+        );
+        let mut sim = Simulation::from_state(sim.setup.clone(), st);
+        sim.initialize_forces();
+        let m = sim.setup.multistep.clone().unwrap();
+        let mut flights = 0;
+        for _ in 0..20 {
+            let b = sim.step_index();
+            let e = m.next_sync(b);
+            let before = sim.state().clone();
+            let fine_before = sim.work.ms_stats.fine_at_start;
+            sim.step().unwrap();
+            // (The fluid velocity after the tracer update that may begin the coarse step.)
+            let u = sim
+                .work
+                .coarse
+                .as_ref()
+                .map_or_else(|| sim.fluid_of(before.particles.tracer[0]), |c| c.fluid[0]);
+            let p = &before.particles;
+            let (x, v) = free_flight(
+                &sim.setup.drag,
+                &u,
+                &p.pos[0],
+                &p.vel[0],
+                (e - b) as f64 * sim.setup.dt,
+            );
+            while sim.step_index() < e {
+                sim.step().unwrap();
+            }
+            let free = sim.work.ms_stats.fine_at_start == fine_before;
+            let after = sim.state();
+            assert_eq!(after.particles.len(), 1);
+            if free {
+                assert_eq!(after.particles.pos[0], x, "coarse step {b}..{e}");
+                assert_eq!(after.particles.vel[0], v, "coarse step {b}..{e}");
+                flights += 1;
+            }
+        }
+        assert!(
+            flights >= 19,
+            "the particle flew freely in {flights} coarse steps of 20"
+        );
+    }
+
+    /// Two particles approaching head-on: contact time and restitution as
+    /// with the fixed step.
+    #[test]
+    fn a_head_on_collision_takes_the_fixed_steps_contact_time_and_restitution() {
+        let run = |integrator: &str| -> (u64, f64, u64) {
+            let cfg = RunConfig::preset(
+                "quick-2d",
+                &[
+                    format!("numerics.integrator=\"{integrator}\""),
+                    "particles.initial=\"empty\"".into(),
+                    "physics.inflow=false".into(),
+                    "physics.drag=\"none\"".into(),
+                    "turbulence.enabled=false".into(),
+                ],
+            )
+            .unwrap();
+            let sim = Simulation::<2>::new(&cfg).unwrap();
+            let mut st = sim.into_state();
+            let r = cfg.material.radius;
+            let u = 0.05;
+            st.particles.push(
+                0,
+                1,
+                0,
+                Vector::<2>::from([5e-4, 2.5e-4]),
+                Vector::<2>::from([u, 0.0]),
+                0,
+            );
+            st.particles.push(
+                1,
+                2,
+                0,
+                Vector::<2>::from([5e-4 + 2.0 * r + 3e-6, 2.5e-4]),
+                Vector::<2>::from([-u, 0.0]),
+                0,
+            );
+            let mut sim = Simulation::from_state(Setup::<2>::new(&cfg), st);
+            sim.initialize_forces();
+            let (mut first, mut last) = (None, 0);
+            for _ in 0..2000 {
+                sim.step().unwrap();
+                if sim.counters().contacts_now > 0 {
+                    first.get_or_insert(sim.step_index());
+                    last = sim.step_index();
+                }
+            }
+            let s = sim.state();
+            let vrel = s.particles.vel[1][0] - s.particles.vel[0][0];
+            (last - first.unwrap() + 1, vrel / (2.0 * u), first.unwrap())
+        };
+        let (tf, ef, sf) = run("fixed");
+        let (tm, em, sm) = run("multistep");
+        assert!(tf > 40, "the contact lasted {tf} steps");
+        assert_eq!(sf, sm, "the contact began at another step");
+        assert!(tf.abs_diff(tm) <= 1, "contact time {tm} steps against {tf}");
+        assert!((ef - em).abs() < 1e-6, "restitution {em} against {ef}");
+        // (The analytic one is 0.528 at the paper's k and gamma0.)
+        assert!((ef - 0.528).abs() < 0.01, "restitution {ef}");
+    }
+
+    /// A granular gas where particles meet all the time: no step may ever
+    /// hold an overlap with a free particle, and with the reach bound
+    /// weakened to a quarter some step does (so the bound is what keeps
+    /// contacts from being missed).
+    fn overlaps_missed(reach_factor: f64) -> (usize, u64) {
+        let cfg = config(
+            "quick-2d",
+            &[
+                "domain.lx=0.0008",
+                "domain.ly=0.0004",
+                "particles.volume_fraction=0.3",
+                "numerics.coarse_steps=32",
+            ],
+        );
+        let mut setup = Setup::<2>::new(&cfg);
+        setup.multistep.as_mut().unwrap().reach_factor = reach_factor;
+        let mut sim = Simulation::<2>::with_setup(&cfg, setup).unwrap();
+        let su = 0.3 * sim.setup.mean_velocity;
+        for (k, v) in sim.state.particles.vel.iter_mut().enumerate() {
+            let mut r = Stream::new(1, Purpose::BenchVelocity, k as u64, 0);
+            for d in 0..2 {
+                v[d] += su * r.normal();
+            }
+        }
+        sim.initialize_forces();
+        let mut missed = 0;
+        for _ in 0..1500 {
+            sim.step().unwrap();
+            missed += sim.overlaps_with_a_free_particle();
+        }
+        (missed, sim.work.ms_stats.promoted)
+    }
+
+    #[test]
+    fn no_contact_is_missed_and_a_weaker_bound_would_miss_some() {
+        let (missed, promoted) = overlaps_missed(1.0);
+        assert_eq!(
+            missed, 0,
+            "overlaps with a free particle under the stated bound"
+        );
+        assert!(
+            promoted > 0,
+            "no promotion happened: the test saw no near miss"
+        );
+        let (missed, _) = overlaps_missed(0.25);
+        assert!(
+            missed > 0,
+            "a quarter of the bound missed nothing: the test cannot tell"
+        );
+    }
+
+    fn run_hash(threads: usize, cut: Option<u64>, steps: u64) -> String {
+        let cfg = config("quick-2d", &[]);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut sim = Simulation::<2>::new(&cfg).unwrap();
+            if let Some(c) = cut {
+                sim.run(c).unwrap();
+                assert!(sim.synchronised(), "step {c} is not synchronised");
+                let st = sim.into_state();
+                sim = Simulation::from_state(Setup::<2>::new(&cfg), st);
+            }
+            while sim.step_index() < steps {
+                sim.step().unwrap();
+            }
+            sim.state_hash()
+        })
+    }
+
+    #[test]
+    fn the_same_bits_for_any_thread_count_and_across_a_resume() {
+        let straight = run_hash(1, None, 6144);
+        assert_eq!(run_hash(2, None, 6144), straight, "2 threads");
+        assert_eq!(run_hash(2, Some(2048), 6144), straight, "resumed at 2048");
+        // And it is not the fixed step's run.
+        let cfg = RunConfig::preset("quick-2d", &[]).unwrap();
+        let mut fixed = Simulation::<2>::new(&cfg).unwrap();
+        fixed.run(6144).unwrap();
+        assert_ne!(fixed.state_hash(), straight);
+    }
+}
