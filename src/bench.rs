@@ -13,7 +13,7 @@ use crate::config::{Rate, RunConfig};
 use crate::error::Result;
 use crate::math::Vector;
 use crate::rng::{Purpose, Stream};
-use crate::sim::{PhaseTimes, Setup, Simulation, State};
+use crate::sim::{MultistepStats, PhaseTimes, Setup, Simulation, State};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -70,6 +70,10 @@ pub struct BenchResult {
     pub candidates_per_particle: f64,
     /// Wall time per phase during the timed steps.
     pub phases: PhaseTimes,
+    /// What the multistep integrator did in the timed steps (`None` for
+    /// the fixed step).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub multistep: Option<crate::sim::MultistepStats>,
 }
 
 /// The configuration of a named case (see [`CASES`]).
@@ -156,17 +160,24 @@ pub(crate) fn prepare<const D: usize>(
     Ok((setup, st))
 }
 
-/// One timed run from the prepared state: 200 untimed warm-up steps, then
-/// `steps` timed ones. Returns (particle-steps, seconds, rebuilds, phases,
-/// contacts per particle, candidate pairs per particle).
+/// One timed run from the prepared state: 200 untimed warm-up steps (to
+/// the next synchronised step for the multistep integrator), then `steps`
+/// timed ones. Returns (particle-steps, seconds, rebuilds, phases, contacts
+/// per particle, candidate pairs per particle, the multistep integrator's
+/// figures over the timed steps).
+#[allow(clippy::type_complexity)]
 pub(crate) fn measure<const D: usize>(
     setup: &Setup<D>,
     state: &State<D>,
     steps: u64,
-) -> Result<(f64, f64, u64, PhaseTimes, f64, f64)> {
+) -> Result<(f64, f64, u64, PhaseTimes, f64, f64, Option<MultistepStats>)> {
     let mut sim = Simulation::from_state(setup.clone(), state.clone());
     sim.initialize_forces();
     sim.run(200)?;
+    while !sim.synchronised() {
+        sim.step()?;
+    }
+    let m0 = sim.multistep_stats();
     let r0 = sim.rebuilds();
     let c0 = sim.counters().contact_pair_steps;
     sim.enable_timing();
@@ -178,6 +189,17 @@ pub(crate) fn measure<const D: usize>(
     }
     let secs = t0.elapsed().as_secs_f64();
     let n = sim.particle_count().max(1) as f64;
+    let m1 = sim.multistep_stats();
+    let ms = setup.multistep.is_some().then(|| MultistepStats {
+        coarse_steps: m1.coarse_steps - m0.coarse_steps,
+        all_fine: m1.all_fine - m0.all_fine,
+        particles: m1.particles - m0.particles,
+        fine_at_start: m1.fine_at_start - m0.fine_at_start,
+        fine_for_boundary: m1.fine_for_boundary - m0.fine_for_boundary,
+        promoted: m1.promoted - m0.promoted,
+        fine_particle_steps: m1.fine_particle_steps - m0.fine_particle_steps,
+        steps: m1.steps - m0.steps,
+    });
     Ok((
         count,
         secs,
@@ -185,6 +207,7 @@ pub(crate) fn measure<const D: usize>(
         sim.timing().unwrap_or_default(),
         2.0 * (sim.counters().contact_pair_steps - c0) as f64 / count.max(1.0),
         sim.candidate_pairs() as f64 / n,
+        ms,
     ))
 }
 
@@ -212,7 +235,7 @@ fn measure_case<const D: usize>(
                     what: "a benchmark pool's",
                     source: std::io::Error::other(e),
                 })?;
-            let (ps, secs, rebuilds, phases, contacts, candidates) =
+            let (ps, secs, rebuilds, phases, contacts, candidates, multistep) =
                 pool.install(|| measure::<D>(&setup, &state, a.steps))?;
             let r = BenchResult {
                 case: case.to_string(),
@@ -225,6 +248,7 @@ fn measure_case<const D: usize>(
                 phases,
                 contacts_per_particle: contacts,
                 candidates_per_particle: candidates,
+                multistep,
             };
             progress(&r, rep + 1);
             if best[k]

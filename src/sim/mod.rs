@@ -83,6 +83,9 @@ struct Work<const D: usize> {
     /// The multistep integrator's open coarse step (`None` when every
     /// particle is at the current step).
     coarse: Option<multistep::Coarse<D>>,
+    /// The end of a multistep coarse step taken with the fixed step for
+    /// every particle (most of them were within reach of a contact).
+    all_fine_until: Option<u64>,
     /// What the multistep integrator did.
     ms_stats: MultistepStats,
     /// The synchronised view of the state between synchronised steps
@@ -128,6 +131,7 @@ impl<const D: usize> Default for Work<D> {
             fluid: Vec::new(),
             fluid_ok: false,
             coarse: None,
+            all_fine_until: None,
             ms_stats: MultistepStats::default(),
             view: None,
         }
@@ -449,6 +453,13 @@ impl<const D: usize> Simulation<D> {
         if self.setup.multistep.is_some() {
             return self.multistep();
         }
+        self.fixed_step(true)
+    }
+
+    /// One step of the fixed integrator; `tracers`: whether the tracer
+    /// update due at this step is taken here (the multistep integrator
+    /// takes it before it decides how to step, see `multistep`).
+    pub(super) fn fixed_step(&mut self, tracers: bool) -> Result<(), SimError> {
         let timed = self.work.timing.is_some();
         let mut clock = timed.then(std::time::Instant::now);
         // Adds the time since the last lap to one phase's total.
@@ -461,7 +472,7 @@ impl<const D: usize> Simulation<D> {
         };
         let step = self.state.step;
         // 1. tracers
-        if let Some(p) = &self.setup.turbulence {
+        if let (true, Some(p)) = (tracers, &self.setup.turbulence) {
             if step.is_multiple_of(self.setup.sde_every) {
                 self.state
                     .tracers

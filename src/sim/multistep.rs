@@ -86,6 +86,12 @@ impl MultistepSetup {
 /// fine step. It sets the search grid's cell side, 2r + 2 reaches.
 pub const MAX_REACH_RADII: f64 = 0.5;
 
+/// The fraction of particles within reach of a contact above which a coarse
+/// step is taken with the fixed step for every particle: splitting it would
+/// cost more than the free flights save (a dense packing, or a high R
+/// with a long coarse step).
+pub const ALL_FINE_FRACTION: f64 = 0.5;
+
 /// Compact index of a particle that flies freely.
 const FREE: u32 = u32::MAX;
 
@@ -95,6 +101,8 @@ const FREE: u32 = u32::MAX;
 pub struct MultistepStats {
     /// Coarse steps taken.
     pub coarse_steps: u64,
+    /// ... of them with the fixed step for every particle.
+    pub all_fine: u64,
     /// Sum over coarse steps of the particles at their start.
     pub particles: u64,
     /// Sum over coarse steps of the particles put on the fine step at their start.
@@ -164,13 +172,168 @@ pub(super) struct Coarse<const D: usize> {
     fluid: Vec<Vector<D>>,
     /// Per main particle: the bound of its drag acceleration [m/s^2].
     acc_bound: Vec<f64>,
-    /// The main particles' positions at b, by cells.
+    /// The main particles' positions at b, by cells of side 2r + 2 caps.
     grid: CellGrid<D>,
     fine: Fine<D>,
-    /// Fine-step particles sorted by their cell of side 2r (rebuilt every
-    /// fine step): (cell key, index in `fine`).
-    keys: Vec<(u64, u32)>,
+    /// Candidate pairs among the fine-step particles.
+    list: FineList<D>,
+    /// Per fine-step particle: where (in the frame moving with <u_s>) its
+    /// free neighbours were last looked up, and the free particles within
+    /// 2r + 2 caps of that point: the only ones it can touch while it stays
+    /// within a cap of it (a free particle stays within a cap of its own
+    /// start in that frame).
+    anchor: Vec<Vector<D>>,
+    near_free: Vec<Vec<u32>>,
+    /// Fine-step particles removed at the outlet in this coarse step.
     removed: usize,
+    /// Force scratch, per fine-step particle.
+    sums: Vec<FixedForce<D>>,
+    touched: Vec<bool>,
+}
+
+/// A Verlet list of the fine-step particles (indices into `Fine`): every
+/// pair whose reference positions lie within 2r + skin, valid while no
+/// particle has moved more than skin/2 from its reference (then rebuilt),
+/// both measured in the frame moving with <u_s> (a pair's separation is
+/// the same in every frame; this one spares the rebuilds that the mean
+/// flow alone would cause).
+/// The references at the last rebuild are held by cells in `grid`; a
+/// particle that joins later is registered at its position, paired by a
+/// look-up in the grid and a scan of the others registered since (rebuilt
+/// once there are `MAX_JOINED` of them).
+#[derive(Debug)]
+struct FineList<const D: usize> {
+    skin: f64,
+    /// <u_s> [m/s], and the time of the last rebuild in the coarse step [s].
+    mean: f64,
+    t_ref: f64,
+    grid: CellGrid<D>,
+    pairs: Vec<[u32; 2]>,
+    refp: Vec<Vector<D>>,
+    joined: Vec<u32>,
+}
+
+/// Particles registered since the last rebuild beyond which the fine list is
+/// rebuilt (each registration scans them).
+const MAX_JOINED: usize = 256;
+
+impl<const D: usize> FineList<D> {
+    fn new(lengths: [f64; D], sigma: f64, skin: f64, mean: f64) -> Self {
+        FineList {
+            skin,
+            mean,
+            t_ref: 0.0,
+            grid: CellGrid::new(lengths, sigma + skin),
+            pairs: Vec::new(),
+            refp: Vec::new(),
+            joined: Vec::new(),
+        }
+    }
+
+    /// `x` at time `t` carried back to the frame of the last rebuild.
+    fn back(&self, x: &Vector<D>, t: f64) -> Vector<D> {
+        let mut q = *x;
+        q[0] -= self.mean * (t - self.t_ref);
+        q
+    }
+
+    /// Calls `f(k)` for every particle whose reference may lie within
+    /// 2r + skin of `x` at time `t`.
+    fn for_each_near(&self, x: &Vector<D>, t: f64, mut f: impl FnMut(u32)) {
+        self.grid.for_each_near(&self.back(x, t), &mut f);
+        for &k in &self.joined {
+            f(k);
+        }
+    }
+
+    /// Registers particle `k` (the next index) at `x`: pairs with every
+    /// particle whose reference is within 2r + skin.
+    fn register(&mut self, k: u32, x: Vector<D>, t: f64, sigma: f64) {
+        debug_assert_eq!(k as usize, self.refp.len());
+        let x = self.back(&x, t);
+        let lim = sigma + self.skin;
+        let (refp, pairs) = (&self.refp, &mut self.pairs);
+        let mut add = |j: u32| {
+            let d = x - refp[j as usize];
+            if d.dot(&d) < lim * lim {
+                pairs.push([j, k]);
+            }
+        };
+        self.grid.for_each_near(&x, &mut add);
+        for &j in &self.joined {
+            add(j);
+        }
+        self.refp.push(x);
+        self.joined.push(k);
+    }
+
+    /// Rebuilds from the current positions of the alive particles.
+    fn rebuild(&mut self, pos: &[Vector<D>], alive: &[bool], t: f64, sigma: f64) {
+        self.t_ref = t;
+        self.grid.fill(pos, Some(alive));
+        self.refp.clear();
+        self.refp.extend_from_slice(pos);
+        self.joined.clear();
+        self.pairs.clear();
+        let lim = sigma + self.skin;
+        for (a, x) in pos.iter().enumerate() {
+            if !alive[a] {
+                continue;
+            }
+            let pairs = &mut self.pairs;
+            self.grid.for_each_near(x, |b| {
+                if b as usize > a {
+                    let d = x - pos[b as usize];
+                    if d.dot(&d) < lim * lim {
+                        pairs.push([a as u32, b]);
+                    }
+                }
+            });
+        }
+    }
+
+    /// Whether the list must be rebuilt: some alive particle has moved more
+    /// than skin/2 from its reference, or many have joined.
+    fn stale(&self, pos: &[Vector<D>], alive: &[bool], t: f64) -> bool {
+        let h2 = 0.25 * self.skin * self.skin;
+        let shift = self.mean * (t - self.t_ref);
+        self.joined.len() > MAX_JOINED
+            || pos.iter().zip(&self.refp).zip(alive).any(|((x, r), &a)| {
+                let mut d = x - r;
+                d[0] -= shift;
+                a && d.dot(&d) > h2
+            })
+    }
+}
+
+impl<const D: usize> Coarse<D> {
+    /// The free particles whose start positions lie within `radius` of
+    /// `q` (a point in the frame moving with <u_s>), as fine-step particle
+    /// `k`'s free neighbours.
+    fn find_free_near(&mut self, k: usize, q: Vector<D>, radius: f64) {
+        let mut out = std::mem::take(&mut self.near_free[k]);
+        out.clear();
+        let (slot, grid) = (&self.slot, &self.grid);
+        let _ = radius;
+        grid.for_each_near(&q, |j| {
+            if slot[j as usize] == FREE {
+                out.push(j);
+            }
+        });
+        self.near_free[k] = out;
+    }
+
+    /// Registers fine-step particle `k`, just joined at time `t` into the
+    /// coarse step: in the pair list, and with its free neighbours.
+    fn joined(&mut self, k: usize, t: f64, mean: f64, sigma: f64, cap: f64) {
+        let x = self.fine.p.pos[k];
+        self.list.register(k as u32, x, t, sigma);
+        let mut q = x;
+        q[0] -= mean * t;
+        self.anchor.push(q);
+        self.near_free.push(Vec::new());
+        self.find_free_near(k, q, sigma + 2.0 * cap);
+    }
 }
 
 /// Closed-form free flight for time `t` under the drag `drag` toward the
@@ -213,7 +376,7 @@ impl<const D: usize> Simulation<D> {
     /// step; between coarse steps, for the multistep integrator). Only a
     /// synchronised state can be checkpointed or stopped at.
     pub fn synchronised(&self) -> bool {
-        self.work.coarse.is_none()
+        self.work.coarse.is_none() && self.work.all_fine_until.is_none()
     }
 
     /// What the multistep integrator did so far (zero for the fixed step).
@@ -225,8 +388,21 @@ impl<const D: usize> Simulation<D> {
     /// synchronised step, advances the fine-step particles, and ends the
     /// coarse step at its last step.
     pub(super) fn multistep(&mut self) -> Result<(), SimError> {
-        if self.work.coarse.is_none() {
+        if self.synchronised() {
             self.begin_coarse();
+        }
+        if let Some(end) = self.work.all_fine_until {
+            // (The tracer update due at the start was taken by begin_coarse,
+            // and none is due inside a coarse step.)
+            self.fixed_step(false)?;
+            let st = &mut self.work.ms_stats;
+            st.steps += 1;
+            st.fine_particle_steps += (self.state.particles.len() - self.work.dead) as u64;
+            if self.state.step == end {
+                self.canonical();
+                self.work.all_fine_until = None;
+            }
+            return Ok(());
         }
         self.fine_step()?;
         self.state.step += 1;
@@ -256,6 +432,7 @@ impl<const D: usize> Simulation<D> {
     }
 
     /// Steps 1-2 of the module documentation.
+    #[inline(never)]
     fn begin_coarse(&mut self) {
         let step = self.state.step;
         if let Some(p) = &self.setup.turbulence {
@@ -336,21 +513,39 @@ impl<const D: usize> Simulation<D> {
                 }
                 let (xi, vi, ai) = (&p.pos[i], &p.vel[i], acc_bound[i]);
                 let mut hit = false;
+                // (rho_ij <= 2 caps for two particles that are not forced:
+                // only pairs within 2r + 2 caps need the bound.)
+                let near = sigma + 2.0 * cap;
                 grid.for_each_near(xi, |j| {
                     let j = j as usize;
-                    if hit || j == i || forced[j] {
+                    if hit || j == i {
+                        return;
+                    }
+                    let d = xi - p.pos[j];
+                    let d2 = d.dot(&d);
+                    if d2 >= near * near || forced[j] {
                         return;
                     }
                     let rho = f * (norm(&(vi - p.vel[j])) * h + 0.5 * (ai + acc_bound[j]) * h * h);
-                    let d = xi - p.pos[j];
                     let reach = sigma + rho;
-                    if d.dot(&d) < reach * reach {
+                    if d2 < reach * reach {
                         hit = true;
                     }
                 });
                 hit
             })
             .collect();
+        let fine_count = fine_flag.iter().filter(|&&b| b).count();
+        if fine_count as f64 > ALL_FINE_FRACTION * n as f64 {
+            let st = &mut self.work.ms_stats;
+            st.coarse_steps += 1;
+            st.all_fine += 1;
+            st.particles += n as u64;
+            st.fine_at_start += n as u64;
+            st.fine_for_boundary += forced.iter().filter(|&&b| b).count() as u64;
+            self.work.all_fine_until = Some(end);
+            return;
+        }
         let mut fine = Fine::default();
         let mut slot = vec![FREE; n];
         let mut boundary = 0u64;
@@ -366,7 +561,9 @@ impl<const D: usize> Simulation<D> {
         st.particles += n as u64;
         st.fine_at_start += fine.main.len() as u64;
         st.fine_for_boundary += boundary;
-        self.work.coarse = Some(Coarse {
+        let mut list = FineList::new(lengths, sigma, 2.0 * cap, mean);
+        list.rebuild(&fine.p.pos, &fine.alive, 0.0, sigma);
+        let mut c = Coarse {
             start: step,
             end,
             slot,
@@ -374,9 +571,20 @@ impl<const D: usize> Simulation<D> {
             acc_bound,
             grid,
             fine,
-            keys: Vec::new(),
+            list,
+            anchor: Vec::new(),
+            near_free: Vec::new(),
             removed: 0,
-        });
+            sums: Vec::new(),
+            touched: Vec::new(),
+        };
+        for k in 0..c.fine.main.len() {
+            let x = c.fine.p.pos[k];
+            c.anchor.push(x);
+            c.near_free.push(Vec::new());
+            c.find_free_near(k, x, sigma + 2.0 * cap);
+        }
+        self.work.coarse = Some(c);
     }
 
     /// Step 3 of the module documentation, for the step `self.state.step`.
@@ -387,6 +595,7 @@ impl<const D: usize> Simulation<D> {
         r
     }
 
+    #[inline(never)]
     fn fine_step_in(&mut self, c: &mut Coarse<D>) -> Result<(), SimError> {
         let f = self.ms().reach_factor;
         let s = &self.setup;
@@ -399,6 +608,8 @@ impl<const D: usize> Simulation<D> {
         let tvel = &self.state.tracers.vel;
         let mean = s.mean_velocity;
         let drag = s.drag;
+        let cap = MAX_REACH_RADII * s.radius;
+        let sigma = 2.0 * s.radius;
         // 3a. half kick, drift, side walls, outflow.
         let fine = &mut c.fine;
         let mut walls = 0u64;
@@ -451,34 +662,38 @@ impl<const D: usize> Simulation<D> {
         c.removed += removed as usize;
         // 3b. promotions: free particles that overlap a fine-step particle.
         let contacts = s.contact.is_some();
-        let sigma = 2.0 * s.radius;
-        let p = &self.state.particles;
         if contacts {
+            let p = &self.state.particles;
             let mut promote: Vec<u32> = Vec::new();
-            for k in 0..fine.main.len() {
-                if !fine.alive[k] {
+            for k in 0..c.fine.main.len() {
+                if !c.fine.alive[k] {
                     continue;
                 }
-                let xi = fine.p.pos[k];
+                let xi = c.fine.p.pos[k];
                 let mut q = xi;
                 q[0] -= mean * t;
-                c.grid.for_each_near(&q, |j| {
+                let d = q - c.anchor[k];
+                if d.dot(&d) > cap * cap {
+                    c.anchor[k] = q;
+                    c.find_free_near(k, q, sigma + 2.0 * cap);
+                }
+                for &j in &c.near_free[k] {
                     let ju = j as usize;
                     if c.slot[ju] != FREE {
-                        return;
+                        continue;
                     }
                     let pred = p.pos[ju] + p.vel[ju] * t;
                     let d = xi - pred;
                     let lim = sigma + f * 0.5 * c.acc_bound[ju] * t * t;
                     if d.dot(&d) >= lim * lim {
-                        return;
+                        continue;
                     }
                     let (xj, _) = free_flight(&drag, &c.fluid[ju], &p.pos[ju], &p.vel[ju], t);
                     let d = xi - xj;
                     if d.dot(&d) < sigma * sigma {
                         promote.push(j);
                     }
-                });
+                }
             }
             promote.sort_unstable();
             promote.dedup();
@@ -488,11 +703,12 @@ impl<const D: usize> Simulation<D> {
                 let (x, _) = free_flight(&drag, &u, &p.pos[ju], &p.vel[ju], t);
                 // The velocity the force pass reads is the half-step one.
                 let (_, vh) = free_flight(&drag, &u, &p.pos[ju], &p.vel[ju], t - half);
-                c.slot[ju] = fine.main.len() as u32;
-                fine.push_from(p, ju, j, u);
-                let k = fine.main.len() - 1;
-                fine.p.pos[k] = x;
-                fine.p.vel[k] = vh;
+                let k = c.fine.main.len();
+                c.slot[ju] = k as u32;
+                c.fine.push_from(p, ju, j, u);
+                c.fine.p.pos[k] = x;
+                c.fine.p.vel[k] = vh;
+                c.joined(k, t, mean, sigma, cap);
                 self.work.ms_stats.promoted += 1;
             }
         }
@@ -500,117 +716,54 @@ impl<const D: usize> Simulation<D> {
         self.ms_inflow(c, t);
         // 3d. forces among the fine-step particles, and drag; 3e. kick.
         let s = &self.setup;
+        if contacts && c.list.stale(&c.fine.p.pos, &c.fine.alive, t) {
+            c.list.rebuild(&c.fine.p.pos, &c.fine.alive, t, sigma);
+        }
         let fine = &mut c.fine;
-        let inv_cell = 1.0 / (sigma * (1.0 + 1e-9));
-        let cell_of = |x: &Vector<D>| -> [i64; D] {
-            let mut k = [0i64; D];
-            for d in 0..D {
-                k[d] = libm::floor(x[d] * inv_cell) as i64;
-            }
-            k
-        };
-        let key_of = |k: &[i64; D]| -> u64 {
-            let mut h = 0u64;
-            for &v in k.iter() {
-                h = h.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (v as u64);
-            }
-            h
-        };
-        c.keys.clear();
-        for k in 0..fine.main.len() {
-            if fine.alive[k] {
-                c.keys.push((key_of(&cell_of(&fine.p.pos[k])), k as u32));
+        let m = fine.main.len();
+        c.sums.clear();
+        c.sums.resize(m, FixedForce::default());
+        c.touched.clear();
+        c.touched.resize(m, false);
+        let mut total = ContactStatsLite::default();
+        if let Some(law) = s.contact {
+            let (pos, vel, ids, alive) = (&fine.p.pos, &fine.p.vel, &fine.p.id, &fine.alive);
+            let s2 = law.sigma * law.sigma;
+            for &[a, b] in &c.list.pairs {
+                let (a, b) = (a as usize, b as usize);
+                if !(alive[a] && alive[b]) {
+                    continue;
+                }
+                let d = pos[a] - pos[b];
+                if d.dot(&d) >= s2 {
+                    continue;
+                }
+                let sign = if ids[a] < ids[b] { 1.0 } else { -1.0 };
+                let Some(pf) = law.pair(&pos[a], &pos[b], &vel[a], &vel[b], sign) else {
+                    continue;
+                };
+                c.sums[a].add(&pf.f);
+                c.sums[b].add(&-pf.f);
+                c.touched[a] = true;
+                c.touched[b] = true;
+                total.pairs += 1;
+                total.overlap_sum += ((pf.overlap * OVERLAP_SCALE) as u64) as u128;
+                total.overlap_max = total.overlap_max.max(pf.overlap);
             }
         }
-        c.keys.sort_unstable();
-        let keys = &c.keys;
-        let law = s.contact;
         let inv_m = 1.0 / s.mass;
-        let (pos, vel, ids) = (&fine.p.pos, &fine.p.vel, &fine.p.id);
-        let (alive, fluid) = (&fine.alive, &fine.fluid);
-        let m = fine.main.len();
-        let results: Vec<(Vector<D>, ContactStatsLite)> = (0..m)
-            .into_par_iter()
-            .with_min_len(256)
-            .map(|i| {
-                let mut st = ContactStatsLite::default();
-                if !alive[i] {
-                    return (Vector::<D>::zeros(), st);
-                }
-                let mut a = drag.accel(&fluid[i], &vel[i]);
-                if let Some(law) = law {
-                    let mut sum = FixedForce::<D>::default();
-                    let mut touched = false;
-                    let home = cell_of(&pos[i]);
-                    let mut visit = |cell: [i64; D]| {
-                        let key = key_of(&cell);
-                        let from = keys.partition_point(|e| e.0 < key);
-                        for &(kk, j) in &keys[from..] {
-                            if kk != key {
-                                break;
-                            }
-                            let j = j as usize;
-                            if j == i {
-                                continue;
-                            }
-                            let sign = if ids[i] < ids[j] { 1.0 } else { -1.0 };
-                            if let Some(pf) = law.pair(&pos[i], &pos[j], &vel[i], &vel[j], sign) {
-                                sum.add(&pf.f);
-                                touched = true;
-                                if ids[i] < ids[j] {
-                                    st.pairs += 1;
-                                    st.overlap_sum += ((pf.overlap * OVERLAP_SCALE) as u64) as u128;
-                                    st.overlap_max = st.overlap_max.max(pf.overlap);
-                                }
-                            }
-                        }
-                    };
-                    // The 3^D cells around the particle's own (a key may
-                    // stand for two cells far apart, which the pair law
-                    // then finds apart: a hash collision costs, never errs).
-                    let mut seen: [u64; 27] = [u64::MAX; 27];
-                    let mut nseen = 0;
-                    let mut off = [0i64; D];
-                    loop {
-                        let mut cell = home;
-                        for d in 0..D {
-                            cell[d] += off[d] - 1;
-                        }
-                        let key = key_of(&cell);
-                        if !seen[..nseen].contains(&key) {
-                            seen[nseen] = key;
-                            nseen += 1;
-                            visit(cell);
-                        }
-                        let mut d = 0;
-                        while d < D {
-                            off[d] += 1;
-                            if off[d] < 3 {
-                                break;
-                            }
-                            off[d] = 0;
-                            d += 1;
-                        }
-                        if d == D {
-                            break;
-                        }
-                    }
-                    if touched {
-                        a += sum.value() * inv_m;
-                    }
-                }
-                (a, st)
-            })
-            .collect();
-        let mut total = ContactStatsLite::default();
-        for (k, (a, st)) in results.into_iter().enumerate() {
-            if fine.alive[k] {
-                fine.p.acc[k] = a;
-                fine.p.vel[k] += a * half;
-                total.pairs += st.pairs;
-                total.overlap_sum += st.overlap_sum;
-                total.overlap_max = total.overlap_max.max(st.overlap_max);
+        let mut alive_n = 0u64;
+        for k in 0..m {
+            if !fine.alive[k] {
+                continue;
             }
+            alive_n += 1;
+            let mut a = drag.accel(&fine.fluid[k], &fine.p.vel[k]);
+            if c.touched[k] {
+                a += c.sums[k].value() * inv_m;
+            }
+            fine.p.acc[k] = a;
+            fine.p.vel[k] += a * half;
         }
         let cn = &mut self.state.counters;
         cn.contact_pair_steps += total.pairs;
@@ -619,7 +772,7 @@ impl<const D: usize> Simulation<D> {
         if total.overlap_max > cn.overlap_max() {
             cn.overlap_max_bits = total.overlap_max.to_bits();
         }
-        self.work.ms_stats.fine_particle_steps += c.keys.len() as u64;
+        self.work.ms_stats.fine_particle_steps += alive_n;
         Ok(())
     }
 
@@ -637,6 +790,7 @@ impl<const D: usize> Simulation<D> {
         let contacts = s.contact.is_some();
         let pool = s.pool_size.min(self.state.tracers.len());
         let drag = s.drag;
+        let cap = MAX_REACH_RADII * r;
         let f = self.ms().reach_factor;
         self.state.inflow_debt += per;
         while self.state.inflow_debt >= 1.0 {
@@ -671,10 +825,14 @@ impl<const D: usize> Simulation<D> {
                         b = d.dot(&d) < lim;
                     });
                     let fine = &c.fine;
-                    b || (0..fine.main.len()).any(|k| {
+                    // (References lie within skin/2 = a cap of the
+                    // positions, and the cells are 2r + skin wide.)
+                    c.list.for_each_near(&x, t, |k| {
+                        let k = k as usize;
                         let d = x - fine.p.pos[k];
-                        fine.alive[k] && d.dot(&d) < lim
-                    })
+                        b |= fine.alive[k] && d.dot(&d) < lim;
+                    });
+                    b
                 };
                 if !blocked {
                     placed = Some(x);
@@ -696,7 +854,9 @@ impl<const D: usize> Simulation<D> {
                         step + 1,
                     );
                     let fl = self.fluid_of(tracer);
+                    let k = c.fine.main.len();
                     c.fine.push_from(&one, 0, FREE, fl);
+                    c.joined(k, t, u, 2.0 * r, cap);
                     let st = &mut self.state;
                     st.next_id += 1;
                     st.counters.inserted += 1;
@@ -711,6 +871,7 @@ impl<const D: usize> Simulation<D> {
     }
 
     /// Step 4 of the module documentation.
+    #[inline(never)]
     fn end_coarse(&mut self) {
         let c = self.work.coarse.take().expect("a coarse step is open");
         let h = (c.end - c.start) as f64 * self.setup.dt;
@@ -886,6 +1047,25 @@ impl<const D: usize> Simulation<D> {
         for a in 0..pts.len() {
             for b in a + 1..pts.len() {
                 if (pts[a].1 || pts[b].1) && (pts[a].0 - pts[b].0).norm() < sigma {
+                    bad += 1;
+                }
+            }
+        }
+        // And every touching pair of fine-step particles is in their list.
+        let f = &c.fine;
+        let listed: std::collections::HashSet<[u32; 2]> = c
+            .list
+            .pairs
+            .iter()
+            .map(|&[a, b]| [a.min(b), a.max(b)])
+            .collect();
+        for a in 0..f.main.len() {
+            for b in a + 1..f.main.len() {
+                if f.alive[a]
+                    && f.alive[b]
+                    && (f.p.pos[a] - f.p.pos[b]).norm() < sigma
+                    && !listed.contains(&[a as u32, b as u32])
+                {
                     bad += 1;
                 }
             }

@@ -28,6 +28,7 @@ mod rec;
 mod integrity;
 mod interop;
 mod kill;
+mod multistep;
 mod recording;
 mod report;
 mod slurm;
