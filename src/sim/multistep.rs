@@ -388,8 +388,21 @@ impl<const D: usize> Simulation<D> {
     /// synchronised step, advances the fine-step particles, and ends the
     /// coarse step at its last step.
     pub(super) fn multistep(&mut self) -> Result<(), SimError> {
+        // (For `chanmix bench`'s breakdown: the coarse step's start counts
+        // as "rebuild", its end as "drift", the fine steps as "forces".)
+        let clock = self.work.timing.is_some().then(std::time::Instant::now);
+        let lap = |work: &mut Work<D>,
+                   phase: fn(&mut PhaseTimes) -> &mut f64,
+                   from: Option<std::time::Instant>| {
+            if let (Some(t), Some(c)) = (work.timing.as_mut(), from) {
+                *phase(t) += c.elapsed().as_secs_f64();
+            }
+            from.map(|_| std::time::Instant::now())
+        };
+        let mut clock = clock;
         if self.synchronised() {
             self.begin_coarse();
+            clock = lap(&mut self.work, |t| &mut t.rebuild, clock);
         }
         if let Some(end) = self.work.all_fine_until {
             // (The tracer update due at the start was taken by begin_coarse,
@@ -405,11 +418,13 @@ impl<const D: usize> Simulation<D> {
             return Ok(());
         }
         self.fine_step()?;
+        clock = lap(&mut self.work, |t| &mut t.forces, clock);
         self.state.step += 1;
         self.work.ms_stats.steps += 1;
         let end = self.work.coarse.as_ref().map(|c| c.end);
         if end == Some(self.state.step) {
             self.end_coarse();
+            lap(&mut self.work, |t| &mut t.drift, clock);
         }
         Ok(())
     }
@@ -501,40 +516,33 @@ impl<const D: usize> Simulation<D> {
             .collect();
         let mut grid = CellGrid::new(lengths, sigma + 2.0 * cap);
         grid.fill(&p.pos, None);
-        let fine_flag: Vec<bool> = (0..n)
-            .into_par_iter()
-            .with_min_len(1024)
-            .map(|i| {
-                if forced[i] {
-                    return true;
+        // The pairs within 2r + 2 caps (rho_ij <= 2 caps when neither is
+        // forced), cell by cell with the half stencil of forward cells, so
+        // that each pair is tested once; a pair with a forced particle is
+        // the promotions' to watch.
+        let mut fine_flag = forced.clone();
+        if contacts {
+            let near = sigma + 2.0 * cap;
+            let mut test = |i: usize, j: usize| {
+                if forced[i] || forced[j] {
+                    return;
                 }
-                if !contacts {
-                    return false;
+                let d = p.pos[i] - p.pos[j];
+                let d2 = d.dot(&d);
+                if d2 >= near * near {
+                    return;
                 }
-                let (xi, vi, ai) = (&p.pos[i], &p.vel[i], acc_bound[i]);
-                let mut hit = false;
-                // (rho_ij <= 2 caps for two particles that are not forced:
-                // only pairs within 2r + 2 caps need the bound.)
-                let near = sigma + 2.0 * cap;
-                grid.for_each_near(xi, |j| {
-                    let j = j as usize;
-                    if hit || j == i {
-                        return;
-                    }
-                    let d = xi - p.pos[j];
-                    let d2 = d.dot(&d);
-                    if d2 >= near * near || forced[j] {
-                        return;
-                    }
-                    let rho = f * (norm(&(vi - p.vel[j])) * h + 0.5 * (ai + acc_bound[j]) * h * h);
-                    let reach = sigma + rho;
-                    if d2 < reach * reach {
-                        hit = true;
-                    }
-                });
-                hit
-            })
-            .collect();
+                let rho = f
+                    * (norm(&(p.vel[i] - p.vel[j])) * h
+                        + 0.5 * (acc_bound[i] + acc_bound[j]) * h * h);
+                let reach = sigma + rho;
+                if d2 < reach * reach {
+                    fine_flag[i] = true;
+                    fine_flag[j] = true;
+                }
+            };
+            grid.for_each_pair(|i, j| test(i as usize, j as usize));
+        }
         let fine_count = fine_flag.iter().filter(|&&b| b).count();
         if fine_count as f64 > ALL_FINE_FRACTION * n as f64 {
             let st = &mut self.work.ms_stats;
@@ -907,7 +915,9 @@ impl<const D: usize> Simulation<D> {
             p.tracer[i] = fine.p.tracer[k];
             p.reflections[i] = fine.p.reflections[k];
         }
-        p.retain(&keep);
+        if keep.contains(&false) {
+            p.retain(&keep);
+        }
         for k in 0..fine.main.len() {
             if fine.main[k] == FREE && fine.alive[k] {
                 let f = &fine.p;
@@ -970,7 +980,9 @@ impl<const D: usize> Simulation<D> {
             p.tracer[i] = fine.p.tracer[k];
             p.reflections[i] = fine.p.reflections[k];
         }
-        p.retain(&keep);
+        if keep.contains(&false) {
+            p.retain(&keep);
+        }
         for k in 0..fine.main.len() {
             if fine.main[k] == FREE && fine.alive[k] {
                 let f = &fine.p;

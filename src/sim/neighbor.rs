@@ -182,6 +182,73 @@ impl<const D: usize> CellGrid<D> {
     }
 }
 
+impl<const D: usize> CellGrid<D> {
+    /// Calls `f(i, j)` once for every pair of particles in the same cell or
+    /// in two neighbouring cells (the half stencil: each cell with itself
+    /// and its forward neighbours), in a fixed order.
+    pub fn for_each_pair(&self, mut f: impl FnMut(u32, u32)) {
+        // The forward offsets: those whose first non-zero component, in the
+        // order x, then z, then y of the linear index, is +1.
+        let mut offsets: Vec<[i64; D]> = Vec::new();
+        let total = 3usize.pow(D as u32);
+        for code in 0..total {
+            let mut o = [0i64; D];
+            let mut c = code;
+            for d in 0..D {
+                o[d] = (c % 3) as i64 - 1;
+                c /= 3;
+            }
+            // (Any rule that keeps one of o and -o for each o != 0 would do.)
+            if o.iter().find(|&&v| v != 0) == Some(&1) {
+                offsets.push(o);
+            }
+        }
+        let cells = self.cells();
+        for lin in 0..cells {
+            let (a0, a1) = (self.start[lin] as usize, self.start[lin + 1] as usize);
+            if a0 == a1 {
+                continue;
+            }
+            for a in a0..a1 {
+                for b in a + 1..a1 {
+                    f(self.items[a], self.items[b]);
+                }
+            }
+            let c = self.unlinear(lin);
+            for o in &offsets {
+                let mut nb = [0usize; D];
+                let mut inside = true;
+                for d in 0..D {
+                    let v = c[d] as i64 + o[d];
+                    inside &= v >= 0 && v < self.n[d] as i64;
+                    nb[d] = v.max(0) as usize;
+                }
+                if !inside {
+                    continue;
+                }
+                let l = self.linear(&nb);
+                let (b0, b1) = (self.start[l] as usize, self.start[l + 1] as usize);
+                for a in a0..a1 {
+                    for b in b0..b1 {
+                        f(self.items[a], self.items[b]);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Cell coordinates of a linear index (the inverse of `linear`).
+    fn unlinear(&self, mut k: usize) -> [usize; D] {
+        let mut c = [0usize; D];
+        for d in 1..D {
+            c[d] = k % self.n[d];
+            k /= self.n[d];
+        }
+        c[0] = k;
+        c
+    }
+}
+
 /// A Verlet list of candidate pairs (closer than the list cutoff) split
 /// by blocks of consecutive particles, so that each block's contact forces
 /// can be computed by one task without writing outside the block.
@@ -273,5 +340,48 @@ impl BlockList {
     #[inline]
     pub fn block_pairs(&self, k: usize) -> &[[u32; 2]] {
         self.pairs.get(k).map_or(&[], Vec::as_slice)
+    }
+}
+
+#[cfg(test)]
+mod pair_tests {
+    use super::*;
+    use crate::rng::SplitMix64;
+
+    fn check<const D: usize>(lengths: [f64; D], n: usize, side: f64) {
+        let mut r = SplitMix64(7);
+        let pos: Vec<Vector<D>> = (0..n)
+            .map(|_| {
+                let mut x = Vector::<D>::zeros();
+                for d in 0..D {
+                    x[d] = r.range(0.0, lengths[d]);
+                }
+                x
+            })
+            .collect();
+        let mut g = CellGrid::new(lengths, side);
+        g.fill(&pos, None);
+        let mut seen = std::collections::HashMap::new();
+        g.for_each_pair(|i, j| *seen.entry((i.min(j), i.max(j))).or_insert(0) += 1);
+        assert!(seen.values().all(|&c| c == 1), "a pair was visited twice");
+        let mut close = 0;
+        for i in 0..n {
+            for j in i + 1..n {
+                if (pos[i] - pos[j]).norm() < side {
+                    close += 1;
+                    assert!(
+                        seen.contains_key(&(i as u32, j as u32)),
+                        "pair {i}, {j} missed"
+                    );
+                }
+            }
+        }
+        assert!(close > 50, "too few close pairs ({close}) to test");
+    }
+
+    #[test]
+    fn every_close_pair_is_visited_once() {
+        check::<2>([1.0, 0.3], 3000, 0.03);
+        check::<3>([1.0, 0.2, 0.1], 3000, 0.04);
     }
 }
