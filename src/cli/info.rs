@@ -160,6 +160,17 @@ fn print_config(s: &Scan) {
             cfg.particles.volume_fraction,
             cfg.particles.initial
         );
+        println!(
+            "integrator      {}",
+            match cfg.numerics.integrator {
+                crate::config::Integrator::Fixed => format!("fixed (dt = {:e} s for every particle)", cfg.numerics.dt),
+                crate::config::Integrator::Multistep => format!(
+                    "multistep (dt = {:e} s near contacts, walls and the outlet; free flight in closed form for up to {} steps)",
+                    cfg.numerics.dt,
+                    cfg.coarse_steps()
+                ),
+            }
+        );
         if let Ok(c) = cfg.cadences() {
             println!(
                 "cadence         frames/{} tracers/{} slices+diagnostics/{} (sampled /{}) checkpoints/{} steps, grid {:?}",

@@ -310,13 +310,13 @@ impl<const D: usize> Coarse<D> {
     /// The free particles whose start positions lie within `radius` of
     /// `q` (a point in the frame moving with <u_s>), as fine-step particle
     /// `k`'s free neighbours.
-    fn find_free_near(&mut self, k: usize, q: Vector<D>, radius: f64) {
+    fn find_free_near(&mut self, k: usize, q: Vector<D>, radius: f64, start_pos: &[Vector<D>]) {
         let mut out = std::mem::take(&mut self.near_free[k]);
         out.clear();
-        let (slot, grid) = (&self.slot, &self.grid);
-        let _ = radius;
+        let (slot, grid, pos) = (&self.slot, &self.grid, start_pos);
         grid.for_each_near(&q, |j| {
-            if slot[j as usize] == FREE {
+            let d = q - pos[j as usize];
+            if slot[j as usize] == FREE && d.dot(&d) < radius * radius {
                 out.push(j);
             }
         });
@@ -325,14 +325,22 @@ impl<const D: usize> Coarse<D> {
 
     /// Registers fine-step particle `k`, just joined at time `t` into the
     /// coarse step: in the pair list, and with its free neighbours.
-    fn joined(&mut self, k: usize, t: f64, mean: f64, sigma: f64, cap: f64) {
+    fn joined(
+        &mut self,
+        k: usize,
+        t: f64,
+        mean: f64,
+        sigma: f64,
+        cap: f64,
+        start_pos: &[Vector<D>],
+    ) {
         let x = self.fine.p.pos[k];
         self.list.register(k as u32, x, t, sigma);
         let mut q = x;
         q[0] -= mean * t;
         self.anchor.push(q);
         self.near_free.push(Vec::new());
-        self.find_free_near(k, q, sigma + 2.0 * cap);
+        self.find_free_near(k, q, sigma + 2.0 * cap, start_pos);
     }
 }
 
@@ -590,7 +598,7 @@ impl<const D: usize> Simulation<D> {
             let x = c.fine.p.pos[k];
             c.anchor.push(x);
             c.near_free.push(Vec::new());
-            c.find_free_near(k, x, sigma + 2.0 * cap);
+            c.find_free_near(k, x, sigma + 2.0 * cap, &self.state.particles.pos);
         }
         self.work.coarse = Some(c);
     }
@@ -683,7 +691,7 @@ impl<const D: usize> Simulation<D> {
                 let d = q - c.anchor[k];
                 if d.dot(&d) > cap * cap {
                     c.anchor[k] = q;
-                    c.find_free_near(k, q, sigma + 2.0 * cap);
+                    c.find_free_near(k, q, sigma + 2.0 * cap, &p.pos);
                 }
                 for &j in &c.near_free[k] {
                     let ju = j as usize;
@@ -716,7 +724,7 @@ impl<const D: usize> Simulation<D> {
                 c.fine.push_from(p, ju, j, u);
                 c.fine.p.pos[k] = x;
                 c.fine.p.vel[k] = vh;
-                c.joined(k, t, mean, sigma, cap);
+                c.joined(k, t, mean, sigma, cap, &p.pos);
                 self.work.ms_stats.promoted += 1;
             }
         }
@@ -864,7 +872,7 @@ impl<const D: usize> Simulation<D> {
                     let fl = self.fluid_of(tracer);
                     let k = c.fine.main.len();
                     c.fine.push_from(&one, 0, FREE, fl);
-                    c.joined(k, t, u, 2.0 * r, cap);
+                    c.joined(k, t, u, 2.0 * r, cap, &self.state.particles.pos);
                     let st = &mut self.state;
                     st.next_id += 1;
                     st.counters.inserted += 1;
