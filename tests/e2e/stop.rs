@@ -289,49 +289,65 @@ fn signals_and_wall_time_at_random_moments_then_resume_is_byte_identical() {
     let mut lines = Vec::new();
     for (k, how) in hows.into_iter().enumerate() {
         // Moments spread over the run (the first ones early, in its set-up).
+        // One that came after the attempt's end is tried again at half the
+        // delay: the machine may run an attempt faster than it ran the
+        // uninterrupted run that scales the moments (a loaded machine once
+        // took 10 times longer for that run than for the attempts, and most
+        // moments fell after their runs had finished).
         let span = 0.75 * t_run / hows.len() as f64;
-        let delay = g.range(0.05 + k as f64 * span, 0.05 + (k + 1) as f64 * span);
+        let mut delay = g.range(0.05 + k as f64 * span, 0.05 + (k + 1) as f64 * span);
         let out = dir.join(&format!("s{k}.mcap"));
         let partial = partial_of(&out);
-        let wall = format!("{delay:.3}");
-        let mut args: Vec<&OsStr> = vec![
-            "record".as_ref(),
-            "--preset".as_ref(),
-            "quick-2d".as_ref(),
-            "--steps".as_ref(),
-            n.as_ref(),
-            "--quiet".as_ref(),
-            "-o".as_ref(),
-            out.as_os_str(),
-        ];
-        let mut env = Vec::new();
-        let why = match how {
-            How::Signal(_, name) => name.to_string(),
-            How::MaxWall => {
-                args.extend(["--max-wall".as_ref(), wall.as_ref() as &OsStr]);
-                "wall-time limit (--max-wall".into()
+        let (mut code, mut stderr, mut why);
+        let mut tries = 0;
+        loop {
+            tries += 1;
+            let wall = format!("{delay:.3}");
+            let mut args: Vec<&OsStr> = vec![
+                "record".as_ref(),
+                "--preset".as_ref(),
+                "quick-2d".as_ref(),
+                "--steps".as_ref(),
+                n.as_ref(),
+                "--quiet".as_ref(),
+                "-o".as_ref(),
+                out.as_os_str(),
+            ];
+            let mut env = Vec::new();
+            why = match how {
+                How::Signal(_, name) => name.to_string(),
+                How::MaxWall => {
+                    args.extend(["--max-wall".as_ref(), wall.as_ref() as &OsStr]);
+                    "wall-time limit (--max-wall".into()
+                }
+                How::RowWalltime => {
+                    env.push(("ACTION_WALLTIME_IN_MINUTES", format!("{}", delay / 60.0)));
+                    "wall-time limit (ACTION_WALLTIME_IN_MINUTES=".into()
+                }
+                How::SlurmEnd => {
+                    // Whole seconds since the epoch: at least 1 s from now.
+                    let now = std::time::SystemTime::now()
+                        .duration_since(std::time::UNIX_EPOCH)
+                        .unwrap()
+                        .as_secs_f64();
+                    env.push(("SLURM_JOB_END_TIME", format!("{}", (now + 1.0).ceil())));
+                    "wall-time limit (SLURM_JOB_END_TIME=".into()
+                }
+            };
+            let child = spawn(&args, &env);
+            if let How::Signal(sig, _) = how {
+                std::thread::sleep(Duration::from_secs_f64(delay));
+                send(&child, sig);
             }
-            How::RowWalltime => {
-                env.push(("ACTION_WALLTIME_IN_MINUTES", format!("{}", delay / 60.0)));
-                "wall-time limit (ACTION_WALLTIME_IN_MINUTES=".into()
+            (code, stderr) = finish(child);
+            if code == Some(0) && tries < 5 {
+                delay /= 2.0;
+                std::fs::remove_file(&out).unwrap();
+                continue;
             }
-            How::SlurmEnd => {
-                // Whole seconds since the epoch: at least 1 s from now.
-                let now = std::time::SystemTime::now()
-                    .duration_since(std::time::UNIX_EPOCH)
-                    .unwrap()
-                    .as_secs_f64();
-                env.push(("SLURM_JOB_END_TIME", format!("{}", (now + 1.0).ceil())));
-                "wall-time limit (SLURM_JOB_END_TIME=".into()
-            }
-        };
-        let child = spawn(&args, &env);
-        if let How::Signal(sig, _) = how {
-            std::thread::sleep(Duration::from_secs_f64(delay));
-            send(&child, sig);
+            break;
         }
-        let (code, stderr) = finish(child);
-        let mut line = format!("{k}: {how:?} after {delay:.3} s:");
+        let mut line = format!("{k}: {how:?} after {delay:.3} s (attempt {tries}):");
         if code == Some(0) {
             line += " the run had finished;";
         } else {
