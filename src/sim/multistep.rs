@@ -463,6 +463,9 @@ impl<const D: usize> Simulation<D> {
                 self.state
                     .tracers
                     .step(p, self.setup.seed, self.setup.tracer_h());
+                // (The fixed step's copy of the tracer velocities, which a
+                // coarse step taken with the fixed step would read.)
+                self.work.fluid_ok = false;
             }
         }
         // (Id order, velocities at the full step: the fixed step's
@@ -1356,6 +1359,35 @@ mod tests {
             missed > 0,
             "a quarter of the bound missed nothing: the test cannot tell"
         );
+    }
+
+    /// With every particle near a contact, each coarse step is taken with
+    /// the fixed step: the run is the fixed integrator's, bit for bit
+    /// (tracer updates included: they fall inside the coarse steps' first
+    /// step, taken before the decision).
+    #[test]
+    fn coarse_steps_all_on_dt_are_the_fixed_steps_bit_for_bit() {
+        let set = ["turbulence.tracer_every=1000"];
+        let mut setup_cfg = config("quick-2d", &set);
+        setup_cfg.numerics.coarse_steps = Some(64);
+        let mut setup = Setup::<2>::new(&setup_cfg);
+        // (A reach beyond any cap: every particle is put on dt.)
+        setup.multistep.as_mut().unwrap().reach_factor = 1e12;
+        let mut ms = Simulation::<2>::with_setup(&setup_cfg, setup).unwrap();
+        let fixed_cfg = RunConfig::preset("quick-2d", &set.map(String::from)).unwrap();
+        let mut fixed = Simulation::<2>::new(&fixed_cfg).unwrap();
+        for k in 1..=5 {
+            ms.run(640).unwrap();
+            fixed.run(640).unwrap();
+            assert_eq!(
+                ms.state_hash(),
+                fixed.state_hash(),
+                "after {} steps",
+                640 * k
+            );
+        }
+        let st = ms.multistep_stats();
+        assert_eq!(st.all_fine, st.coarse_steps, "{st:?}");
     }
 
     fn run_hash(threads: usize, cut: Option<u64>, steps: u64) -> String {
