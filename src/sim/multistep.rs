@@ -144,6 +144,43 @@ struct Fine<const D: usize> {
 }
 
 impl<const D: usize> Fine<D> {
+    /// Writes the fine-step particles into the main arrays `p` (those of the
+    /// coarse step's start, free particles already moved): each back to its
+    /// index, the removed ones dropped, the inserted ones appended (in id
+    /// order, as they were inserted).
+    fn write_back(&self, p: &mut Particles<D>) {
+        let mut keep = vec![true; p.len()];
+        for k in 0..self.main.len() {
+            if self.main[k] == FREE {
+                continue;
+            }
+            let i = self.main[k] as usize;
+            keep[i] = self.alive[k];
+            p.pos[i] = self.p.pos[k];
+            p.vel[i] = self.p.vel[k];
+            p.acc[i] = self.p.acc[k];
+            p.tracer[i] = self.p.tracer[k];
+            p.reflections[i] = self.p.reflections[k];
+        }
+        if keep.contains(&false) {
+            p.retain(&keep);
+        }
+        let f = &self.p;
+        for k in 0..self.main.len() {
+            if self.main[k] == FREE && self.alive[k] {
+                p.id.push(f.id[k]);
+                p.species.push(f.species[k]);
+                p.tracer.push(f.tracer[k]);
+                p.pos.push(f.pos[k]);
+                p.vel.push(f.vel[k]);
+                p.acc.push(f.acc[k]);
+                p.entry_step.push(f.entry_step[k]);
+                p.entry_pos.push(f.entry_pos[k]);
+                p.reflections.push(f.reflections[k]);
+            }
+        }
+    }
+
     fn push_from(&mut self, p: &Particles<D>, i: usize, main: u32, fluid: Vector<D>) {
         self.p.id.push(p.id[i]);
         self.p.species.push(p.species[i]);
@@ -911,38 +948,7 @@ impl<const D: usize> Simulation<D> {
                     *a = drag.accel(&fluid[i], &ve);
                 }
             });
-        let mut keep = vec![true; p.len()];
-        let fine = c.fine;
-        for k in 0..fine.main.len() {
-            let i = fine.main[k];
-            if i == FREE {
-                continue;
-            }
-            let i = i as usize;
-            keep[i] = fine.alive[k];
-            p.pos[i] = fine.p.pos[k];
-            p.vel[i] = fine.p.vel[k];
-            p.acc[i] = fine.p.acc[k];
-            p.tracer[i] = fine.p.tracer[k];
-            p.reflections[i] = fine.p.reflections[k];
-        }
-        if keep.contains(&false) {
-            p.retain(&keep);
-        }
-        for k in 0..fine.main.len() {
-            if fine.main[k] == FREE && fine.alive[k] {
-                let f = &fine.p;
-                p.id.push(f.id[k]);
-                p.species.push(f.species[k]);
-                p.tracer.push(f.tracer[k]);
-                p.pos.push(f.pos[k]);
-                p.vel.push(f.vel[k]);
-                p.acc.push(f.acc[k]);
-                p.entry_step.push(f.entry_step[k]);
-                p.entry_pos.push(f.entry_pos[k]);
-                p.reflections.push(f.reflections[k]);
-            }
-        }
+        c.fine.write_back(p);
         let n = p.len();
         self.work.alive.clear();
         self.work.alive.resize(n, true);
@@ -977,37 +983,7 @@ impl<const D: usize> Simulation<D> {
                 p.acc[i] = drag.accel(&c.fluid[i], &v);
             }
         }
-        let mut keep = vec![true; p.len()];
-        let fine = &c.fine;
-        for k in 0..fine.main.len() {
-            if fine.main[k] == FREE {
-                continue;
-            }
-            let i = fine.main[k] as usize;
-            keep[i] = fine.alive[k];
-            p.pos[i] = fine.p.pos[k];
-            p.vel[i] = fine.p.vel[k];
-            p.acc[i] = fine.p.acc[k];
-            p.tracer[i] = fine.p.tracer[k];
-            p.reflections[i] = fine.p.reflections[k];
-        }
-        if keep.contains(&false) {
-            p.retain(&keep);
-        }
-        for k in 0..fine.main.len() {
-            if fine.main[k] == FREE && fine.alive[k] {
-                let f = &fine.p;
-                p.id.push(f.id[k]);
-                p.species.push(f.species[k]);
-                p.tracer.push(f.tracer[k]);
-                p.pos.push(f.pos[k]);
-                p.vel.push(f.vel[k]);
-                p.acc.push(f.acc[k]);
-                p.entry_step.push(f.entry_step[k]);
-                p.entry_pos.push(f.entry_pos[k]);
-                p.reflections.push(f.reflections[k]);
-            }
-        }
+        c.fine.write_back(p);
         Some(st)
     }
 
