@@ -10,13 +10,31 @@ use super::*;
 /// overlaps are < 2r) and summed in u128, then added to the run's counter
 /// in its 2^-80 m units.
 #[derive(Clone, Copy, Debug, Default)]
-struct ContactStats {
-    pairs: u64,
-    overlap_sum: u128,
-    overlap_max: f64,
+pub(super) struct ContactStats {
+    pub(super) pairs: u64,
+    pub(super) overlap_sum: u128,
+    pub(super) overlap_max: f64,
 }
 
 impl ContactStats {
+    /// Counts one touching pair of overlap `overlap` [m].
+    #[inline]
+    pub(super) fn pair(&mut self, overlap: f64) {
+        self.pairs += 1;
+        self.overlap_sum += ((overlap * OVERLAP_SCALE) as u64) as u128;
+        self.overlap_max = self.overlap_max.max(overlap);
+    }
+
+    /// Adds one step's statistics to the run's counters.
+    pub(super) fn add_to(&self, c: &mut Counters) {
+        c.contact_pair_steps += self.pairs;
+        c.contacts_now = self.pairs;
+        c.overlap_sum_fixed += self.overlap_sum << 16;
+        if self.overlap_max > c.overlap_max() {
+            c.overlap_max_bits = self.overlap_max.to_bits();
+        }
+    }
+
     fn merge(a: Self, b: Self) -> Self {
         ContactStats {
             pairs: a.pairs + b.pairs,
@@ -110,9 +128,7 @@ impl<const D: usize> Simulation<D> {
                             // Each pair once: a pair across blocks is listed
                             // in both, and counted from its lower index.
                             if inside || i < j {
-                                st.pairs += 1;
-                                st.overlap_sum += ((pf.overlap * OVERLAP_SCALE) as u64) as u128;
-                                st.overlap_max = st.overlap_max.max(pf.overlap);
+                                st.pair(pf.overlap);
                             }
                         }
                     }
@@ -137,13 +153,7 @@ impl<const D: usize> Simulation<D> {
             })
             .reduce(ContactStats::default, ContactStats::merge);
         if count {
-            let c = &mut self.state.counters;
-            c.contact_pair_steps += stats.pairs;
-            c.contacts_now = stats.pairs;
-            c.overlap_sum_fixed += stats.overlap_sum << 16;
-            if stats.overlap_max > c.overlap_max() {
-                c.overlap_max_bits = stats.overlap_max.to_bits();
-            }
+            stats.add_to(&mut self.state.counters);
         }
     }
 

@@ -781,7 +781,7 @@ impl<const D: usize> Simulation<D> {
         c.sums.resize(m, FixedForce::default());
         c.touched.clear();
         c.touched.resize(m, false);
-        let mut total = ContactStatsLite::default();
+        let mut total = super::forces::ContactStats::default();
         if let Some(law) = s.contact {
             let (pos, vel, ids, alive) = (&fine.p.pos, &fine.p.vel, &fine.p.id, &fine.alive);
             let s2 = law.sigma * law.sigma;
@@ -802,9 +802,7 @@ impl<const D: usize> Simulation<D> {
                 c.sums[b].add(&-pf.f);
                 c.touched[a] = true;
                 c.touched[b] = true;
-                total.pairs += 1;
-                total.overlap_sum += ((pf.overlap * OVERLAP_SCALE) as u64) as u128;
-                total.overlap_max = total.overlap_max.max(pf.overlap);
+                total.pair(pf.overlap);
             }
         }
         let inv_m = 1.0 / s.mass;
@@ -821,13 +819,7 @@ impl<const D: usize> Simulation<D> {
             fine.p.acc[k] = a;
             fine.p.vel[k] += a * half;
         }
-        let cn = &mut self.state.counters;
-        cn.contact_pair_steps += total.pairs;
-        cn.contacts_now = total.pairs;
-        cn.overlap_sum_fixed += total.overlap_sum << 16;
-        if total.overlap_max > cn.overlap_max() {
-            cn.overlap_max_bits = total.overlap_max.to_bits();
-        }
+        total.add_to(&mut self.state.counters);
         self.work.ms_stats.fine_particle_steps += alive_n;
         Ok(())
     }
@@ -1071,14 +1063,6 @@ impl<const D: usize> Simulation<D> {
         }
         bad
     }
-}
-
-/// A fine step's contact statistics (as `forces::ContactStats`).
-#[derive(Clone, Copy, Debug, Default)]
-struct ContactStatsLite {
-    pairs: u64,
-    overlap_sum: u128,
-    overlap_max: f64,
 }
 
 #[cfg(test)]
