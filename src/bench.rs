@@ -197,6 +197,8 @@ pub(crate) fn measure<const D: usize>(
         fine_at_start: m1.fine_at_start - m0.fine_at_start,
         fine_for_boundary: m1.fine_for_boundary - m0.fine_for_boundary,
         promoted: m1.promoted - m0.promoted,
+        woken: m1.woken - m0.woken,
+        classified: m1.classified - m0.classified,
         fine_particle_steps: m1.fine_particle_steps - m0.fine_particle_steps,
         steps: m1.steps - m0.steps,
     });

@@ -298,7 +298,7 @@ impl Integrator {
 
 /// The multistep integrator's default coarse step [DEM steps] (see
 /// BENCHMARKS.md "Individual time steps" for the measurement behind it).
-pub const DEFAULT_COARSE_STEPS: u64 = 128;
+pub const DEFAULT_COARSE_STEPS: u64 = 1024;
 
 fn yes() -> bool {
     true

@@ -21,17 +21,34 @@
 //!    or behind the inlet, or beyond `MAX_REACH_RADII` radii (which keeps
 //!    the search grid small). Two free particles therefore cannot touch
 //!    before e: the bound is a theorem of the drag law, not a tolerance.
-//! 3. Fine steps s = b .. e-1 for the particles on the fine step only, in
-//!    the fixed step's order and with its contact law: half kick, drift,
-//!    side walls (a new tracer), outflow; then each free particle that now
-//!    overlaps a fine-step particle joins the fine step at its exact
-//!    free-flight position (*promotion*; the contact begins at the first
-//!    step with an overlap, as in the fixed step); the inflow (the same
-//!    rate, streams and positions per step as the fixed step); contact
-//!    forces among the fine-step particles (fixed-point sums, so no order
-//!    or thread count matters) and drag; second half kick.
-//! 4. At e, each free particle takes its closed-form position and velocity
-//!    at H, and the fine-step particles are written back: the state is
+//!    The particles put on the fine step form the *compact set*.
+//! 3. Sub-levels (`MultistepSetup::levels`, by default H/4, H/16, H/64
+//!    down to `MIN_LEVEL_STEPS`; see `sub_levels`). At each multiple o of a
+//!    sub-level's step h_l, the compact particles asleep at that level or a
+//!    finer one wake (their free-flight state at o), and with the particles
+//!    on dt they are classified again, level by level from the coarsest
+//!    due, with the same bound over h_l against the other compact
+//!    particles awake, those asleep at coarser levels and the free ones
+//!    (the last two at their free-flight states at o): a particle clear of
+//!    all of them for h_l, and of the walls, *falls asleep* at that level,
+//!    flying freely from its state at o until o + h_l; the others go on to
+//!    the next level, and those left after the finest take dt. A contact
+//!    under way always keeps both partners on dt. Two particles asleep, or
+//!    one asleep and one free, cannot touch: whichever was classified last
+//!    was tested against the other over its whole sleep.
+//! 4. Steps s = b .. e-1 for the particles on dt only, in the fixed step's
+//!    order and with its contact law: half kick, drift, side walls (a new
+//!    tracer), outflow; then each free or sleeping particle that now
+//!    overlaps a particle on dt joins dt at its exact free-flight position
+//!    (*promotion*; the contact begins at the first step with an overlap,
+//!    as in the fixed step), a look that a particle on dt skips while a
+//!    bound on its neighbours' motion (`Guard`) shows that none can reach
+//!    it; the inflow (the same rate, streams and positions per step as the
+//!    fixed step); contact forces among the particles on dt (fixed-point
+//!    sums, so no order or thread count matters) and drag; second half
+//!    kick.
+//! 5. At e, each free particle takes its closed-form position and velocity
+//!    at H, those asleep wake, and the compact set is written back: the state is
 //!    synchronised again, in id order, with the removed particles dropped.
 //!
 //! Free flight under a constant fluid velocity u has a closed form: with
@@ -64,6 +81,9 @@ pub struct MultistepSetup {
     /// Cadences [DEM steps] whose multiples are synchronised steps (the
     /// coarse step, the tracer update, the recorded cadences).
     pub sync: Vec<u64>,
+    /// The sub-levels' steps [DEM steps], coarsest first, each dividing the
+    /// one before (and the coarse step): see `sub_levels`.
+    pub levels: Vec<u64>,
     /// Multiplies every reach bound: 1 is the bound as stated in the module
     /// documentation. Only a test sets another value, to show that a weaker
     /// bound misses contacts.
@@ -79,6 +99,26 @@ impl MultistepSetup {
             .min()
             .unwrap_or(step + 1)
     }
+}
+
+/// Each sub-level's step is the one above it over this.
+pub const LEVEL_RATIO: u64 = 4;
+
+/// The shortest sub-level step [DEM steps]: below it, classifying costs more
+/// than the steps it spares.
+pub const MIN_LEVEL_STEPS: u64 = 8;
+
+/// The sub-levels of a coarse step of `coarse` DEM steps: `coarse / 4`,
+/// `coarse / 16`, ... while they divide it and are at least
+/// `MIN_LEVEL_STEPS`.
+pub fn sub_levels(coarse: u64) -> Vec<u64> {
+    let mut out = Vec::new();
+    let mut m = coarse;
+    while m.is_multiple_of(LEVEL_RATIO) && m / LEVEL_RATIO >= MIN_LEVEL_STEPS {
+        m /= LEVEL_RATIO;
+        out.push(m);
+    }
+    out
 }
 
 /// The largest distance [particle radii] that a free particle may move
@@ -111,6 +151,10 @@ pub struct MultistepStats {
     pub fine_for_boundary: u64,
     /// Free particles that joined the fine step in a coarse step (promotions).
     pub promoted: u64,
+    /// Compact particles asleep woken by an overlap with one on dt.
+    pub woken: u64,
+    /// Particle classifications at the sub-levels' starts.
+    pub classified: u64,
     /// Particle-steps taken with the fine step (inserted particles included).
     pub fine_particle_steps: u64,
     /// DEM steps covered.
@@ -132,7 +176,7 @@ impl MultistepStats {
 }
 
 /// The particles on the fine step during a coarse step.
-#[derive(Debug, Default)]
+#[derive(Clone, Debug, Default)]
 struct Fine<const D: usize> {
     p: Particles<D>,
     /// Index in the main arrays (`FREE` for a particle inserted during this
@@ -197,6 +241,10 @@ impl<const D: usize> Fine<D> {
     }
 }
 
+/// A compact particle's depth: asleep at sub-level `l` (1 ..= the number of
+/// sub-levels) or on dt.
+const ACTIVE: u8 = u8::MAX;
+
 /// A coarse step in progress (see the module documentation).
 #[derive(Debug)]
 pub(super) struct Coarse<const D: usize> {
@@ -211,43 +259,109 @@ pub(super) struct Coarse<const D: usize> {
     acc_bound: Vec<f64>,
     /// The main particles' positions at b, by cells of side 2r + 2 caps.
     grid: CellGrid<D>,
+    /// The particles not free for the whole coarse step (the *compact set*).
     fine: Fine<D>,
-    /// Candidate pairs among the fine-step particles.
+    /// Per compact particle: the sub-level it sleeps at, or `ACTIVE`.
+    depth: Vec<u8>,
+    /// Per compact particle asleep: its position and velocity when it fell
+    /// asleep, and that time [s since b]; its state at a later time t is
+    /// the free flight from there for t - since.
+    origin: Vec<[Vector<D>; 2]>,
+    since: Vec<f64>,
+    /// ... and its drag acceleration then (which bounds it through the
+    /// sleep).
+    origin_acc: Vec<f64>,
+    /// The compact particles on dt (alive or removed at the outlet since).
+    active: Vec<u32>,
+    /// Per sub-level: the compact particles that fell asleep at it since its
+    /// last start (some may have been woken since: their depth tells).
+    sleepers: Vec<Vec<u32>>,
+    /// Neighbours among the compact particles.
     list: FineList<D>,
-    /// Per fine-step particle: where (in the frame moving with <u_s>) its
-    /// free neighbours were last looked up, and the free particles within
-    /// 2r + 2 caps of that point: the only ones it can touch while it stays
-    /// within a cap of it (a free particle stays within a cap of its own
-    /// start in that frame).
+    /// The listed pairs of particles on dt (the force pass's), rebuilt
+    /// when the particles on dt or the list have changed.
+    pairs: Vec<[u32; 2]>,
+    pairs_dirty: bool,
+    /// Per compact particle: where (in the frame moving with <u_s>) its
+    /// free neighbours were last looked up, and the free particles whose
+    /// start lies within 2r + 4 caps of that point: every free particle it
+    /// can come within 2r + 2 caps of while it stays within a cap of it (a
+    /// free particle stays within a cap of its own start in that frame).
+    /// Kept up to date for the particles on dt, and for those being
+    /// classified at a sub-level's start.
     anchor: Vec<Vector<D>>,
     near_free: Vec<Vec<u32>>,
+    /// Per compact particle on dt: what its last full look at its free and
+    /// sleeping neighbours found (see `Guard`).
+    guard: Vec<Guard<D>>,
     /// Fine-step particles removed at the outlet in this coarse step.
     removed: usize,
-    /// Force scratch, per fine-step particle.
+    /// Scratch, per compact particle: force sums, contact flags, the
+    /// classification's flags.
     sums: Vec<FixedForce<D>>,
     touched: Vec<bool>,
+    flag: Vec<bool>,
+    forced: Vec<bool>,
 }
 
-/// A Verlet list of the fine-step particles (indices into `Fine`): every
-/// pair whose reference positions lie within 2r + skin, valid while no
-/// particle has moved more than skin/2 from its reference (then rebuilt),
-/// both measured in the frame moving with <u_s> (a pair's separation is
-/// the same in every frame; this one spares the rebuilds that the mean
-/// flow alone would cause).
+/// What a particle on dt needs to know to skip looking at its free and
+/// sleeping neighbours at a step: at time `t` it was at `q` (in the frame
+/// moving with <u_s>), the nearest of them was `gap` beyond contact, and none
+/// moved faster than `w` in that frame, nor had a drag acceleration above `a`.
+/// A free flight's speed in that frame grows by at most its drag
+/// acceleration (which only falls) times the time, so while
+/// `|q(now) - q| + w tau + a tau^2 / 2 < gap` (tau = now - t) none of them
+/// can touch it: no look is needed, and none is skipped that could find
+/// an overlap. Invalidated (`gap` = -inf) whenever the neighbours may have
+/// changed: a new anchor, a list rebuild, a sub-level's classification.
+#[derive(Clone, Copy, Debug)]
+struct Guard<const D: usize> {
+    q: Vector<D>,
+    t: f64,
+    gap: f64,
+    w: f64,
+    a: f64,
+}
+
+impl<const D: usize> Guard<D> {
+    fn none() -> Self {
+        Guard {
+            q: Vector::<D>::zeros(),
+            t: 0.0,
+            gap: f64::NEG_INFINITY,
+            w: 0.0,
+            a: 0.0,
+        }
+    }
+}
+
+/// A neighbour list of the compact particles (indices into `Fine`): every
+/// pair whose reference positions lie within 2r + skin, with skin = 6 caps,
+/// valid while no particle is more than `delta` = 2 caps from its reference
+/// (then rebuilt), both measured in the frame moving with <u_s> (a pair's
+/// separation is the same in every frame; this one spares the rebuilds that
+/// the mean flow alone would cause). Two particles within 2r + 2 caps of
+/// each other (the classification's widest test) are then always listed.
+/// A particle asleep is within a cap of where it fell asleep, so it stays
+/// valid through its sleep if that point is within a cap of its reference:
+/// `Coarse::sleep` checks that once, instead of at every step.
 /// The references at the last rebuild are held by cells in `grid`; a
 /// particle that joins later is registered at its position, paired by a
 /// look-up in the grid and a scan of the others registered since (rebuilt
 /// once there are `MAX_JOINED` of them).
 #[derive(Debug)]
 struct FineList<const D: usize> {
+    delta: f64,
     skin: f64,
     /// <u_s> [m/s], and the time of the last rebuild in the coarse step [s].
     mean: f64,
     t_ref: f64,
     grid: CellGrid<D>,
-    pairs: Vec<[u32; 2]>,
+    adj: Vec<Vec<u32>>,
     refp: Vec<Vector<D>>,
     joined: Vec<u32>,
+    /// Set when some particle may have left its reference's `delta`.
+    stale: bool,
 }
 
 /// Particles registered since the last rebuild beyond which the fine list is
@@ -255,15 +369,18 @@ struct FineList<const D: usize> {
 const MAX_JOINED: usize = 256;
 
 impl<const D: usize> FineList<D> {
-    fn new(lengths: [f64; D], sigma: f64, skin: f64, mean: f64) -> Self {
+    fn new(lengths: [f64; D], sigma: f64, cap: f64, mean: f64) -> Self {
+        let skin = 6.0 * cap;
         FineList {
+            delta: 2.0 * cap,
             skin,
             mean,
             t_ref: 0.0,
             grid: CellGrid::new(lengths, sigma + skin),
-            pairs: Vec::new(),
+            adj: Vec::new(),
             refp: Vec::new(),
             joined: Vec::new(),
+            stale: false,
         }
     }
 
@@ -272,6 +389,24 @@ impl<const D: usize> FineList<D> {
         let mut q = *x;
         q[0] -= self.mean * (t - self.t_ref);
         q
+    }
+
+    /// How far `x` at time `t` is from particle `k`'s reference.
+    fn offset2(&self, k: usize, x: &Vector<D>, t: f64) -> f64 {
+        let d = self.back(x, t) - self.refp[k];
+        d.dot(&d)
+    }
+
+    /// Whether particle `k` at `x` at time `t` is too far from its
+    /// reference (marks the list stale).
+    fn check(&mut self, k: usize, x: &Vector<D>, t: f64) {
+        if self.offset2(k, x, t) > self.delta * self.delta {
+            self.stale = true;
+        }
+    }
+
+    fn must_rebuild(&self) -> bool {
+        self.stale || self.joined.len() > MAX_JOINED
     }
 
     /// Calls `f(k)` for every particle whose reference may lie within
@@ -289,69 +424,64 @@ impl<const D: usize> FineList<D> {
         debug_assert_eq!(k as usize, self.refp.len());
         let x = self.back(&x, t);
         let lim = sigma + self.skin;
-        let (refp, pairs) = (&self.refp, &mut self.pairs);
+        let mut mine = Vec::new();
+        let (refp, adj) = (&self.refp, &mut self.adj);
         let mut add = |j: u32| {
             let d = x - refp[j as usize];
             if d.dot(&d) < lim * lim {
-                pairs.push([j, k]);
+                adj[j as usize].push(k);
+                mine.push(j);
             }
         };
         self.grid.for_each_near(&x, &mut add);
         for &j in &self.joined {
             add(j);
         }
+        self.adj.push(mine);
         self.refp.push(x);
         self.joined.push(k);
     }
 
-    /// Rebuilds from the current positions of the alive particles.
+    /// Rebuilds from the positions `pos` at time `t` of the alive particles.
     fn rebuild(&mut self, pos: &[Vector<D>], alive: &[bool], t: f64, sigma: f64) {
         self.t_ref = t;
+        self.stale = false;
         self.grid.fill(pos, Some(alive));
         self.refp.clear();
         self.refp.extend_from_slice(pos);
         self.joined.clear();
-        self.pairs.clear();
+        self.adj.resize_with(pos.len(), Vec::new);
+        for a in &mut self.adj {
+            a.clear();
+        }
         let lim = sigma + self.skin;
         for (a, x) in pos.iter().enumerate() {
             if !alive[a] {
                 continue;
             }
-            let pairs = &mut self.pairs;
+            let adj = &mut self.adj;
             self.grid.for_each_near(x, |b| {
                 if b as usize > a {
                     let d = x - pos[b as usize];
                     if d.dot(&d) < lim * lim {
-                        pairs.push([a as u32, b]);
+                        adj[a].push(b);
+                        adj[b as usize].push(a as u32);
                     }
                 }
             });
         }
     }
-
-    /// Whether the list must be rebuilt: some alive particle has moved more
-    /// than skin/2 from its reference, or many have joined.
-    fn stale(&self, pos: &[Vector<D>], alive: &[bool], t: f64) -> bool {
-        let h2 = 0.25 * self.skin * self.skin;
-        let shift = self.mean * (t - self.t_ref);
-        self.joined.len() > MAX_JOINED
-            || pos.iter().zip(&self.refp).zip(alive).any(|((x, r), &a)| {
-                let mut d = x - r;
-                d[0] -= shift;
-                a && d.dot(&d) > h2
-            })
-    }
 }
 
 impl<const D: usize> Coarse<D> {
     /// The free particles whose start positions lie within `radius` of
-    /// `q` (a point in the frame moving with <u_s>), as fine-step particle
+    /// `q` (a point in the frame moving with <u_s>), as compact particle
     /// `k`'s free neighbours.
     fn find_free_near(&mut self, k: usize, q: Vector<D>, radius: f64, start_pos: &[Vector<D>]) {
         let mut out = std::mem::take(&mut self.near_free[k]);
         out.clear();
         let (slot, grid, pos) = (&self.slot, &self.grid, start_pos);
-        grid.for_each_near(&q, |j| {
+        grid.for_each_near_within(&q, radius, |j| {
             let d = q - pos[j as usize];
             if slot[j as usize] == FREE && d.dot(&d) < radius * radius {
                 out.push(j);
@@ -360,8 +490,42 @@ impl<const D: usize> Coarse<D> {
         self.near_free[k] = out;
     }
 
-    /// Registers fine-step particle `k`, just joined at time `t` into the
-    /// coarse step: in the pair list, and with its free neighbours.
+    /// Re-anchors compact particle `k` at time `t` if it has moved more
+    /// than a cap from its anchor.
+    fn anchor_at(
+        &mut self,
+        k: usize,
+        t: f64,
+        mean: f64,
+        radius: f64,
+        cap: f64,
+        start_pos: &[Vector<D>],
+    ) {
+        let mut q = self.fine.p.pos[k];
+        q[0] -= mean * t;
+        let d = q - self.anchor[k];
+        if d.dot(&d) > cap * cap {
+            self.anchor[k] = q;
+            self.find_free_near(k, q, radius, start_pos);
+            self.guard[k] = Guard::none();
+        }
+    }
+
+    /// Appends particle `i` of `p` to the compact set, on dt.
+    fn push(&mut self, p: &Particles<D>, i: usize, main: u32, fluid: Vector<D>) -> usize {
+        let k = self.fine.main.len();
+        self.fine.push_from(p, i, main, fluid);
+        self.depth.push(ACTIVE);
+        self.guard.push(Guard::none());
+        self.origin.push([p.pos[i], p.vel[i]]);
+        self.since.push(0.0);
+        self.origin_acc.push(0.0);
+        k
+    }
+
+    /// Registers compact particle `k`, just joined at time `t` into the
+    /// coarse step on dt: in the neighbour list, with its free neighbours,
+    /// and among the particles on dt.
     fn joined(
         &mut self,
         k: usize,
@@ -377,7 +541,116 @@ impl<const D: usize> Coarse<D> {
         q[0] -= mean * t;
         self.anchor.push(q);
         self.near_free.push(Vec::new());
-        self.find_free_near(k, q, sigma + 2.0 * cap, start_pos);
+        self.find_free_near(k, q, sigma + 4.0 * cap, start_pos);
+        self.active.push(k as u32);
+        self.pair_up(k);
+    }
+
+    /// Adds the pairs of compact particle `k`, just put on dt, with the
+    /// others on dt to the force pass's list (one at a time, so that two
+    /// that join together are paired once), unless it is to be rebuilt.
+    fn pair_up(&mut self, k: usize) {
+        if self.pairs_dirty {
+            return;
+        }
+        for &j in &self.list.adj[k] {
+            let ju = j as usize;
+            if ju != k && self.fine.alive[ju] && self.depth[ju] == ACTIVE {
+                self.pairs.push([j.min(k as u32), j.max(k as u32)]);
+            }
+        }
+    }
+
+    /// Compact particle `k`'s position and velocity at time `t`: the free
+    /// flight from where it fell asleep, or its own state on dt.
+    #[inline]
+    fn at(&self, k: usize, t: f64, drag: &Drag) -> (Vector<D>, Vector<D>) {
+        if self.depth[k] == ACTIVE {
+            (self.fine.p.pos[k], self.fine.p.vel[k])
+        } else {
+            let [x, v] = &self.origin[k];
+            free_flight(drag, &self.fine.fluid[k], x, v, t - self.since[k])
+        }
+    }
+
+    /// Whether compact particle `k` (asleep) is surely at least `dist` from
+    /// `x` at time `t`, by its straight-line prediction and the bound of
+    /// its drag acceleration: no free-flight evaluation needed.
+    #[inline]
+    fn surely_beyond(&self, k: usize, x: &Vector<D>, t: f64, dist: f64) -> bool {
+        let [x0, v0] = &self.origin[k];
+        let tau = t - self.since[k];
+        beyond(x, x0, v0, self.origin_acc[k], tau, dist)
+    }
+
+    /// The same for main particle `j` (free).
+    #[inline]
+    fn free_surely_beyond(
+        &self,
+        p: &Particles<D>,
+        j: usize,
+        x: &Vector<D>,
+        t: f64,
+        dist: f64,
+    ) -> bool {
+        beyond(x, &p.pos[j], &p.vel[j], self.acc_bound[j], t, dist)
+    }
+
+    /// Wakes compact particle `k` (asleep) at time `t`: its state becomes
+    /// the free flight's, with the drag as its acceleration.
+    fn wake(&mut self, k: usize, t: f64, drag: &Drag) {
+        let (x, v) = self.at(k, t, drag);
+        let f = &mut self.fine;
+        f.p.pos[k] = x;
+        f.p.vel[k] = v;
+        f.p.acc[k] = drag.accel(&f.fluid[k], &v);
+        self.depth[k] = ACTIVE;
+    }
+
+    /// Puts compact particle `k` to sleep at sub-level `level` from time
+    /// `t`; marks the neighbour list stale if its sleep could take it out
+    /// of its reference's reach (see `FineList`).
+    fn sleep(&mut self, k: usize, level: u8, t: f64, cap: f64, drag: &Drag) {
+        let f = &self.fine;
+        self.origin[k] = [f.p.pos[k], f.p.vel[k]];
+        self.origin_acc[k] = norm(&drag.accel(&f.fluid[k], &f.p.vel[k]));
+        self.since[k] = t;
+        self.depth[k] = level;
+        if self.list.offset2(k, &f.p.pos[k], t) > cap * cap {
+            self.list.stale = true;
+        }
+    }
+
+    /// Rebuilds the neighbour list at time `t` (particles asleep at their
+    /// free-flight positions).
+    fn rebuild_list(&mut self, t: f64, drag: &Drag, sigma: f64) {
+        let pos: Vec<Vector<D>> = (0..self.fine.main.len())
+            .map(|k| {
+                if self.fine.alive[k] {
+                    self.at(k, t, drag).0
+                } else {
+                    self.fine.p.pos[k]
+                }
+            })
+            .collect();
+        self.list.rebuild(&pos, &self.fine.alive, t, sigma);
+        self.guard.fill(Guard::none());
+        self.pairs_dirty = true;
+    }
+
+    /// The compact set at time `t` with every particle asleep woken (what
+    /// the coarse step's end would write back if it ended at `t`).
+    fn woken_at(&self, t: f64, drag: &Drag) -> Fine<D> {
+        let mut f = self.fine.clone();
+        for k in 0..f.main.len() {
+            if f.alive[k] && self.depth[k] != ACTIVE {
+                let (x, v) = self.at(k, t, drag);
+                f.p.pos[k] = x;
+                f.p.vel[k] = v;
+                f.p.acc[k] = drag.accel(&f.fluid[k], &v);
+            }
+        }
+        f
     }
 }
 
@@ -430,11 +703,12 @@ impl<const D: usize> Simulation<D> {
     }
 
     /// One DEM step of the multistep integrator: starts a coarse step at a
-    /// synchronised step, advances the fine-step particles, and ends the
-    /// coarse step at its last step.
+    /// synchronised step, classifies at a sub-level's start, advances the
+    /// particles on dt, and ends the coarse step at its last step.
     pub(super) fn multistep(&mut self) -> Result<(), SimError> {
-        // (For `chanmix bench`'s breakdown: the coarse step's start counts
-        // as "rebuild", its end as "drift", the fine steps as "forces".)
+        // (For `chanmix bench`'s breakdown: the coarse step's start and the
+        // sub-levels' classifications count as "rebuild", its end as
+        // "drift", the steps on dt as "forces".)
         let clock = self.work.timing.is_some().then(std::time::Instant::now);
         let lap = |work: &mut Work<D>,
                    phase: fn(&mut PhaseTimes) -> &mut f64,
@@ -448,6 +722,13 @@ impl<const D: usize> Simulation<D> {
         if self.synchronised() {
             self.begin_coarse();
             clock = lap(&mut self.work, |t| &mut t.rebuild, clock);
+        } else if let Some(mut c) = self.work.coarse.take() {
+            let o = self.state.step - c.start;
+            if self.ms().levels.iter().any(|&m| o.is_multiple_of(m)) {
+                self.classify_levels(&mut c, o);
+                clock = lap(&mut self.work, |t| &mut t.rebuild, clock);
+            }
+            self.work.coarse = Some(c);
         }
         if let Some(end) = self.work.all_fine_until {
             // (The tracer update due at the start was taken by begin_coarse,
@@ -491,7 +772,7 @@ impl<const D: usize> Simulation<D> {
         u
     }
 
-    /// Steps 1-2 of the module documentation.
+    /// Steps 1-3 (at o = 0) of the module documentation.
     #[inline(never)]
     fn begin_coarse(&mut self) {
         let step = self.state.step;
@@ -549,17 +830,16 @@ impl<const D: usize> Simulation<D> {
             .into_par_iter()
             .with_min_len(4096)
             .map(|i| {
-                let (x, v) = (&p.pos[i], &p.vel[i]);
-                let curve = 0.5 * acc_bound[i] * h * h;
-                let mut rel = *v;
-                rel[0] -= mean;
-                let reach = f * (norm(&rel) * h + curve);
-                let disp = f * (norm(v) * h + curve);
-                let mut near = reach > cap || x[0] + disp > lengths[0] || x[0] - disp < 0.0;
-                for d in 1..D {
-                    near |= x[d] - disp < 0.0 || x[d] + disp > lengths[d];
-                }
-                near
+                forced(
+                    &p.pos[i],
+                    &p.vel[i],
+                    acc_bound[i],
+                    h,
+                    f,
+                    mean,
+                    cap,
+                    &lengths,
+                )
             })
             .collect();
         let mut grid = CellGrid::new(lengths, sigma + 2.0 * cap);
@@ -570,21 +850,27 @@ impl<const D: usize> Simulation<D> {
         // the promotions' to watch.
         let mut fine_flag = forced.clone();
         if contacts {
-            let near = sigma + 2.0 * cap;
             let mut test = |i: usize, j: usize| {
                 if forced[i] || forced[j] {
+                    // (A contact already under way puts both on dt: a free
+                    // particle promoted at the next step would miss its
+                    // half kick of this step's contact force.)
+                    let d = p.pos[i] - p.pos[j];
+                    if d.dot(&d) < sigma * sigma {
+                        fine_flag[i] = true;
+                        fine_flag[j] = true;
+                    }
                     return;
                 }
-                let d = p.pos[i] - p.pos[j];
-                let d2 = d.dot(&d);
-                if d2 >= near * near {
-                    return;
-                }
-                let rho = f
-                    * (norm(&(p.vel[i] - p.vel[j])) * h
-                        + 0.5 * (acc_bound[i] + acc_bound[j]) * h * h);
-                let reach = sigma + rho;
-                if d2 < reach * reach {
+                let within = within_reach(
+                    (&p.pos[i], &p.vel[i], acc_bound[i]),
+                    (&p.pos[j], &p.vel[j], acc_bound[j]),
+                    h,
+                    f,
+                    sigma,
+                    cap,
+                );
+                if within {
                     fine_flag[i] = true;
                     fine_flag[j] = true;
                 }
@@ -592,58 +878,236 @@ impl<const D: usize> Simulation<D> {
             grid.for_each_pair(|i, j| test(i as usize, j as usize));
         }
         let fine_count = fine_flag.iter().filter(|&&b| b).count();
-        if fine_count as f64 > ALL_FINE_FRACTION * n as f64 {
-            let st = &mut self.work.ms_stats;
+        let boundary = forced.iter().filter(|&&b| b).count() as u64;
+        let all_fine = |work: &mut Work<D>| {
+            let st = &mut work.ms_stats;
             st.coarse_steps += 1;
             st.all_fine += 1;
             st.particles += n as u64;
             st.fine_at_start += n as u64;
-            st.fine_for_boundary += forced.iter().filter(|&&b| b).count() as u64;
-            self.work.all_fine_until = Some(end);
+            st.fine_for_boundary += boundary;
+            work.all_fine_until = Some(end);
+        };
+        // (With sub-levels, what counts is the share left on dt after
+        // them; see below.)
+        if ms.levels.is_empty() && fine_count as f64 > ALL_FINE_FRACTION * n as f64 {
+            all_fine(&mut self.work);
             return;
         }
-        let mut fine = Fine::default();
-        let mut slot = vec![FREE; n];
-        let mut boundary = 0u64;
+        let list = FineList::new(lengths, sigma, cap, mean);
+        let mut c = Coarse {
+            start: step,
+            end,
+            slot: vec![FREE; n],
+            fluid,
+            acc_bound,
+            grid,
+            fine: Fine::default(),
+            depth: Vec::new(),
+            origin: Vec::new(),
+            since: Vec::new(),
+            origin_acc: Vec::new(),
+            active: Vec::new(),
+            sleepers: vec![Vec::new(); ms.levels.len()],
+            list,
+            pairs: Vec::new(),
+            pairs_dirty: true,
+            anchor: Vec::new(),
+            near_free: Vec::new(),
+            guard: Vec::new(),
+            removed: 0,
+            sums: Vec::new(),
+            touched: Vec::new(),
+            flag: Vec::new(),
+            forced: Vec::new(),
+        };
         for i in 0..n {
             if fine_flag[i] {
-                slot[i] = fine.main.len() as u32;
-                fine.push_from(p, i, i as u32, fluid[i]);
-                boundary += u64::from(forced[i]);
+                c.slot[i] = c.fine.main.len() as u32;
+                c.push(p, i, i as u32, c.fluid[i]);
+                c.active.push(c.slot[i]);
+            }
+        }
+        c.list.rebuild(&c.fine.p.pos, &c.fine.alive, 0.0, sigma);
+        for k in 0..c.fine.main.len() {
+            let x = c.fine.p.pos[k];
+            c.anchor.push(x);
+            c.near_free.push(Vec::new());
+            c.find_free_near(k, x, sigma + 4.0 * cap, &p.pos);
+        }
+        if !ms.levels.is_empty() {
+            self.classify_levels(&mut c, 0);
+            if c.active.len() as f64 > ALL_FINE_FRACTION * n as f64 {
+                all_fine(&mut self.work);
+                return;
             }
         }
         let st = &mut self.work.ms_stats;
         st.coarse_steps += 1;
         st.particles += n as u64;
-        st.fine_at_start += fine.main.len() as u64;
+        st.fine_at_start += c.fine.main.len() as u64;
         st.fine_for_boundary += boundary;
-        let mut list = FineList::new(lengths, sigma, 2.0 * cap, mean);
-        list.rebuild(&fine.p.pos, &fine.alive, 0.0, sigma);
-        let mut c = Coarse {
-            start: step,
-            end,
-            slot,
-            fluid,
-            acc_bound,
-            grid,
-            fine,
-            list,
-            anchor: Vec::new(),
-            near_free: Vec::new(),
-            removed: 0,
-            sums: Vec::new(),
-            touched: Vec::new(),
-        };
-        for k in 0..c.fine.main.len() {
-            let x = c.fine.p.pos[k];
-            c.anchor.push(x);
-            c.near_free.push(Vec::new());
-            c.find_free_near(k, x, sigma + 2.0 * cap, &self.state.particles.pos);
-        }
         self.work.coarse = Some(c);
     }
 
-    /// Step 3 of the module documentation, for the step `self.state.step`.
+    /// At offset `o` (DEM steps) into the coarse step, a multiple of some
+    /// sub-level's step: wakes the compact particles asleep at that level
+    /// or a finer one, and classifies them with the particles on dt, level
+    /// by level from the coarsest due: a particle clear of every other one
+    /// for the level's step (the coarse step's bound, against the particles
+    /// awake, those asleep at coarser levels and the free ones) falls
+    /// asleep at that level; the others go on to the next level, and those
+    /// left after the finest take dt.
+    #[inline(never)]
+    fn classify_levels(&mut self, c: &mut Coarse<D>, o: u64) {
+        let ms = self.ms();
+        let levels = ms.levels.clone();
+        let f = ms.reach_factor;
+        let s = &self.setup;
+        let Some(first) = levels.iter().position(|&m| o.is_multiple_of(m)) else {
+            return;
+        };
+        let (dt, drag, mean, lengths) = (s.dt, s.drag, s.mean_velocity, s.lengths);
+        let cap = MAX_REACH_RADII * s.radius;
+        let sigma = 2.0 * s.radius;
+        let contacts = s.contact.is_some();
+        let t = o as f64 * dt;
+        let total = c.end - c.start;
+        let start_pos = &self.state.particles.pos;
+        // Wake the sleepers due: those of this level and the finer ones.
+        let m = c.fine.main.len();
+        let mut awake: Vec<u32> = std::mem::take(&mut c.active);
+        awake.retain(|&k| c.fine.alive[k as usize]);
+        for l in first..levels.len() {
+            let list = std::mem::take(&mut c.sleepers[l]);
+            for &k in &list {
+                let k = k as usize;
+                if c.fine.alive[k] && c.depth[k] as usize == l + 1 {
+                    c.wake(k, t, &drag);
+                    awake.push(k as u32);
+                }
+            }
+            c.sleepers[l] = list;
+            c.sleepers[l].clear();
+        }
+        awake.sort_unstable();
+        for &k in &awake {
+            let k = k as usize;
+            let x = c.fine.p.pos[k];
+            c.list.check(k, &x, t);
+        }
+        if c.list.must_rebuild() {
+            c.rebuild_list(t, &drag, sigma);
+        }
+        for &k in &awake {
+            c.anchor_at(k as usize, t, mean, sigma + 4.0 * cap, cap, start_pos);
+        }
+        // (Grown only; the entries of the particles awake are set below.)
+        if c.flag.len() < m {
+            c.flag.resize(m, false);
+            c.forced.resize(m, false);
+        }
+        let mut classified = 0u64;
+        for (l, &steps) in levels.iter().enumerate().skip(first) {
+            let h = steps.min(total - o) as f64 * dt;
+            classified += awake.len() as u64;
+            for &k in &awake {
+                let k = k as usize;
+                let (x, v) = (&c.fine.p.pos[k], &c.fine.p.vel[k]);
+                let a = norm(&drag.accel(&c.fine.fluid[k], v));
+                let fo = forced(x, v, a, h, f, mean, cap, &lengths);
+                c.forced[k] = fo;
+                c.flag[k] = fo;
+            }
+            if contacts {
+                for &k in &awake {
+                    let k = k as usize;
+                    if c.forced[k] {
+                        // (Its contacts under way keep the partners on dt;
+                        // see begin_coarse.)
+                        for &j in &c.list.adj[k] {
+                            let j = j as usize;
+                            if c.fine.alive[j] && c.depth[j] == ACTIVE && !c.forced[j] {
+                                let d = c.fine.p.pos[k] - c.fine.p.pos[j];
+                                if d.dot(&d) < sigma * sigma {
+                                    c.flag[j] = true;
+                                }
+                            }
+                        }
+                        continue;
+                    }
+                    let fl = &c.fine.fluid;
+                    let (xk, vk) = (c.fine.p.pos[k], c.fine.p.vel[k]);
+                    let me = (&xk, &vk, norm(&drag.accel(&fl[k], &vk)));
+                    let mut hit = false;
+                    for &j in &c.list.adj[k] {
+                        let j = j as usize;
+                        if !c.fine.alive[j] {
+                            continue;
+                        }
+                        if c.depth[j] == ACTIVE {
+                            // (Awake: each pair once, from its lower index.)
+                            if j < k || c.forced[j] {
+                                continue;
+                            }
+                            let (xj, vj) = (&c.fine.p.pos[j], &c.fine.p.vel[j]);
+                            let other = (xj, vj, norm(&drag.accel(&fl[j], vj)));
+                            if within_reach(me, other, h, f, sigma, cap) {
+                                hit = true;
+                                c.flag[j] = true;
+                            }
+                        } else if !hit && !c.surely_beyond(j, &xk, t, sigma + 2.0 * cap) {
+                            let (xj, vj) = c.at(j, t, &drag);
+                            let other = (&xj, &vj, norm(&drag.accel(&fl[j], &vj)));
+                            hit = within_reach(me, other, h, f, sigma, cap);
+                        }
+                    }
+                    if !hit {
+                        let p = &self.state.particles;
+                        for &j in &c.near_free[k] {
+                            let j = j as usize;
+                            if c.slot[j] != FREE
+                                || c.free_surely_beyond(p, j, &xk, t, sigma + 2.0 * cap)
+                            {
+                                continue;
+                            }
+                            let u = &c.fluid[j];
+                            let (xj, vj) = free_flight(&drag, u, &p.pos[j], &p.vel[j], t);
+                            let other = (&xj, &vj, norm(&drag.accel(u, &vj)));
+                            if within_reach(me, other, h, f, sigma, cap) {
+                                hit = true;
+                                break;
+                            }
+                        }
+                    }
+                    if hit {
+                        c.flag[k] = true;
+                    }
+                }
+            }
+            let level = l as u8 + 1;
+            awake.retain(|&k| {
+                let k = k as usize;
+                if c.flag[k] {
+                    return true;
+                }
+                c.sleep(k, level, t, cap, &drag);
+                c.sleepers[l].push(k as u32);
+                false
+            });
+        }
+        if c.list.must_rebuild() {
+            c.rebuild_list(t, &drag, sigma);
+        }
+        for &k in &awake {
+            c.guard[k as usize] = Guard::none();
+        }
+        c.active = awake;
+        c.pairs_dirty = true;
+        self.work.ms_stats.classified += classified;
+    }
+
+    /// Step 4 of the module documentation, for the step `self.state.step`.
     fn fine_step(&mut self) -> Result<(), SimError> {
         let mut c = self.work.coarse.take().expect("a coarse step is open");
         let r = self.fine_step_in(&mut c);
@@ -653,7 +1117,6 @@ impl<const D: usize> Simulation<D> {
 
     #[inline(never)]
     fn fine_step_in(&mut self, c: &mut Coarse<D>) -> Result<(), SimError> {
-        let f = self.ms().reach_factor;
         let s = &self.setup;
         let step = self.state.step;
         let (dt, half) = (s.dt, 0.5 * s.dt);
@@ -666,12 +1129,13 @@ impl<const D: usize> Simulation<D> {
         let drag = s.drag;
         let cap = MAX_REACH_RADII * s.radius;
         let sigma = 2.0 * s.radius;
-        // 3a. half kick, drift, side walls, outflow.
+        // 4a. half kick, drift, side walls, outflow.
         let fine = &mut c.fine;
         let mut walls = 0u64;
         let mut removed = 0u64;
         let mut bad: Option<(u64, &'static str)> = None;
-        for k in 0..fine.main.len() {
+        for &k in &c.active {
+            let k = k as usize;
             if !fine.alive[k] {
                 continue;
             }
@@ -716,40 +1180,121 @@ impl<const D: usize> Simulation<D> {
         self.state.counters.wall_hits += walls;
         self.state.counters.removed += removed;
         c.removed += removed as usize;
-        // 3b. promotions: free particles that overlap a fine-step particle.
         let contacts = s.contact.is_some();
+        if contacts {
+            for &k in &c.active {
+                let k = k as usize;
+                if c.fine.alive[k] {
+                    c.list.check(k, &c.fine.p.pos[k], t);
+                }
+            }
+            if c.list.must_rebuild() {
+                c.rebuild_list(t, &drag, sigma);
+            }
+        }
+        // 4b. promotions: free particles and compact particles asleep that
+        // overlap a particle on dt.
         if contacts {
             let p = &self.state.particles;
             let mut promote: Vec<u32> = Vec::new();
-            for k in 0..c.fine.main.len() {
+            let mut wake: Vec<u32> = Vec::new();
+            for a in 0..c.active.len() {
+                let k = c.active[a] as usize;
                 if !c.fine.alive[k] {
                     continue;
                 }
+                c.anchor_at(k, t, mean, sigma + 4.0 * cap, cap, &p.pos);
                 let xi = c.fine.p.pos[k];
                 let mut q = xi;
                 q[0] -= mean * t;
-                let d = q - c.anchor[k];
-                if d.dot(&d) > cap * cap {
-                    c.anchor[k] = q;
-                    c.find_free_near(k, q, sigma + 2.0 * cap, &p.pos);
+                let g = &c.guard[k];
+                let tau = t - g.t;
+                if norm(&(q - g.q)) + g.w * tau + 0.5 * g.a * tau * tau < g.gap {
+                    continue;
                 }
+                // A full look: overlaps, and the guard for the next steps.
+                // A neighbour surely clear by its straight-line prediction
+                // (within a tau^2 / 2 of it) counts with that lower bound of
+                // its distance and an upper bound of its speed, |v0 - <u_s>|
+                // + a tau; only a close one takes the free-flight formula.
+                let (mut gap, mut w, mut am) = (f64::INFINITY, 0.0f64, 0.0f64);
+                let mut look = |x0: &Vector<D>,
+                                v0: &Vector<D>,
+                                a0: f64,
+                                tau: f64,
+                                exact: &dyn Fn() -> (Vector<D>, Vector<D>)|
+                 -> bool {
+                    let lb = norm(&(xi - (x0 + v0 * tau))) - 0.5 * a0 * tau * tau;
+                    am = am.max(a0);
+                    if lb >= sigma {
+                        let mut rel = *v0;
+                        rel[0] -= mean;
+                        gap = gap.min(lb - sigma);
+                        w = w.max(norm(&rel) + a0 * tau);
+                        return false;
+                    }
+                    let (xj, vj) = exact();
+                    let d = norm(&(xi - xj));
+                    if d < sigma {
+                        return true;
+                    }
+                    let mut rel = vj;
+                    rel[0] -= mean;
+                    gap = gap.min(d - sigma);
+                    w = w.max(norm(&rel));
+                    false
+                };
                 for &j in &c.near_free[k] {
                     let ju = j as usize;
                     if c.slot[ju] != FREE {
                         continue;
                     }
-                    let pred = p.pos[ju] + p.vel[ju] * t;
-                    let d = xi - pred;
-                    let lim = sigma + f * 0.5 * c.acc_bound[ju] * t * t;
-                    if d.dot(&d) >= lim * lim {
-                        continue;
-                    }
-                    let (xj, _) = free_flight(&drag, &c.fluid[ju], &p.pos[ju], &p.vel[ju], t);
-                    let d = xi - xj;
-                    if d.dot(&d) < sigma * sigma {
+                    let (x0, v0, u) = (&p.pos[ju], &p.vel[ju], &c.fluid[ju]);
+                    if look(x0, v0, c.acc_bound[ju], t, &|| {
+                        free_flight(&drag, u, x0, v0, t)
+                    }) {
                         promote.push(j);
                     }
                 }
+                for &j in &c.list.adj[k] {
+                    let ju = j as usize;
+                    if !c.fine.alive[ju] || c.depth[ju] == ACTIVE {
+                        continue;
+                    }
+                    let [x0, v0] = &c.origin[ju];
+                    let tau = t - c.since[ju];
+                    let cc = &*c;
+                    if look(x0, v0, c.origin_acc[ju], tau, &|| cc.at(ju, t, &drag)) {
+                        wake.push(j);
+                    }
+                }
+                // (Shrunk by a hair, for the rounding of the test.)
+                c.guard[k] = Guard {
+                    q,
+                    t,
+                    gap: gap - 1e-9 * sigma,
+                    w: w * (1.0 + 1e-9),
+                    a: am * (1.0 + 1e-9),
+                };
+            }
+            wake.sort_unstable();
+            wake.dedup();
+            for j in wake {
+                let ju = j as usize;
+                let (x, _) = c.at(ju, t, &drag);
+                // The velocity the force pass reads is the half-step one.
+                let (_, vh) = c.at(ju, t - half, &drag);
+                c.fine.p.pos[ju] = x;
+                c.fine.p.vel[ju] = vh;
+                c.depth[ju] = ACTIVE;
+                c.active.push(j);
+                let mut q = x;
+                q[0] -= mean * t;
+                c.anchor[ju] = q;
+                c.find_free_near(ju, q, sigma + 4.0 * cap, &p.pos);
+                c.guard[ju] = Guard::none();
+                c.pair_up(ju);
+                self.work.ms_stats.woken += 1;
             }
             promote.sort_unstable();
             promote.dedup();
@@ -757,35 +1302,48 @@ impl<const D: usize> Simulation<D> {
                 let ju = j as usize;
                 let u = c.fluid[ju];
                 let (x, _) = free_flight(&drag, &u, &p.pos[ju], &p.vel[ju], t);
-                // The velocity the force pass reads is the half-step one.
                 let (_, vh) = free_flight(&drag, &u, &p.pos[ju], &p.vel[ju], t - half);
-                let k = c.fine.main.len();
+                let k = c.push(p, ju, j, u);
                 c.slot[ju] = k as u32;
-                c.fine.push_from(p, ju, j, u);
                 c.fine.p.pos[k] = x;
                 c.fine.p.vel[k] = vh;
                 c.joined(k, t, mean, sigma, cap, &p.pos);
                 self.work.ms_stats.promoted += 1;
             }
         }
-        // 3c. inflow.
+        // 4c. inflow.
         self.ms_inflow(c, t);
-        // 3d. forces among the fine-step particles, and drag; 3e. kick.
+        // 4d. forces among the particles on dt, and drag; 4e. kick.
         let s = &self.setup;
-        if contacts && c.list.stale(&c.fine.p.pos, &c.fine.alive, t) {
-            c.list.rebuild(&c.fine.p.pos, &c.fine.alive, t, sigma);
-        }
         let fine = &mut c.fine;
         let m = fine.main.len();
-        c.sums.clear();
-        c.sums.resize(m, FixedForce::default());
-        c.touched.clear();
-        c.touched.resize(m, false);
+        // (Grown only: the entries of the particles on dt are reset after
+        // their kick, so a step costs what they do, not the compact set.)
+        if c.sums.len() < m {
+            c.sums.resize(m, FixedForce::default());
+            c.touched.resize(m, false);
+        }
         let mut total = super::forces::ContactStats::default();
         if let Some(law) = s.contact {
             let (pos, vel, ids, alive) = (&fine.p.pos, &fine.p.vel, &fine.p.id, &fine.alive);
             let s2 = law.sigma * law.sigma;
-            for &[a, b] in &c.list.pairs {
+            if c.pairs_dirty {
+                c.pairs.clear();
+                for &a in &c.active {
+                    let a = a as usize;
+                    if !alive[a] {
+                        continue;
+                    }
+                    for &b in &c.list.adj[a] {
+                        let b = b as usize;
+                        if b > a && alive[b] && c.depth[b] == ACTIVE {
+                            c.pairs.push([a as u32, b as u32]);
+                        }
+                    }
+                }
+                c.pairs_dirty = false;
+            }
+            for &[a, b] in &c.pairs {
                 let (a, b) = (a as usize, b as usize);
                 if !(alive[a] && alive[b]) {
                     continue;
@@ -807,7 +1365,8 @@ impl<const D: usize> Simulation<D> {
         }
         let inv_m = 1.0 / s.mass;
         let mut alive_n = 0u64;
-        for k in 0..m {
+        for &k in &c.active {
+            let k = k as usize;
             if !fine.alive[k] {
                 continue;
             }
@@ -815,6 +1374,8 @@ impl<const D: usize> Simulation<D> {
             let mut a = drag.accel(&fine.fluid[k], &fine.p.vel[k]);
             if c.touched[k] {
                 a += c.sums[k].value() * inv_m;
+                c.sums[k] = FixedForce::default();
+                c.touched[k] = false;
             }
             fine.p.acc[k] = a;
             fine.p.vel[k] += a * half;
@@ -826,7 +1387,8 @@ impl<const D: usize> Simulation<D> {
 
     /// The inflow of one fine step: the fixed step's rule (rate, streams,
     /// positions and the no-overlap test against every particle at this
-    /// step), with free particles seen at their closed-form positions.
+    /// step), with free particles and compact particles asleep seen at
+    /// their free-flight positions.
     fn ms_inflow(&mut self, c: &mut Coarse<D>, t: f64) {
         let s = &self.setup;
         let per = s.inflow_per_step;
@@ -872,13 +1434,17 @@ impl<const D: usize> Simulation<D> {
                         let d = x - xj;
                         b = d.dot(&d) < lim;
                     });
-                    let fine = &c.fine;
-                    // (References lie within skin/2 = a cap of the
-                    // positions, and the cells are 2r + skin wide.)
-                    c.list.for_each_near(&x, t, |k| {
+                    // (References lie within 2 caps of the positions, and
+                    // the cells are 2r + 6 caps wide.)
+                    let cc = &*c;
+                    cc.list.for_each_near(&x, t, |k| {
                         let k = k as usize;
-                        let d = x - fine.p.pos[k];
-                        b |= fine.alive[k] && d.dot(&d) < lim;
+                        if b || !cc.fine.alive[k] {
+                            return;
+                        }
+                        let (xk, _) = cc.at(k, t, &drag);
+                        let d = x - xk;
+                        b = d.dot(&d) < lim;
                     });
                     b
                 };
@@ -902,8 +1468,7 @@ impl<const D: usize> Simulation<D> {
                         step + 1,
                     );
                     let fl = self.fluid_of(tracer);
-                    let k = c.fine.main.len();
-                    c.fine.push_from(&one, 0, FREE, fl);
+                    let k = c.push(&one, 0, FREE, fl);
                     c.joined(k, t, u, 2.0 * r, cap, &self.state.particles.pos);
                     let st = &mut self.state;
                     st.next_id += 1;
@@ -918,12 +1483,17 @@ impl<const D: usize> Simulation<D> {
         }
     }
 
-    /// Step 4 of the module documentation.
+    /// Step 5 of the module documentation.
     #[inline(never)]
     fn end_coarse(&mut self) {
-        let c = self.work.coarse.take().expect("a coarse step is open");
+        let mut c = self.work.coarse.take().expect("a coarse step is open");
         let h = (c.end - c.start) as f64 * self.setup.dt;
         let drag = self.setup.drag;
+        for k in 0..c.fine.main.len() {
+            if c.fine.alive[k] && c.depth[k] != ACTIVE {
+                c.wake(k, h, &drag);
+            }
+        }
         let p = &mut self.state.particles;
         let (slot, fluid) = (&c.slot, &c.fluid);
         p.pos
@@ -950,10 +1520,11 @@ impl<const D: usize> Simulation<D> {
     }
 
     /// The state at the current step while a coarse step is open: each free
-    /// particle at its closed-form position and velocity (and the drag
-    /// there as its acceleration), the fine-step particles as they are, in
-    /// id order, without the removed ones. What `end_coarse` would give if
-    /// the coarse step ended here; the run itself is not changed.
+    /// particle, and each compact particle asleep, at its free-flight
+    /// position and velocity (and the drag there as its acceleration), the
+    /// particles on dt as they are, in id order, without the removed ones.
+    /// What `end_coarse` would give if the coarse step ended here; the run
+    /// itself is not changed.
     pub(super) fn synchronised_view(&self) -> Option<State<D>> {
         let c = self.work.coarse.as_ref()?;
         let t = (self.state.step - c.start) as f64 * self.setup.dt;
@@ -975,13 +1546,14 @@ impl<const D: usize> Simulation<D> {
                 p.acc[i] = drag.accel(&c.fluid[i], &v);
             }
         }
-        c.fine.write_back(p);
+        c.woken_at(t, &drag).write_back(p);
         Some(st)
     }
 
     /// Calls `f(species, position)` for every particle in the box at the
-    /// current step while a coarse step is open (free particles at their
-    /// closed-form positions); whether a coarse step was open.
+    /// current step while a coarse step is open (free particles and those
+    /// asleep at their free-flight positions); whether a coarse step was
+    /// open.
     pub(super) fn for_each_alive_in_coarse(&self, f: &mut dyn FnMut(u8, &Vector<D>)) -> bool {
         let Some(c) = self.work.coarse.as_ref() else {
             return false;
@@ -998,7 +1570,7 @@ impl<const D: usize> Simulation<D> {
         let fine = &c.fine;
         for k in 0..fine.main.len() {
             if fine.alive[k] {
-                f(fine.p.species[k], &fine.p.pos[k]);
+                f(fine.p.species[k], &c.at(k, t, &drag).0);
             }
         }
         true
@@ -1012,7 +1584,8 @@ impl<const D: usize> Simulation<D> {
     }
 
     /// For tests: every pair that overlaps at the current step with a free
-    /// member (the bound promises none), by testing all pairs.
+    /// or sleeping member (the bound promises none), by testing all pairs;
+    /// and every touching pair on dt missing from the neighbour list.
     #[cfg(test)]
     pub(super) fn overlaps_with_a_free_particle(&self) -> usize {
         let Some(c) = self.work.coarse.as_ref() else {
@@ -1031,7 +1604,7 @@ impl<const D: usize> Simulation<D> {
         }
         for k in 0..c.fine.main.len() {
             if c.fine.alive[k] {
-                pts.push((c.fine.p.pos[k], false));
+                pts.push((c.at(k, t, &drag).0, c.depth[k] != ACTIVE));
             }
         }
         let mut bad = 0;
@@ -1042,20 +1615,15 @@ impl<const D: usize> Simulation<D> {
                 }
             }
         }
-        // And every touching pair of fine-step particles is in their list.
         let f = &c.fine;
-        let listed: std::collections::HashSet<[u32; 2]> = c
-            .list
-            .pairs
-            .iter()
-            .map(|&[a, b]| [a.min(b), a.max(b)])
-            .collect();
         for a in 0..f.main.len() {
             for b in a + 1..f.main.len() {
                 if f.alive[a]
                     && f.alive[b]
+                    && c.depth[a] == ACTIVE
+                    && c.depth[b] == ACTIVE
                     && (f.p.pos[a] - f.p.pos[b]).norm() < sigma
-                    && !listed.contains(&[a as u32, b as u32])
+                    && !c.list.adj[a].contains(&(b as u32))
                 {
                     bad += 1;
                 }
@@ -1063,6 +1631,75 @@ impl<const D: usize> Simulation<D> {
         }
         bad
     }
+}
+
+/// Whether a free flight from `x0` with velocity `v0` and drag acceleration
+/// at most `a` is surely at least `dist` from `x` after `tau`: it is within
+/// `a tau^2 / 2` of `x0 + v0 tau`.
+#[inline]
+fn beyond<const D: usize>(
+    x: &Vector<D>,
+    x0: &Vector<D>,
+    v0: &Vector<D>,
+    a: f64,
+    tau: f64,
+    dist: f64,
+) -> bool {
+    let d = x - (x0 + v0 * tau);
+    let lim = dist + 0.5 * a * tau * tau;
+    d.dot(&d) >= lim * lim
+}
+
+/// Whether a particle at `x` with velocity `v` and drag-acceleration bound
+/// `a` must take a shorter step than `h`: its reach (relative to the mean
+/// flow) beyond the cap, or a side wall, the outlet or the inlet within its
+/// displacement bound.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn forced<const D: usize>(
+    x: &Vector<D>,
+    v: &Vector<D>,
+    a: f64,
+    h: f64,
+    f: f64,
+    mean: f64,
+    cap: f64,
+    lengths: &[f64; D],
+) -> bool {
+    let curve = 0.5 * a * h * h;
+    let mut rel = *v;
+    rel[0] -= mean;
+    let reach = f * (norm(&rel) * h + curve);
+    let disp = f * (norm(v) * h + curve);
+    let mut near = reach > cap || x[0] + disp > lengths[0] || x[0] - disp < 0.0;
+    for d in 1..D {
+        near |= x[d] - disp < 0.0 || x[d] + disp > lengths[d];
+    }
+    near
+}
+
+/// Whether two particles (position, velocity, drag-acceleration bound),
+/// neither forced, could touch within `h`: the bound of the module
+/// documentation, after a first test against 2r + 2 caps (two reaches of
+/// at most a cap each).
+#[inline]
+fn within_reach<const D: usize>(
+    i: (&Vector<D>, &Vector<D>, f64),
+    j: (&Vector<D>, &Vector<D>, f64),
+    h: f64,
+    f: f64,
+    sigma: f64,
+    cap: f64,
+) -> bool {
+    let d = i.0 - j.0;
+    let d2 = d.dot(&d);
+    let near = sigma + 2.0 * cap;
+    if d2 >= near * near {
+        return false;
+    }
+    let rho = f * (norm(&(i.1 - j.1)) * h + 0.5 * (i.2 + j.2) * h * h);
+    let reach = sigma + rho;
+    d2 < reach * reach
 }
 
 #[cfg(test)]
@@ -1153,9 +1790,15 @@ mod tests {
     /// at each synchronised step is the closed form from the last one.
     #[test]
     fn a_free_particle_follows_the_closed_form() {
+        // (A coarse step short enough that the particle's reach stays
+        // within the cap: it flies freely through whole coarse steps.)
         let cfg = config(
             "quick-2d",
-            &["particles.initial=\"empty\"", "physics.inflow=false"],
+            &[
+                "particles.initial=\"empty\"",
+                "physics.inflow=false",
+                "numerics.coarse_steps=128",
+            ],
         );
         let setup = Setup::<2>::new(&cfg);
         let mut sim = Simulation::<2>::with_setup(&cfg, setup).unwrap();
@@ -1242,7 +1885,9 @@ mod tests {
                 1,
                 2,
                 0,
-                Vector::<2>::from([5e-4 + 2.0 * r + 3e-6, 2.5e-4]),
+                // (A gap closed in 305.5 steps, so that the contact does not
+                // begin on a step boundary, where rounding alone decides.)
+                Vector::<2>::from([5e-4 + 2.0 * r + 3.055e-6, 2.5e-4]),
                 Vector::<2>::from([-u, 0.0]),
                 0,
             );
@@ -1274,14 +1919,15 @@ mod tests {
     /// hold an overlap with a free particle, and with the reach bound
     /// weakened to a quarter some step does (so the bound is what keeps
     /// contacts from being missed).
-    fn overlaps_missed(reach_factor: f64) -> (usize, u64) {
+    fn overlaps_missed(reach_factor: f64, coarse: u64) -> (usize, MultistepStats) {
+        let coarse = format!("numerics.coarse_steps={coarse}");
         let cfg = config(
             "quick-2d",
             &[
                 "domain.lx=0.0008",
                 "domain.ly=0.0004",
                 "particles.volume_fraction=0.3",
-                "numerics.coarse_steps=32",
+                &coarse,
             ],
         );
         let mut setup = Setup::<2>::new(&cfg);
@@ -1300,21 +1946,24 @@ mod tests {
             sim.step().unwrap();
             missed += sim.overlaps_with_a_free_particle();
         }
-        (missed, sim.work.ms_stats.promoted)
+        (missed, sim.work.ms_stats)
     }
 
     #[test]
     fn no_contact_is_missed_and_a_weaker_bound_would_miss_some() {
-        let (missed, promoted) = overlaps_missed(1.0);
-        assert_eq!(
-            missed, 0,
-            "overlaps with a free particle under the stated bound"
-        );
-        assert!(
-            promoted > 0,
-            "no promotion happened: the test saw no near miss"
-        );
-        let (missed, _) = overlaps_missed(0.25);
+        // One sub-level (8 steps), then the default's three (256, 64, 16).
+        for coarse in [32, 1024] {
+            let (missed, st) = overlaps_missed(1.0, coarse);
+            assert_eq!(
+                missed, 0,
+                "overlaps with a free or sleeping particle under the stated bound (coarse step {coarse})"
+            );
+            assert!(
+                st.promoted + st.woken > 0 && st.classified > 0,
+                "no promotion, or no sub-level: the test saw no near miss ({st:?})"
+            );
+        }
+        let (missed, _) = overlaps_missed(0.25, 32);
         assert!(
             missed > 0,
             "a quarter of the bound missed nothing: the test cannot tell"

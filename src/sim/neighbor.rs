@@ -180,6 +180,41 @@ impl<const D: usize> CellGrid<D> {
             }
         }
     }
+
+    /// Calls `f(j)` for every particle index in the cells that a ball of
+    /// `radius` around `x` can reach (a block of cells around the cell of
+    /// `x`, as wide as the radius needs; `for_each_near` when the radius is
+    /// at most a cell side).
+    pub fn for_each_near_within(&self, x: &Vector<D>, radius: f64, mut f: impl FnMut(u32)) {
+        let c = self.coords(x);
+        let mut lo = [0usize; D];
+        let mut hi = [0usize; D];
+        for d in 0..D {
+            let span = ((radius * self.inv[d]).ceil() as usize).max(1);
+            lo[d] = c[d].saturating_sub(span);
+            hi[d] = (c[d] + span).min(self.n[d] - 1);
+        }
+        let n1 = self.n[1];
+        let mut run = |row: usize| {
+            let a = self.start[row + lo[1]] as usize;
+            let b = self.start[row + hi[1] + 1] as usize;
+            for &j in &self.items[a..b] {
+                f(j);
+            }
+        };
+        if D == 2 {
+            for ix in lo[0]..=hi[0] {
+                run(ix * n1);
+            }
+        } else {
+            let n2 = self.n[2];
+            for ix in lo[0]..=hi[0] {
+                for iz in lo[2]..=hi[2] {
+                    run((ix * n2 + iz) * n1);
+                }
+            }
+        }
+    }
 }
 
 impl<const D: usize> CellGrid<D> {

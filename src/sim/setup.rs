@@ -122,6 +122,7 @@ fn multistep_setup(cfg: &RunConfig, sde_every: u64) -> Option<super::multistep::
     sync.dedup();
     Some(super::multistep::MultistepSetup {
         coarse: cfg.coarse_steps(),
+        levels: super::multistep::sub_levels(cfg.coarse_steps()),
         sync,
         reach_factor: 1.0,
     })

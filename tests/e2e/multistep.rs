@@ -23,7 +23,12 @@ const N: u64 = 20_000;
 fn multistep() -> RunConfig {
     let c = RunConfig::preset(
         "quick-2d",
-        &["numerics.integrator=\"multistep\"".to_string()],
+        &[
+            "numerics.integrator=\"multistep\"".to_string(),
+            // (Not the default: a short coarse step puts several in a short
+            // run, with its sub-levels of 32 and 8 steps.)
+            "numerics.coarse_steps=128".to_string(),
+        ],
     )
     .unwrap();
     c.validate(false).unwrap();
