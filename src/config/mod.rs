@@ -296,6 +296,21 @@ impl Integrator {
     }
 }
 
+/// The multistep integrator's speed against the fixed step (dimension,
+/// R_lambda, ratio of particle-steps per second), measured on this 2-core VM
+/// with `chanmix bench --threads 1` in the paper's boxes at the default
+/// coarse step, pairs of equal length run in turn, the lower of the pairs
+/// (BENCHMARKS.md "Individual time steps"; 3D R = 200 measured 1.94 once,
+/// priced at 1 until repeated). Only the cost estimates read it.
+pub const MULTISTEP_SPEEDUP: [(Dim, f64, f64); 6] = [
+    (Dim::Two, 50.0, 10.9),
+    (Dim::Two, 200.0, 1.49),
+    (Dim::Two, 1000.0, 0.98),
+    (Dim::Three, 50.0, 1.06),
+    (Dim::Three, 200.0, 1.0),
+    (Dim::Three, 1000.0, 1.0),
+];
+
 /// The multistep integrator's default coarse step [DEM steps] (see
 /// BENCHMARKS.md "Individual time steps" for the measurement behind it).
 pub const DEFAULT_COARSE_STEPS: u64 = 1024;
@@ -791,6 +806,35 @@ impl RunConfig {
             Integrator::Fixed => 1,
             Integrator::Multistep => self.numerics.coarse_steps.unwrap_or(DEFAULT_COARSE_STEPS),
         }
+    }
+
+    /// How many times faster than the fixed step this configuration's
+    /// integrator runs, for the cost estimates (`study init --dry-run`, a
+    /// run's wall-time warning, `study status`): 1 for the fixed step; for
+    /// the multistep integrator, the speed-ups measured on this 2-core VM
+    /// ([`MULTISTEP_SPEEDUP`]), interpolated in log R and held constant
+    /// beyond the measured range. A price, not a promise: the speed-up
+    /// depends on the collision rate, hence on the flow's state.
+    pub fn integrator_speedup(&self) -> f64 {
+        if self.numerics.integrator.is_fixed() {
+            return 1.0;
+        }
+        let table: Vec<(f64, f64)> = MULTISTEP_SPEEDUP
+            .iter()
+            .filter(|(d, _, _)| *d == self.dim())
+            .map(|&(_, r, x)| (r.ln(), x))
+            .collect();
+        let r = self.turbulence.reynolds.max(1e-9).ln();
+        let (first, last) = (table[0], table[table.len() - 1]);
+        if r <= first.0 {
+            return first.1;
+        }
+        if r >= last.0 {
+            return last.1;
+        }
+        let k = table.windows(2).position(|w| r <= w[1].0).unwrap_or(0);
+        let (a, b) = (table[k], table[k + 1]);
+        a.1 + (b.1 - a.1) * (r - a.0) / (b.0 - a.0)
     }
 
     /// The first step at or after `step` at which every particle is

@@ -183,7 +183,7 @@ impl RunConfig {
         let bytes = BASE_BYTES
             + particles * pick(&BYTES_PER_PARTICLE)
             + extra.iter().map(|e| e.1).sum::<f64>();
-        let rate = Rate::current().of(d) * threads.max(1) as f64;
+        let rate = Rate::current().of(d) * threads.max(1) as f64 * self.integrator_speedup();
         Cost {
             particles,
             bytes,

@@ -126,11 +126,22 @@ pub fn sub_levels(coarse: u64) -> Vec<u64> {
 /// fine step. It sets the search grid's cell side, 2r + 2 reaches.
 pub const MAX_REACH_RADII: f64 = 0.5;
 
-/// The fraction of particles within reach of a contact above which a coarse
-/// step is taken with the fixed step for every particle: splitting it would
-/// cost more than the free flights save (a dense packing, or a high R
-/// with a long coarse step).
-pub const ALL_FINE_FRACTION: f64 = 0.5;
+/// The fraction of particles left on dt after the classification at a coarse
+/// step's start (within reach of a contact at its start, without sub-levels)
+/// above which the coarse step is taken with the fixed step for every
+/// particle: a particle-step on dt here costs about 5 to 7 of the fixed
+/// step's (the fixed step's blocked, cell-sorted force pass against a
+/// scattered set), so beyond about an eighth the split costs more than the
+/// free flights save (BENCHMARKS.md "Individual time steps": 7.5 % on dt ran
+/// 1.2x faster than the fixed step, 21-23 % ran 0.6-1.0x).
+pub const ALL_FINE_FRACTION: f64 = 0.12;
+
+/// With sub-levels: the fraction of particles within reach of a contact at
+/// a coarse step's start above which the coarse step is taken with the
+/// fixed step without classifying at the sub-levels (measured: 53-70 %
+/// within reach left 7-23 % on dt; at 2D R = 1000, nearly all within reach,
+/// the classification's cost made the run 0.9x the fixed step's speed).
+pub const ALL_FINE_REACH_FRACTION: f64 = 0.75;
 
 /// Compact index of a particle that flies freely.
 const FREE: u32 = u32::MAX;
@@ -889,8 +900,15 @@ impl<const D: usize> Simulation<D> {
             work.all_fine_until = Some(end);
         };
         // (With sub-levels, what counts is the share left on dt after
-        // them; see below.)
-        if ms.levels.is_empty() && fine_count as f64 > ALL_FINE_FRACTION * n as f64 {
+        // them, see below; but when most particles are within reach, the
+        // sub-levels would not leave few enough, and building the compact
+        // set would be wasted.)
+        let top = if ms.levels.is_empty() {
+            ALL_FINE_FRACTION
+        } else {
+            ALL_FINE_REACH_FRACTION
+        };
+        if fine_count as f64 > top * n as f64 {
             all_fine(&mut self.work);
             return;
         }

@@ -20,14 +20,15 @@ pub struct PointCost {
     pub core_seconds: f64,
 }
 
-/// The cost of `p` at `rate`.
+/// The cost of `p` at `rate` (the fixed step's), times its integrator's
+/// measured speed-up.
 pub fn point_cost(p: &Point, rate: &Rate) -> PointCost {
     let ps = p.particle_steps();
     PointCost {
         steps: p.target,
         particles: p.cfg.expected_particles(),
         particle_steps: ps,
-        core_seconds: ps / rate.of(p.cfg.dim()),
+        core_seconds: ps / (rate.of(p.cfg.dim()) * p.cfg.integrator_speedup()),
     }
 }
 

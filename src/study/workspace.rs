@@ -739,7 +739,8 @@ impl Workspace {
                     state,
                     target: p.point.target,
                     particle_steps_left: left,
-                    core_seconds_left: left / rate.of(p.point.cfg.dim()),
+                    core_seconds_left: left
+                        / (rate.of(p.point.cfg.dim()) * p.point.cfg.integrator_speedup()),
                 }
             })
             .collect())

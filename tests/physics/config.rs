@@ -711,3 +711,42 @@ fn foxglove_channel_is_off_by_default_and_off_leaves_the_hash_alone() {
         ">= 1",
     );
 }
+
+/// The cost estimates price a multistep point by the integrator's measured
+/// speed-up (issue 23): 1 for the fixed step; the table's values at its
+/// points, in between in log R, and held beyond its ends.
+#[test]
+fn the_cost_estimates_price_the_multistep_integrator_by_its_measured_speed_up() {
+    use chanmix::config::{Dim, MULTISTEP_SPEEDUP};
+    for (name, dim) in [("paper-2d", Dim::Two), ("paper-3d", Dim::Three)] {
+        assert_eq!(preset(name, &[]).integrator_speedup(), 1.0);
+        let ms = |r: f64| {
+            preset(
+                name,
+                &[
+                    "numerics.integrator=\"multistep\"",
+                    &format!("turbulence.reynolds={r}"),
+                ],
+            )
+            .integrator_speedup()
+        };
+        let table: Vec<(f64, f64)> = MULTISTEP_SPEEDUP
+            .iter()
+            .filter(|e| e.0 == dim)
+            .map(|e| (e.1, e.2))
+            .collect();
+        assert!(table.len() >= 2, "{name}: {table:?}");
+        for w in table.windows(2) {
+            let ((r0, x0), (r1, x1)) = (w[0], w[1]);
+            assert!((ms(r0) - x0).abs() < 1e-12 && (ms(r1) - x1).abs() < 1e-12);
+            let mid = ms((r0 * r1).sqrt());
+            assert!(
+                (mid - 0.5 * (x0 + x1)).abs() < 1e-9,
+                "{name}: at the geometric mean of R {r0} and {r1}: {mid}"
+            );
+        }
+        let (first, last) = (table[0], table[table.len() - 1]);
+        assert_eq!(ms(first.0 / 2.0), first.1);
+        assert_eq!(ms(last.0 * 2.0), last.1);
+    }
+}
