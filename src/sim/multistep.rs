@@ -156,7 +156,9 @@ pub struct MultistepStats {
     pub all_fine: u64,
     /// Sum over coarse steps of the particles at their start.
     pub particles: u64,
-    /// Sum over coarse steps of the particles put on the fine step at their start.
+    /// Sum over coarse steps of the particles within reach of a contact at
+    /// their start (the compact set; all of them for a coarse step taken
+    /// with the fixed step).
     pub fine_at_start: u64,
     /// ... of them, for a wall, the outlet, the inlet or a large reach.
     pub fine_for_boundary: u64,
@@ -166,14 +168,15 @@ pub struct MultistepStats {
     pub woken: u64,
     /// Particle classifications at the sub-levels' starts.
     pub classified: u64,
-    /// Particle-steps taken with the fine step (inserted particles included).
+    /// Particle-steps taken on dt (inserted particles included).
     pub fine_particle_steps: u64,
     /// DEM steps covered.
     pub steps: u64,
 }
 
 impl MultistepStats {
-    /// The fraction of particles on the fine step at a coarse step's start.
+    /// The fraction of particles within reach of a contact at a coarse
+    /// step's start.
     pub fn fine_fraction(&self) -> f64 {
         self.fine_at_start as f64 / (self.particles as f64).max(1.0)
     }
@@ -186,7 +189,8 @@ impl MultistepStats {
     }
 }
 
-/// The particles on the fine step during a coarse step.
+/// The compact set of a coarse step: the particles within reach of a
+/// contact at its start, and those promoted or inserted since.
 #[derive(Clone, Debug, Default)]
 struct Fine<const D: usize> {
     p: Particles<D>,
