@@ -88,6 +88,11 @@ pub struct MultistepSetup {
     /// documentation. Only a test sets another value, to show that a weaker
     /// bound misses contacts.
     pub reach_factor: f64,
+    /// The shares beyond which a coarse step is taken with the fixed step
+    /// ([`ALL_FINE_FRACTION`], [`ALL_FINE_REACH_FRACTION`]); only a test
+    /// sets others, to split coarse steps that the run would not (the
+    /// bound must hold whatever they are).
+    pub all_fine: [f64; 2],
 }
 
 impl MultistepSetup {
@@ -908,9 +913,9 @@ impl<const D: usize> Simulation<D> {
         // sub-levels would not leave few enough, and building the compact
         // set would be wasted.)
         let top = if ms.levels.is_empty() {
-            ALL_FINE_FRACTION
+            ms.all_fine[0]
         } else {
-            ALL_FINE_REACH_FRACTION
+            ms.all_fine[1]
         };
         if fine_count as f64 > top * n as f64 {
             all_fine(&mut self.work);
@@ -959,7 +964,7 @@ impl<const D: usize> Simulation<D> {
         }
         if !ms.levels.is_empty() {
             self.classify_levels(&mut c, 0);
-            if c.active.len() as f64 > ALL_FINE_FRACTION * n as f64 {
+            if c.active.len() as f64 > ms.all_fine[0] * n as f64 {
                 all_fine(&mut self.work);
                 return;
             }
@@ -1953,7 +1958,10 @@ mod tests {
             ],
         );
         let mut setup = Setup::<2>::new(&cfg);
-        setup.multistep.as_mut().unwrap().reach_factor = reach_factor;
+        let ms = setup.multistep.as_mut().unwrap();
+        ms.reach_factor = reach_factor;
+        // (Every coarse step split, however dense: the bound must hold.)
+        ms.all_fine = [1.0, 1.0];
         let mut sim = Simulation::<2>::with_setup(&cfg, setup).unwrap();
         let su = 0.3 * sim.setup.mean_velocity;
         for (k, v) in sim.state.particles.vel.iter_mut().enumerate() {

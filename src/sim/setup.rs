@@ -125,5 +125,9 @@ fn multistep_setup(cfg: &RunConfig, sde_every: u64) -> Option<super::multistep::
         levels: super::multistep::sub_levels(cfg.coarse_steps()),
         sync,
         reach_factor: 1.0,
+        all_fine: [
+            super::multistep::ALL_FINE_FRACTION,
+            super::multistep::ALL_FINE_REACH_FRACTION,
+        ],
     })
 }
