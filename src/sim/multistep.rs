@@ -1428,7 +1428,6 @@ impl<const D: usize> Simulation<D> {
         let pool = s.pool_size.min(self.state.tracers.len());
         let drag = s.drag;
         let cap = MAX_REACH_RADII * r;
-        let f = self.ms().reach_factor;
         self.state.inflow_debt += per;
         while self.state.inflow_debt >= 1.0 {
             let (step, id) = (self.state.step, self.state.next_id);
@@ -1451,10 +1450,7 @@ impl<const D: usize> Simulation<D> {
                         if b || c.slot[j] != FREE {
                             return;
                         }
-                        let pred = p.pos[j] + p.vel[j] * t;
-                        let d = x - pred;
-                        let reach = 2.0 * r + f * 0.5 * c.acc_bound[j] * t * t;
-                        if d.dot(&d) >= reach * reach {
+                        if c.free_surely_beyond(p, j, &x, t, 2.0 * r) {
                             return;
                         }
                         let (xj, _) = free_flight(&drag, &c.fluid[j], &p.pos[j], &p.vel[j], t);
