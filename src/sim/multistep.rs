@@ -261,6 +261,26 @@ impl<const D: usize> Fine<D> {
     }
 }
 
+/// The particles on dt between two classifications, in contiguous arrays
+/// (slot `s` holds compact particle `Coarse::active[s]`): what every fine
+/// step reads and writes. The compact set is far larger than the cache and
+/// the particles on dt are a tenth of it, scattered through it, so a step
+/// that worked on the compact arrays paid a cache miss per field and
+/// particle. While a particle is on dt its state here is the truth (the
+/// compact arrays hold a stale copy until `Coarse::scatter`).
+#[derive(Clone, Debug, Default)]
+struct Dense<const D: usize> {
+    pos: Vec<Vector<D>>,
+    vel: Vec<Vector<D>>,
+    acc: Vec<Vector<D>>,
+    fluid: Vec<Vector<D>>,
+    id: Vec<u64>,
+    alive: Vec<bool>,
+}
+
+/// No slot in `Dense`.
+const NO_SLOT: u32 = u32::MAX;
+
 /// A compact particle's depth: asleep at sub-level `l` (1 ..= the number of
 /// sub-levels) or on dt.
 const ACTIVE: u8 = u8::MAX;
@@ -293,12 +313,17 @@ pub(super) struct Coarse<const D: usize> {
     origin_acc: Vec<f64>,
     /// The compact particles on dt (alive or removed at the outlet since).
     active: Vec<u32>,
+    /// Their states between classifications (`active[s]` in slot `s`), and
+    /// per compact particle its slot there or `NO_SLOT`.
+    dense: Dense<D>,
+    dslot: Vec<u32>,
     /// Per sub-level: the compact particles that fell asleep at it since its
     /// last start (some may have been woken since: their depth tells).
     sleepers: Vec<Vec<u32>>,
     /// Neighbours among the compact particles.
     list: FineList<D>,
-    /// The listed pairs of particles on dt (the force pass's), rebuilt
+    /// The listed pairs of particles on dt (the force pass's, as slots of
+    /// `dense`), rebuilt
     /// when the particles on dt or the list have changed.
     pairs: Vec<[u32; 2]>,
     pairs_dirty: bool,
@@ -316,8 +341,8 @@ pub(super) struct Coarse<const D: usize> {
     guard: Vec<Guard<D>>,
     /// Fine-step particles removed at the outlet in this coarse step.
     removed: usize,
-    /// Scratch, per compact particle: force sums, contact flags, the
-    /// classification's flags.
+    /// Scratch: per slot of `dense`, force sums and contact flags; per
+    /// compact particle, the classification's flags.
     sums: Vec<FixedForce<D>>,
     touched: Vec<bool>,
     flag: Vec<bool>,
@@ -521,7 +546,7 @@ impl<const D: usize> Coarse<D> {
         cap: f64,
         start_pos: &[Vector<D>],
     ) {
-        let mut q = self.fine.p.pos[k];
+        let mut q = self.own(k).0;
         q[0] -= mean * t;
         let d = q - self.anchor[k];
         if d.dot(&d) > cap * cap {
@@ -531,11 +556,72 @@ impl<const D: usize> Coarse<D> {
         }
     }
 
+    /// Puts compact particle `k` (on dt, just appended to `active`) into
+    /// the next slot of `dense`, from the compact arrays.
+    fn gather(&mut self, k: usize) {
+        debug_assert_eq!(self.active.last(), Some(&(k as u32)));
+        let (f, d) = (&self.fine, &mut self.dense);
+        self.dslot[k] = d.pos.len() as u32;
+        d.pos.push(f.p.pos[k]);
+        d.vel.push(f.p.vel[k]);
+        d.acc.push(f.p.acc[k]);
+        d.fluid.push(f.fluid[k]);
+        d.id.push(f.p.id[k]);
+        d.alive.push(f.alive[k]);
+    }
+
+    /// `gather` for every particle in `active` (with `dense` empty).
+    fn gather_all(&mut self) {
+        debug_assert!(self.dense.pos.is_empty());
+        let (f, d) = (&self.fine, &mut self.dense);
+        for (s, &k) in self.active.iter().enumerate() {
+            let k = k as usize;
+            self.dslot[k] = s as u32;
+            d.pos.push(f.p.pos[k]);
+            d.vel.push(f.p.vel[k]);
+            d.acc.push(f.p.acc[k]);
+            d.fluid.push(f.fluid[k]);
+            d.id.push(f.p.id[k]);
+            d.alive.push(f.alive[k]);
+        }
+        self.pairs_dirty = true;
+    }
+
+    /// Writes the states in `dense` back to the compact arrays and empties
+    /// it (before a classification or the coarse step's end).
+    fn scatter(&mut self) {
+        let (f, d) = (&mut self.fine, &mut self.dense);
+        for (s, &k) in self.active.iter().enumerate().take(d.pos.len()) {
+            let k = k as usize;
+            f.p.pos[k] = d.pos[s];
+            f.p.vel[k] = d.vel[s];
+            f.p.acc[k] = d.acc[s];
+            self.dslot[k] = NO_SLOT;
+        }
+        d.pos.clear();
+        d.vel.clear();
+        d.acc.clear();
+        d.fluid.clear();
+        d.id.clear();
+        d.alive.clear();
+        self.pairs_dirty = true;
+    }
+
+    /// Compact particle `k`'s position and velocity if it is on dt.
+    #[inline]
+    fn own(&self, k: usize) -> (Vector<D>, Vector<D>) {
+        match self.dslot[k] {
+            NO_SLOT => (self.fine.p.pos[k], self.fine.p.vel[k]),
+            s => (self.dense.pos[s as usize], self.dense.vel[s as usize]),
+        }
+    }
+
     /// Appends particle `i` of `p` to the compact set, on dt.
     fn push(&mut self, p: &Particles<D>, i: usize, main: u32, fluid: Vector<D>) -> usize {
         let k = self.fine.main.len();
         self.fine.push_from(p, i, main, fluid);
         self.depth.push(ACTIVE);
+        self.dslot.push(NO_SLOT);
         self.guard.push(Guard::none());
         self.origin.push([p.pos[i], p.vel[i]]);
         self.since.push(0.0);
@@ -563,6 +649,7 @@ impl<const D: usize> Coarse<D> {
         self.near_free.push(Vec::new());
         self.find_free_near(k, q, sigma + 4.0 * cap, start_pos);
         self.active.push(k as u32);
+        self.gather(k);
         self.pair_up(k);
     }
 
@@ -573,10 +660,12 @@ impl<const D: usize> Coarse<D> {
         if self.pairs_dirty {
             return;
         }
+        let sk = self.dslot[k];
         for &j in &self.list.adj[k] {
             let ju = j as usize;
             if ju != k && self.fine.alive[ju] && self.depth[ju] == ACTIVE {
-                self.pairs.push([j.min(k as u32), j.max(k as u32)]);
+                let sj = self.dslot[ju];
+                self.pairs.push([sj.min(sk), sj.max(sk)]);
             }
         }
     }
@@ -586,7 +675,7 @@ impl<const D: usize> Coarse<D> {
     #[inline]
     fn at(&self, k: usize, t: f64, drag: &Drag) -> (Vector<D>, Vector<D>) {
         if self.depth[k] == ACTIVE {
-            (self.fine.p.pos[k], self.fine.p.vel[k])
+            self.own(k)
         } else {
             let [x, v] = &self.origin[k];
             free_flight(drag, &self.fine.fluid[k], x, v, t - self.since[k])
@@ -662,6 +751,12 @@ impl<const D: usize> Coarse<D> {
     /// the coarse step's end would write back if it ended at `t`).
     fn woken_at(&self, t: f64, drag: &Drag) -> Fine<D> {
         let mut f = self.fine.clone();
+        for (s, &k) in self.active.iter().enumerate().take(self.dense.pos.len()) {
+            let k = k as usize;
+            f.p.pos[k] = self.dense.pos[s];
+            f.p.vel[k] = self.dense.vel[s];
+            f.p.acc[k] = self.dense.acc[s];
+        }
         for k in 0..f.main.len() {
             if f.alive[k] && self.depth[k] != ACTIVE {
                 let (x, v) = self.at(k, t, drag);
@@ -935,6 +1030,8 @@ impl<const D: usize> Simulation<D> {
             since: Vec::new(),
             origin_acc: Vec::new(),
             active: Vec::new(),
+            dense: Dense::default(),
+            dslot: Vec::new(),
             sleepers: vec![Vec::new(); ms.levels.len()],
             list,
             pairs: Vec::new(),
@@ -948,13 +1045,22 @@ impl<const D: usize> Simulation<D> {
             flag: Vec::new(),
             forced: Vec::new(),
         };
-        for i in 0..n {
+        // In cell order (the grid's), so that the compact particles near
+        // each other in space are near each other in memory: the steps on
+        // dt and the classifications walk neighbours, and the compact set
+        // is far larger than the cache. (Nothing depends on the order: the
+        // forces are summed in fixed point, every other choice is by id or
+        // main index.)
+        let order = std::mem::take(&mut c.grid.items);
+        for &i in &order {
+            let i = i as usize;
             if fine_flag[i] {
                 c.slot[i] = c.fine.main.len() as u32;
                 c.push(p, i, i as u32, c.fluid[i]);
                 c.active.push(c.slot[i]);
             }
         }
+        c.grid.items = order;
         c.list.rebuild(&c.fine.p.pos, &c.fine.alive, 0.0, sigma);
         for k in 0..c.fine.main.len() {
             let x = c.fine.p.pos[k];
@@ -968,6 +1074,8 @@ impl<const D: usize> Simulation<D> {
                 all_fine(&mut self.work);
                 return;
             }
+        } else {
+            c.gather_all();
         }
         let st = &mut self.work.ms_stats;
         st.coarse_steps += 1;
@@ -1003,6 +1111,7 @@ impl<const D: usize> Simulation<D> {
         let start_pos = &self.state.particles.pos;
         // Wake the sleepers due: those of this level and the finer ones.
         let m = c.fine.main.len();
+        c.scatter();
         let mut awake: Vec<u32> = std::mem::take(&mut c.active);
         awake.retain(|&k| c.fine.alive[k as usize]);
         for l in first..levels.len() {
@@ -1130,7 +1239,7 @@ impl<const D: usize> Simulation<D> {
             c.guard[k as usize] = Guard::none();
         }
         c.active = awake;
-        c.pairs_dirty = true;
+        c.gather_all();
         self.work.ms_stats.classified += classified;
     }
 
@@ -1158,19 +1267,21 @@ impl<const D: usize> Simulation<D> {
         let sigma = 2.0 * s.radius;
         // 4a. half kick, drift, side walls, outflow.
         let fine = &mut c.fine;
+        let dn = &mut c.dense;
         let mut walls = 0u64;
         let mut removed = 0u64;
         let mut bad: Option<(u64, &'static str)> = None;
-        for &k in &c.active {
+        debug_assert_eq!(dn.pos.len(), c.active.len());
+        for (sl, &k) in c.active.iter().enumerate() {
             let k = k as usize;
-            if !fine.alive[k] {
+            if !dn.alive[sl] {
                 continue;
             }
-            let (x, v, a) = (&mut fine.p.pos[k], &mut fine.p.vel[k], &fine.p.acc[k]);
+            let (x, v, a) = (&mut dn.pos[sl], &mut dn.vel[sl], &dn.acc[sl]);
             *v += *a * half;
             *x += *v * dt;
             let hit = super::integrate::reflect(x, v, &lengths);
-            let id = fine.p.id[k];
+            let id = dn.id[sl];
             if hit || !x.iter().sum::<f64>().is_finite() {
                 if let Some(kind) = super::integrate::escaped(x, v, &lengths) {
                     if bad.is_none_or(|(b, _)| id < b) {
@@ -1189,11 +1300,14 @@ impl<const D: usize> Simulation<D> {
                     let mut u = tvel[tr as usize];
                     u[0] += mean;
                     fine.fluid[k] = u;
+                    dn.fluid[sl] = u;
                 }
             }
             if x[0] > lengths[0] || x[0] < 0.0 {
                 fine.alive[k] = false;
+                dn.alive[sl] = false;
                 x[0] = f64::INFINITY;
+                fine.p.pos[k] = *x;
                 removed += 1;
             }
         }
@@ -1209,10 +1323,9 @@ impl<const D: usize> Simulation<D> {
         c.removed += removed as usize;
         let contacts = s.contact.is_some();
         if contacts {
-            for &k in &c.active {
-                let k = k as usize;
-                if c.fine.alive[k] {
-                    c.list.check(k, &c.fine.p.pos[k], t);
+            for (sl, &k) in c.active.iter().enumerate() {
+                if c.dense.alive[sl] {
+                    c.list.check(k as usize, &c.dense.pos[sl], t);
                 }
             }
             if c.list.must_rebuild() {
@@ -1227,11 +1340,11 @@ impl<const D: usize> Simulation<D> {
             let mut wake: Vec<u32> = Vec::new();
             for a in 0..c.active.len() {
                 let k = c.active[a] as usize;
-                if !c.fine.alive[k] {
+                if !c.dense.alive[a] {
                     continue;
                 }
                 c.anchor_at(k, t, mean, sigma + 4.0 * cap, cap, &p.pos);
-                let xi = c.fine.p.pos[k];
+                let xi = c.dense.pos[a];
                 let mut q = xi;
                 q[0] -= mean * t;
                 let g = &c.guard[k];
@@ -1315,6 +1428,7 @@ impl<const D: usize> Simulation<D> {
                 c.fine.p.vel[ju] = vh;
                 c.depth[ju] = ACTIVE;
                 c.active.push(j);
+                c.gather(ju);
                 let mut q = x;
                 q[0] -= mean * t;
                 c.anchor[ju] = q;
@@ -1342,29 +1456,28 @@ impl<const D: usize> Simulation<D> {
         self.ms_inflow(c, t);
         // 4d. forces among the particles on dt, and drag; 4e. kick.
         let s = &self.setup;
-        let fine = &mut c.fine;
-        let m = fine.main.len();
-        // (Grown only: the entries of the particles on dt are reset after
-        // their kick, so a step costs what they do, not the compact set.)
+        let m = c.active.len();
+        // (Grown only: the entries are reset after their kick.)
         if c.sums.len() < m {
             c.sums.resize(m, FixedForce::default());
             c.touched.resize(m, false);
         }
         let mut total = super::forces::ContactStats::default();
         if let Some(law) = s.contact {
-            let (pos, vel, ids, alive) = (&fine.p.pos, &fine.p.vel, &fine.p.id, &fine.alive);
+            let dn = &c.dense;
+            let (pos, vel, ids, alive) = (&dn.pos, &dn.vel, &dn.id, &dn.alive);
             let s2 = law.sigma * law.sigma;
             if c.pairs_dirty {
                 c.pairs.clear();
-                for &a in &c.active {
+                for (sa, &a) in c.active.iter().enumerate() {
                     let a = a as usize;
-                    if !alive[a] {
+                    if !alive[sa] {
                         continue;
                     }
                     for &b in &c.list.adj[a] {
                         let b = b as usize;
-                        if b > a && alive[b] && c.depth[b] == ACTIVE {
-                            c.pairs.push([a as u32, b as u32]);
+                        if b > a && c.fine.alive[b] && c.depth[b] == ACTIVE {
+                            c.pairs.push([sa as u32, c.dslot[b]]);
                         }
                     }
                 }
@@ -1392,20 +1505,20 @@ impl<const D: usize> Simulation<D> {
         }
         let inv_m = 1.0 / s.mass;
         let mut alive_n = 0u64;
-        for &k in &c.active {
-            let k = k as usize;
-            if !fine.alive[k] {
+        let dn = &mut c.dense;
+        for k in 0..m {
+            if !dn.alive[k] {
                 continue;
             }
             alive_n += 1;
-            let mut a = drag.accel(&fine.fluid[k], &fine.p.vel[k]);
+            let mut a = drag.accel(&dn.fluid[k], &dn.vel[k]);
             if c.touched[k] {
                 a += c.sums[k].value() * inv_m;
                 c.sums[k] = FixedForce::default();
                 c.touched[k] = false;
             }
-            fine.p.acc[k] = a;
-            fine.p.vel[k] += a * half;
+            dn.acc[k] = a;
+            dn.vel[k] += a * half;
         }
         total.add_to(&mut self.state.counters);
         self.work.ms_stats.fine_particle_steps += alive_n;
@@ -1510,6 +1623,7 @@ impl<const D: usize> Simulation<D> {
     #[inline(never)]
     fn end_coarse(&mut self) {
         let mut c = self.work.coarse.take().expect("a coarse step is open");
+        c.scatter();
         let h = (c.end - c.start) as f64 * self.setup.dt;
         let drag = self.setup.drag;
         for k in 0..c.fine.main.len() {
@@ -1645,7 +1759,7 @@ impl<const D: usize> Simulation<D> {
                     && f.alive[b]
                     && c.depth[a] == ACTIVE
                     && c.depth[b] == ACTIVE
-                    && (f.p.pos[a] - f.p.pos[b]).norm() < sigma
+                    && (c.own(a).0 - c.own(b).0).norm() < sigma
                     && !c.list.adj[a].contains(&(b as u32))
                 {
                     bad += 1;
