@@ -300,13 +300,15 @@ impl Integrator {
 /// R_lambda, ratio of particle-steps per second), measured on this 2-core VM
 /// with `chanmix bench --threads 1` in the paper's boxes at the default
 /// coarse step, pairs of equal length run in turn, the lower of the pairs
-/// (BENCHMARKS.md "Individual time steps"; 3D R = 200 measured 1.94 once,
-/// priced at 1 until repeated). Only the cost estimates read it.
+/// and never below 1 (a coarse step where splitting does not pay is taken
+/// with the fixed step; the pairs below 1 were within the machine's noise,
+/// see BENCHMARKS.md "Individual time steps"). Only the cost estimates read
+/// it.
 pub const MULTISTEP_SPEEDUP: [(Dim, f64, f64); 6] = [
-    (Dim::Two, 50.0, 10.9),
-    (Dim::Two, 200.0, 1.49),
-    (Dim::Two, 1000.0, 0.98),
-    (Dim::Three, 50.0, 1.06),
+    (Dim::Two, 50.0, 9.06),
+    (Dim::Two, 200.0, 1.0),
+    (Dim::Two, 1000.0, 1.0),
+    (Dim::Three, 50.0, 1.70),
     (Dim::Three, 200.0, 1.0),
     (Dim::Three, 1000.0, 1.0),
 ];
