@@ -138,7 +138,11 @@ pub const MAX_REACH_RADII: f64 = 0.5;
 /// step's (the fixed step's blocked, cell-sorted force pass against a
 /// scattered set), so beyond about an eighth the split costs more than the
 /// free flights save (BENCHMARKS.md "Individual time steps": 7.5 % on dt ran
-/// 1.2x faster than the fixed step, 21-23 % ran 0.6-1.0x).
+/// 1.2x faster than the fixed step, 21-23 % ran 0.6-1.0x). With sub-levels
+/// it is tested twice: before the compact set is built, on the share that
+/// the start's test over the finest sub-level's step puts on dt (from the
+/// start states alone, so that a coarse step that would fall back costs no
+/// classification), and after the classification.
 pub const ALL_FINE_FRACTION: f64 = 0.12;
 
 /// With sub-levels: the fraction of particles within reach of a contact at
@@ -963,15 +967,59 @@ impl<const D: usize> Simulation<D> {
         // forced), cell by cell with the half stencil of forward cells, so
         // that each pair is tested once; a pair with a forced particle is
         // the promotions' to watch.
+        // The same test over the finest sub-level's step (what the
+        // classification at the start would leave on dt, from the start
+        // states alone), so that a coarse step where too many would be left
+        // is taken with the fixed step before the compact set is built: at
+        // high R that build and classification cost more than the split
+        // saved.
+        let h_min = ms.levels.last().map(|&m| m.min(end - step) as f64 * s.dt);
+        let forced_min: Vec<bool> = match h_min {
+            Some(hm) => (0..n)
+                .into_par_iter()
+                .with_min_len(4096)
+                .map(|i| {
+                    self::forced(
+                        &p.pos[i],
+                        &p.vel[i],
+                        acc_bound[i],
+                        hm,
+                        f,
+                        mean,
+                        cap,
+                        &lengths,
+                    )
+                })
+                .collect(),
+            None => Vec::new(),
+        };
+        let mut min_flag = forced_min.clone();
         let mut fine_flag = forced.clone();
         if contacts {
             let mut test = |i: usize, j: usize| {
+                let d = p.pos[i] - p.pos[j];
+                let touching = d.dot(&d) < sigma * sigma;
+                if let Some(hm) = h_min {
+                    if touching
+                        || (!(forced_min[i] || forced_min[j])
+                            && within_reach(
+                                (&p.pos[i], &p.vel[i], acc_bound[i]),
+                                (&p.pos[j], &p.vel[j], acc_bound[j]),
+                                hm,
+                                f,
+                                sigma,
+                                cap,
+                            ))
+                    {
+                        min_flag[i] = true;
+                        min_flag[j] = true;
+                    }
+                }
                 if forced[i] || forced[j] {
                     // (A contact already under way puts both on dt: a free
                     // particle promoted at the next step would miss its
                     // half kick of this step's contact force.)
-                    let d = p.pos[i] - p.pos[j];
-                    if d.dot(&d) < sigma * sigma {
+                    if touching {
                         fine_flag[i] = true;
                         fine_flag[j] = true;
                     }
@@ -1012,7 +1060,8 @@ impl<const D: usize> Simulation<D> {
         } else {
             ms.all_fine[1]
         };
-        if fine_count as f64 > top * n as f64 {
+        let min_count = min_flag.iter().filter(|&&b| b).count();
+        if fine_count as f64 > top * n as f64 || min_count as f64 > ms.all_fine[0] * n as f64 {
             all_fine(&mut self.work);
             return;
         }
