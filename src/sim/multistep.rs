@@ -577,16 +577,12 @@ impl<const D: usize> Coarse<D> {
     /// `gather` for every particle in `active` (with `dense` empty).
     fn gather_all(&mut self) {
         debug_assert!(self.dense.pos.is_empty());
-        let (f, d) = (&self.fine, &mut self.dense);
-        for (s, &k) in self.active.iter().enumerate() {
-            let k = k as usize;
-            self.dslot[k] = s as u32;
-            d.pos.push(f.p.pos[k]);
-            d.vel.push(f.p.vel[k]);
-            d.acc.push(f.p.acc[k]);
-            d.fluid.push(f.fluid[k]);
-            d.id.push(f.p.id[k]);
-            d.alive.push(f.alive[k]);
+        let active = std::mem::take(&mut self.active);
+        self.active.reserve(active.len());
+        for (s, &k) in active.iter().enumerate() {
+            self.active.push(k);
+            self.gather(k as usize);
+            debug_assert_eq!(self.dslot[k as usize], s as u32);
         }
         self.pairs_dirty = true;
     }
