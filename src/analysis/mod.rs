@@ -10,6 +10,7 @@
 //! checkpoint bit for bit, and samples the requested boxes directly. The
 //! binning is the recorder's own, so the two agree exactly where both apply.
 
+pub mod dynamics;
 pub mod geometry;
 pub mod measures;
 pub mod msd;
@@ -107,6 +108,10 @@ pub struct Report {
     /// dLambda/dx and D(x_ref) in time blocks of the range (base grid only).
     #[serde(default)]
     pub blocks: Option<Blocks>,
+    /// Collisions, overlaps, wall hits and outflow per transit over the
+    /// range, from `/diagnostics` (absent in analyses written before it).
+    #[serde(default)]
+    pub dynamics: Option<dynamics::Dynamics>,
     /// Remarks on the result (what was skipped and why).
     pub notes: Vec<String>,
     /// The last frame in range, for the snapshot figure.
@@ -570,6 +575,7 @@ pub fn analyze_with(path: &Path, info: &RecordingInfo, opt: &Options) -> Result<
         ));
     }
     measure_notes(&m, g.dim, &mut notes);
+    let dynamics = dynamics::dynamics(&info.counters, (from, until), cfg);
     Ok(Report {
         file: path.display().to_string(),
         dim: g.dim,
@@ -593,6 +599,7 @@ pub fn analyze_with(path: &Path, info: &RecordingInfo, opt: &Options) -> Result<
         clustering: clust,
         msd,
         blocks,
+        dynamics,
         notes,
         snapshot: fp.snapshot,
     })

@@ -261,6 +261,22 @@ pub fn summary(r: &Report) -> String {
             sig(ms.saturation, 3)
         );
     }
+    if let Some(d) = &r.dynamics {
+        let _ = writeln!(
+            s,
+            "  dynamics over {} transits (steps ({}, {}], {} particles on average): {} collisions per particle per transit (touching pair-steps over t_c/dt), mean overlap {} m (largest of the run {} m), {} wall hits per particle per transit, outflow {} per transit ({} of the box)",
+            sig(d.transits, 3),
+            d.from_step,
+            d.until_step,
+            sig(d.mean_particles, 4),
+            osig(d.collisions_per_particle_per_transit, 3),
+            osig(d.overlap_mean, 3),
+            sig(d.overlap_max, 3),
+            sig(d.wall_hits_per_particle_per_transit, 3),
+            sig(d.outflow_per_transit, 4),
+            sig(d.outflow_per_particle_per_transit, 3)
+        );
+    }
     for n in &r.notes {
         let _ = writeln!(s, "  note: {n}");
     }

@@ -119,6 +119,8 @@ pub struct RecordingInfo {
     pub sample_every: u64,
     /// `/diagnostics`: (step, particles in the box).
     pub diagnostics: Vec<(u64, u64)>,
+    /// `/diagnostics` whole, for the counter rates ([`super::dynamics`]).
+    pub counters: Vec<DiagnosticsMsg>,
     /// Checkpoint steps.
     pub checkpoints: Vec<u64>,
     /// `/particles` frame steps.
@@ -151,6 +153,7 @@ pub fn scan_recording(path: &Path) -> Result<RecordingInfo> {
         base,
         windows: Vec::new(),
         diagnostics: Vec::new(),
+        counters: Vec::new(),
         checkpoints: Vec::new(),
         frames: Vec::new(),
         first_step: u64::MAX,
@@ -171,6 +174,7 @@ pub fn scan_recording(path: &Path) -> Result<RecordingInfo> {
             Topic::Diagnostics => {
                 let d: DiagnosticsMsg = m.decode_checked(&id.expect)?;
                 info.diagnostics.push((d.step, d.species.iter().sum()));
+                info.counters.push(d);
             }
             Topic::Checkpoint => info.checkpoints.push(step),
             Topic::Particles => info.frames.push(step),

@@ -36,6 +36,32 @@ pub enum StudyCommand {
     /// The reproduction report: each claim of the paper checked against
     /// the study's analysed points (report.html, report.md, CSV, JSON, SVG).
     Report(ReportArgs),
+    /// One axis against its reference value, group by group: every measure
+    /// with its seed error under each value, z and agree/differ (the
+    /// integrator convergence table: --by numerics.integrator).
+    Compare(CompareArgs),
+}
+
+/// Options of `chanmix study compare`.
+#[derive(Args, Debug)]
+pub struct CompareArgs {
+    /// The workspace (unfinished points are listed and left out).
+    pub workspace: PathBuf,
+    /// The axis to compare along: a state-point key with two or more values
+    /// (e.g. numerics.integrator, physics.contacts, numerics.dt).
+    #[arg(long, value_name = "KEY")]
+    pub by: String,
+    /// The value the others are compared with (default: the first the
+    /// study file lists).
+    #[arg(long, value_name = "VALUE")]
+    pub reference: Option<String>,
+    /// Also write compare.md, compare.csv and compare.json into this
+    /// directory (created; those files in it are replaced).
+    #[arg(short = 'o', long = "out", value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// What to print: the Markdown tables, or the JSON.
+    #[arg(long, default_value = "text", value_parser = ["text", "json"])]
+    pub format: String,
 }
 
 /// Options of `chanmix study report`.
@@ -138,7 +164,35 @@ pub fn run(a: StudyArgs) -> Result<()> {
         StudyCommand::RunPoint(a) => run_points(a),
         StudyCommand::Status(a) => status(a),
         StudyCommand::Report(a) => report(a),
+        StudyCommand::Compare(a) => compare(a),
     }
+}
+
+fn compare(a: CompareArgs) -> Result<()> {
+    use crate::report::compare;
+    let ws = Workspace::open(&a.workspace)?;
+    let c = compare::compare(&ws, &a.by, a.reference.as_deref())?;
+    let md = compare::markdown(&c);
+    let json = serde_json::to_string_pretty(&c).expect("comparison serialises");
+    if let Some(dir) = &a.out {
+        let out = crate::output::OutputDir::make(dir)?;
+        crate::output::write_file(&dir.join("compare.md"), md.as_bytes())?;
+        crate::output::write_file(&dir.join("compare.csv"), compare::csv(&c).as_bytes())?;
+        crate::output::write_file(&dir.join("compare.json"), json.as_bytes())?;
+        out.keep();
+    }
+    if a.format == "json" {
+        println!("{json}");
+    } else {
+        print!("{md}");
+        if let Some(dir) = &a.out {
+            println!(
+                "\nwrote compare.md, compare.csv and compare.json into {}",
+                dir.display()
+            );
+        }
+    }
+    Ok(())
 }
 
 fn report(a: ReportArgs) -> Result<()> {

@@ -153,7 +153,7 @@ fn scales_of(cfg: &crate::config::RunConfig) -> Scales {
     }
 }
 
-fn read_analysis(path: &Path) -> Result<Analysis, AnalysisFileError> {
+pub(super) fn read_analysis(path: &Path) -> Result<Analysis, AnalysisFileError> {
     let text = std::fs::read_to_string(path).map_err(AnalysisFileError::Read)?;
     serde_json::from_str(&text).map_err(AnalysisFileError::Parse)
 }

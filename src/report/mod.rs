@@ -23,6 +23,7 @@
 
 pub mod build;
 pub mod claims;
+pub mod compare;
 pub mod figures;
 pub mod model;
 pub mod page;

@@ -376,6 +376,26 @@ impl StudyFile {
         Ok(())
     }
 
+    /// The values the axes give `key`, as state-point values, in the order
+    /// the study file lists them (first appearance over the `[[axes]]`
+    /// tables): what a comparison along that key takes as its reference
+    /// (the first) unless told otherwise.
+    pub fn axis_values(&self, key: &str) -> Vec<Value> {
+        let mut out: Vec<Value> = Vec::new();
+        for t in self.axes.grids() {
+            let Some(toml::Value::Array(vs)) = t.get(key) else {
+                continue;
+            };
+            for v in vs {
+                let v = Value::from_toml(v);
+                if !out.contains(&v) {
+                    out.push(v);
+                }
+            }
+        }
+        out
+    }
+
     /// The keys of every axis, named ones first (in [`NAMED`] order) then
     /// the others sorted: the columns of the study's tables.
     pub fn axis_keys(&self) -> Vec<String> {

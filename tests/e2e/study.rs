@@ -1386,3 +1386,154 @@ fn a_dropped_point_lock_is_free_at_once_while_other_threads_spawn_processes() {
         "a dropped lock was still held (by a child forked meanwhile) in rounds {held_on:?} of {rounds}"
     );
 }
+
+#[test]
+fn compare_tables_one_axis_against_its_reference_from_the_points_own_numbers() {
+    let t = TmpDir::new("study-compare");
+    let f = tiny_study(
+        &t,
+        "cmp",
+        "[run]\ntransits = 2\n[axes]\nreynolds = [1000.0]\n\"numerics.integrator\" = [\"fixed\", \"multistep\"]\nseeds = [1, 2, 3]\n",
+    );
+    let ws = t.join("ws");
+    ok(&t, &["study", "init", s(&f), "-w", s(&ws)]);
+    ok(&t, &["study", "run", s(&ws), "--jobs", "2", "--quiet"]);
+    let out = t.join("cmp-out");
+    let r = ok(
+        &t,
+        &[
+            "study",
+            "compare",
+            s(&ws),
+            "--by",
+            "numerics.integrator",
+            "-o",
+            s(&out),
+        ],
+    );
+    assert!(
+        r.stdout.contains("numerics.integrator against \"fixed\""),
+        "{}",
+        r.stdout
+    );
+    let c: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("compare.json")).unwrap()).unwrap();
+    assert_eq!(c["used"], 6);
+    assert_eq!(c["values"], serde_json::json!(["\"multistep\""]));
+    let rows = c["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 9, "one group, nine quantities");
+    // The table's numbers are the points' own: the mean and the seeds'
+    // standard error of each value's analysis.json, recomputed here.
+    let mut slopes: std::collections::BTreeMap<String, Vec<f64>> = Default::default();
+    let mut collisions: std::collections::BTreeMap<String, Vec<f64>> = Default::default();
+    for d in point_dirs(&ws) {
+        let sp: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(d.join("signac_statepoint.json")).unwrap(),
+        )
+        .unwrap();
+        let a: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join("analysis.json")).unwrap())
+                .unwrap();
+        let which = sp["numerics"]["integrator"].as_str().unwrap().to_string();
+        slopes
+            .entry(which.clone())
+            .or_default()
+            .push(a["measures"]["lambda_fit"]["slope"].as_f64().unwrap());
+        let dy = &a["dynamics"];
+        // A box of particles that is replaced once per transit, and collides.
+        let outflow = dy["outflow_per_particle_per_transit"].as_f64().unwrap();
+        assert!((0.5..1.5).contains(&outflow), "{outflow}");
+        collisions
+            .entry(which)
+            .or_default()
+            .push(dy["collisions_per_particle_per_transit"].as_f64().unwrap());
+    }
+    let mean_se = |v: &[f64]| {
+        let n = v.len() as f64;
+        let m = v.iter().sum::<f64>() / n;
+        let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0);
+        (m, (var / n).sqrt())
+    };
+    let row = |q: &str| rows.iter().find(|r| r["quantity"] == q).unwrap().clone();
+    for (q, by) in [
+        ("dLambda/dx", &slopes),
+        ("collisions per particle per transit", &collisions),
+    ] {
+        let r = row(q);
+        for (side, which) in [("reference", "fixed"), ("other", "multistep")] {
+            let (m, se) = mean_se(&by[which]);
+            let v = r[side]["value"].as_f64().unwrap();
+            let e = r[side]["se"].as_f64().unwrap();
+            assert!((v - m).abs() <= 1e-12 * m.abs(), "{q} {side}: {v} vs {m}");
+            assert!(
+                (e - se).abs() <= 1e-9 * se.abs().max(1e-300),
+                "{q} {side}: {e} vs {se}"
+            );
+        }
+        assert_eq!(r["seeds"], serde_json::json!([3, 3]));
+        let z = r["z"].as_f64().unwrap();
+        assert_eq!(r["agree"].as_bool().unwrap(), z.abs() <= 2.0);
+    }
+    // The cost row is reported, never judged.
+    let cost = row("wall time per transit");
+    assert!(cost["reference"]["value"].as_f64().unwrap() > 0.0 && cost["agree"].is_null());
+    assert!(
+        std::fs::read_to_string(out.join("compare.csv"))
+            .unwrap()
+            .lines()
+            .count()
+            == 10
+    );
+    // An analysis written before the counter rates: read from the
+    // recording, the same numbers.
+    let d0 = &point_dirs(&ws)[0];
+    let mut a: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d0.join("analysis.json")).unwrap()).unwrap();
+    a.as_object_mut().unwrap().remove("dynamics");
+    std::fs::write(d0.join("analysis.json"), serde_json::to_string(&a).unwrap()).unwrap();
+    let r2 = ok(
+        &t,
+        &[
+            "study",
+            "compare",
+            s(&ws),
+            "--by",
+            "numerics.integrator",
+            "--format",
+            "json",
+        ],
+    );
+    let c2: serde_json::Value = serde_json::from_str(&r2.stdout).unwrap();
+    assert_eq!(c2["rows"], c["rows"]);
+    assert!(
+        r2.stdout.contains("1 analysis.json file(s) predate"),
+        "{}",
+        r2.stdout
+    );
+    // Bad axes and references are named.
+    let r = cm(&t, &["study", "compare", s(&ws), "--by", "reynolds"]);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("--by") && r.stderr.contains("two or more"),
+        "{}",
+        r.stderr
+    );
+    let r = cm(
+        &t,
+        &[
+            "study",
+            "compare",
+            s(&ws),
+            "--by",
+            "numerics.integrator",
+            "--reference",
+            "rk4",
+        ],
+    );
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("--reference = rk4") && r.stderr.contains("\"multistep\""),
+        "{}",
+        r.stderr
+    );
+}
