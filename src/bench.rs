@@ -193,6 +193,7 @@ pub(crate) fn measure<const D: usize>(
     let ms = setup.multistep.is_some().then(|| MultistepStats {
         coarse_steps: m1.coarse_steps - m0.coarse_steps,
         all_fine: m1.all_fine - m0.all_fine,
+        shortened: m1.shortened - m0.shortened,
         particles: m1.particles - m0.particles,
         fine_at_start: m1.fine_at_start - m0.fine_at_start,
         fine_for_boundary: m1.fine_for_boundary - m0.fine_for_boundary,

@@ -325,17 +325,19 @@ pub fn run(a: BenchArgs) -> Result<()> {
         );
     }
     if results.iter().any(|r| r.multistep.is_some()) {
-        println!("\n| case | threads | coarse steps | within reach of a contact at a coarse step's start | of which for a wall, the outlet or a fast reach | promoted per coarse step | woken per coarse step | sub-level classifications (of the fixed step's particle-steps) | particle-steps on dt (of the fixed step's) |");
+        println!("\n| case | threads | coarse steps (with the fixed step, shortened) | within reach of a contact at a coarse step's start | of which for a wall, the outlet or a fast reach | promoted per coarse step | woken per coarse step | sub-level classifications (of the fixed step's particle-steps) | particle-steps on dt (of the fixed step's) |");
         println!("|---|---|---|---|---|---|---|---|---|");
         for r in &results {
             if let Some(m) = &r.multistep {
                 let per = |x: u64| x as f64 / (m.particles as f64).max(1.0);
                 let coarse = (m.coarse_steps as f64).max(1.0);
                 println!(
-                    "| {} | {} | {} | {:.2} % | {:.2} % | {:.1} | {:.1} | {:.2} % | {:.2} % |",
+                    "| {} | {} | {} ({}, {}) | {:.2} % | {:.2} % | {:.1} | {:.1} | {:.2} % | {:.2} % |",
                     r.case,
                     r.threads,
                     m.coarse_steps,
+                    m.all_fine,
+                    m.shortened,
                     100.0 * m.fine_fraction(),
                     100.0 * per(m.fine_for_boundary),
                     m.promoted as f64 / coarse,

@@ -160,10 +160,11 @@ pub fn run(a: RunArgs) -> Result<()> {
     );
     if let Some(m) = &out.multistep {
         eprintln!(
-            "multistep: {} coarse steps of up to {} steps ({} of them with the fixed step); within reach of a contact at a coarse step's start {:.2} % of the particles ({:.2} % for a wall, the outlet or a fast reach); {} promoted, {} woken; particle-steps on dt {:.2} % of the fixed step's",
+            "multistep: {} coarse steps of up to {} steps ({} of them with the fixed step, {} at a shorter step); within reach of a contact at a coarse step's start {:.2} % of the particles ({:.2} % for a wall, the outlet or a fast reach); {} promoted, {} woken; particle-steps on dt {:.2} % of the fixed step's",
             m.coarse_steps,
             cfg.coarse_steps(),
             m.all_fine,
+            m.shortened,
             100.0 * m.fine_fraction(),
             100.0 * m.fine_for_boundary as f64 / (m.particles as f64).max(1.0),
             m.promoted,

@@ -261,8 +261,8 @@ pub struct NumericsConfig {
     #[serde(default, skip_serializing_if = "Integrator::is_fixed")]
     pub integrator: Integrator,
     /// The multistep integrator's coarse step in DEM steps: the longest free
-    /// flight between two synchronised steps (default
-    /// [`DEFAULT_COARSE_STEPS`]). Only with `integrator = "multistep"`.
+    /// flight between two synchronised steps (default: the `/slices` window,
+    /// see [`RunConfig::coarse_steps`]). Only with `integrator = "multistep"`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub coarse_steps: Option<u64>,
 }
@@ -313,9 +313,13 @@ pub const MULTISTEP_SPEEDUP: [(Dim, f64, f64); 6] = [
     (Dim::Three, 1000.0, 1.0),
 ];
 
-/// The multistep integrator's default coarse step [DEM steps] (see
-/// BENCHMARKS.md "Individual time steps" for the measurement behind it).
+/// The multistep integrator's default coarse step [DEM steps] when the
+/// `/slices` window is outside [`DEFAULT_COARSE_RANGE`] (see BENCHMARKS.md
+/// "Individual time steps" for the measurement behind it).
 pub const DEFAULT_COARSE_STEPS: u64 = 1024;
+
+/// The windows [DEM steps] that the default coarse step follows.
+pub const DEFAULT_COARSE_RANGE: std::ops::RangeInclusive<u64> = 256..=4096;
 
 fn yes() -> bool {
     true
@@ -806,7 +810,24 @@ impl RunConfig {
     pub fn coarse_steps(&self) -> u64 {
         match self.numerics.integrator {
             Integrator::Fixed => 1,
-            Integrator::Multistep => self.numerics.coarse_steps.unwrap_or(DEFAULT_COARSE_STEPS),
+            Integrator::Multistep => self
+                .numerics
+                .coarse_steps
+                .unwrap_or_else(|| self.default_coarse_steps()),
+        }
+    }
+
+    /// The coarse step when the configuration leaves it out: the `/slices`
+    /// window when it lies within [`DEFAULT_COARSE_RANGE`], else
+    /// [`DEFAULT_COARSE_STEPS`]. Every window's end is a synchronised step,
+    /// so a coarse step of another length is cut into pieces at them (1024
+    /// against a window of 1000 leaves steps of 24, 976, 48, ... DEM steps,
+    /// and each piece pays the pass over every particle at its start and
+    /// end).
+    fn default_coarse_steps(&self) -> u64 {
+        match self.cadences() {
+            Ok(c) if DEFAULT_COARSE_RANGE.contains(&c.slice_window) => c.slice_window,
+            _ => DEFAULT_COARSE_STEPS,
         }
     }
 

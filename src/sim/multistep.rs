@@ -18,12 +18,27 @@
 //!    in the coarse step, and a particle is put on the fine step when, for
 //!    some j, `|x_i(b) - x_j(b)| < 2r + rho_ij` (a contact now or possible),
 //!    or when its own reach could take it to a side wall, past the outlet
-//!    or behind the inlet, or beyond `MAX_REACH_RADII` radii (which keeps
-//!    the search grid small). Two free particles therefore cannot touch
-//!    before e: the bound is a theorem of the drag law, not a tolerance.
-//!    The particles put on the fine step form the *compact set*.
-//! 3. Sub-levels (`MultistepSetup::levels`, by default H/4, H/16, H/64
-//!    down to `MIN_LEVEL_STEPS`; see `sub_levels`). At each multiple o of a
+//!    or behind the inlet (along each axis the path stays within
+//!    [x_d + min(0, v_d H) - a_i H^2/2, x_d + max(0, v_d H) + a_i H^2/2]),
+//!    or beyond `MAX_REACH_RADII` radii (which keeps the search grid
+//!    small). Two free particles therefore cannot touch before e: the
+//!    bound is a theorem of the drag law, not a tolerance. The particles
+//!    put on the fine step form the *compact set*.
+//!
+//!    The coarse step's length is chosen here, from the state at b alone
+//!    (so a resumed run chooses alike): the configured step and each of its
+//!    sub-levels down to `MIN_COARSE_STEPS` are candidates
+//!    (`coarse_candidates`), each tested in the same pass over the pairs,
+//!    and the longest that splits well is taken (few enough within reach at
+//!    its start, and few enough that its finest sub-level's test would
+//!    leave on dt; see `ALL_FINE_FRACTION`); with none, the coarse step is
+//!    taken with the fixed step. Where the particles move fast against each
+//!    other (high R) the longest puts nearly all of them within reach while
+//!    a shorter one leaves most free. A coarse step that a synchronised
+//!    step cuts below `MIN_LEVEL_STEPS` is taken with the fixed step.
+//! 3. Sub-levels (`MultistepSetup::levels`: the powers of 4 below the
+//!    coarse step down to `MIN_LEVEL_STEPS`, 256, 64 and 16 by default;
+//!    see `sub_levels`). At each multiple o of a
 //!    sub-level's step h_l, the compact particles asleep at that level or a
 //!    finer one wake (their free-flight state at o), and with the particles
 //!    on dt they are classified again, level by level from the coarsest
@@ -58,8 +73,10 @@
 //! gives w = w0 e^{-t/tau} and x(t) = x0 + u t + w0 tau (1 - e^{-t/tau}).
 //! They are evaluated with `libm` (log1p, expm1), the same bits everywhere.
 //!
-//! Synchronised steps are the multiples of the coarse step, of
-//! `sde_every` and of every recorded cadence except the sampling one:
+//! Synchronised steps are the multiples of the coarse step (by default the
+//! `/slices` window, so that the two do not cut each other into pieces:
+//! `RunConfig::coarse_steps`), of `sde_every` and of every recorded cadence
+//! except the sampling one:
 //! checkpoints, windows, frames, tracer frames and Foxglove frames. A run's
 //! end is rounded up to a multiple of the coarse step and a stop waits for
 //! the next synchronised step, so that a run stopped, resumed or extended
@@ -82,7 +99,7 @@ pub struct MultistepSetup {
     /// coarse step, the tracer update, the recorded cadences).
     pub sync: Vec<u64>,
     /// The sub-levels' steps [DEM steps], coarsest first, each dividing the
-    /// one before (and the coarse step): see `sub_levels`.
+    /// one before (not necessarily the coarse step): see `sub_levels`.
     pub levels: Vec<u64>,
     /// Multiplies every reach bound: 1 is the bound as stated in the module
     /// documentation. Only a test sets another value, to show that a weaker
@@ -113,15 +130,53 @@ pub const LEVEL_RATIO: u64 = 4;
 /// than the steps it spares.
 pub const MIN_LEVEL_STEPS: u64 = 8;
 
-/// The sub-levels of a coarse step of `coarse` DEM steps: `coarse / 4`,
-/// `coarse / 16`, ... while they divide it and are at least
-/// `MIN_LEVEL_STEPS`.
+/// The sub-levels of a coarse step of `coarse` DEM steps: the powers of
+/// `LEVEL_RATIO` below it, longest first, down to `MIN_LEVEL_STEPS` (256,
+/// 64, 16 for 1024 or 1000). They need not divide the coarse step: a
+/// sub-level's step that the coarse step's end cuts short is taken short,
+/// as at any synchronised step.
 pub fn sub_levels(coarse: u64) -> Vec<u64> {
+    let mut m = 1;
+    while m * LEVEL_RATIO < coarse {
+        m *= LEVEL_RATIO;
+    }
     let mut out = Vec::new();
-    let mut m = coarse;
-    while m.is_multiple_of(LEVEL_RATIO) && m / LEVEL_RATIO >= MIN_LEVEL_STEPS {
-        m /= LEVEL_RATIO;
+    while m >= MIN_LEVEL_STEPS && m < coarse {
         out.push(m);
+        m /= LEVEL_RATIO;
+    }
+    out
+}
+
+/// The shortest coarse step [DEM steps] a coarse step is split at: below it
+/// the pass over every particle at a coarse step's start and end costs
+/// more than the steps it spares (a pass is a few fixed steps' work).
+pub const MIN_COARSE_STEPS: u64 = 16;
+
+/// A coarse step that `begin_coarse` may take: its end, its sub-levels and
+/// the horizons [s] of the start's tests.
+#[derive(Clone, Debug)]
+struct Candidate {
+    end: u64,
+    levels: Vec<u64>,
+    h: f64,
+    h_min: Option<f64>,
+}
+
+/// The coarse steps tried at a coarse step's start, longest first: the
+/// configured one and each of its sub-levels down to `MIN_COARSE_STEPS`,
+/// each with the sub-levels below it. A coarse step starts at whichever
+/// splits well, the longest first: where the particles move fast relative
+/// to each other (high R), the longest puts nearly all of them within
+/// reach, while a shorter one leaves most free; where they move slowly,
+/// the longest spares the most. The choice is made from the state at the
+/// coarse step's start alone, so a resumed run makes the same choices.
+pub fn coarse_candidates(coarse: u64, levels: &[u64]) -> Vec<(u64, Vec<u64>)> {
+    let mut out = vec![(coarse, levels.to_vec())];
+    for (i, &m) in levels.iter().enumerate() {
+        if m >= MIN_COARSE_STEPS {
+            out.push((m, levels[i + 1..].to_vec()));
+        }
     }
     out
 }
@@ -163,6 +218,9 @@ pub struct MultistepStats {
     pub coarse_steps: u64,
     /// ... of them with the fixed step for every particle.
     pub all_fine: u64,
+    /// ... of them split at a shorter step than the longest (the first
+    /// candidate of `coarse_candidates` that splits well).
+    pub shortened: u64,
     /// Sum over coarse steps of the particles at their start.
     pub particles: u64,
     /// Sum over coarse steps of the particles within reach of a contact at
@@ -295,6 +353,10 @@ pub(super) struct Coarse<const D: usize> {
     /// Its first step b and its end e (synchronised steps).
     start: u64,
     end: u64,
+    /// Its sub-levels' steps [DEM steps], coarsest first: those of
+    /// `MultistepSetup::levels` shorter than the candidate chosen at its
+    /// start (see `coarse_candidates`).
+    levels: Vec<u64>,
     /// Per main particle: its index in `fine`, or `FREE`.
     slot: Vec<u32>,
     /// Per main particle: the fluid velocity of its tracer.
@@ -839,7 +901,7 @@ impl<const D: usize> Simulation<D> {
             clock = lap(&mut self.work, |t| &mut t.rebuild, clock);
         } else if let Some(mut c) = self.work.coarse.take() {
             let o = self.state.step - c.start;
-            if self.ms().levels.iter().any(|&m| o.is_multiple_of(m)) {
+            if c.levels.iter().any(|&m| o.is_multiple_of(m)) {
                 self.classify_levels(&mut c, o);
                 clock = lap(&mut self.work, |t| &mut t.rebuild, clock);
             }
@@ -905,9 +967,7 @@ impl<const D: usize> Simulation<D> {
         // initial forces may have sorted the particles by cell.)
         self.canonical();
         let ms = self.ms().clone();
-        let end = ms.next_sync(step);
         let s = &self.setup;
-        let h = (end - step) as f64 * s.dt;
         let f = ms.reach_factor;
         let cap = MAX_REACH_RADII * s.radius;
         let sigma = 2.0 * s.radius;
@@ -939,128 +999,158 @@ impl<const D: usize> Simulation<D> {
             .with_min_len(4096)
             .map(|i| norm(&drag.accel(&fluid[i], &p.vel[i])))
             .collect();
-        // Forced onto the fine step: a reach beyond the cap, or a side wall,
-        // the outlet or the inlet within reach.
-        let forced: Vec<bool> = (0..n)
-            .into_par_iter()
-            .with_min_len(4096)
-            .map(|i| {
-                forced(
-                    &p.pos[i],
-                    &p.vel[i],
-                    acc_bound[i],
+        // The candidate coarse steps, longest first (see `coarse_candidates`):
+        // each with its end, its sub-levels and the horizons of the start's
+        // tests, the whole step's and its finest sub-level's.
+        let mut cands: Vec<Candidate> = coarse_candidates(ms.coarse, &ms.levels)
+            .into_iter()
+            .map(|(m, mut levels)| {
+                let end = ms.next_sync(step).min(step + m);
+                levels.retain(|&l| l < end - step);
+                let h = (end - step) as f64 * s.dt;
+                let h_min = levels.last().map(|&l| l.min(end - step) as f64 * s.dt);
+                Candidate {
+                    end,
+                    levels,
                     h,
-                    f,
-                    mean,
-                    cap,
-                    &lengths,
-                )
+                    h_min,
+                }
             })
             .collect();
-        let mut grid = CellGrid::new(lengths, sigma + 2.0 * cap);
-        grid.fill(&p.pos, None);
-        // The pairs within 2r + 2 caps (rho_ij <= 2 caps when neither is
-        // forced), cell by cell with the half stencil of forward cells, so
-        // that each pair is tested once; a pair with a forced particle is
-        // the promotions' to watch.
-        // The same test over the finest sub-level's step (what the
-        // classification at the start would leave on dt, from the start
-        // states alone), so that a coarse step where too many would be left
-        // is taken with the fixed step before the compact set is built: at
-        // high R that build and classification cost more than the split
-        // saved.
-        let h_min = ms.levels.last().map(|&m| m.min(end - step) as f64 * s.dt);
-        let forced_min: Vec<bool> = match h_min {
-            Some(hm) => (0..n)
+        // (A synchronised step cuts the longer candidates to the same end,
+        // and their sub-levels to those shorter than it: one test of each
+        // end is enough.)
+        cands.dedup_by(|b, a| a.end == b.end);
+        if cands[0].end - step < MIN_LEVEL_STEPS {
+            // Too short to split: the passes at its start and end would
+            // cost more than the steps they could spare.
+            let st = &mut self.work.ms_stats;
+            st.coarse_steps += 1;
+            st.all_fine += 1;
+            st.particles += n as u64;
+            st.fine_at_start += n as u64;
+            self.work.all_fine_until = Some(cands[0].end);
+            return;
+        }
+        // Forced onto the fine step: a reach beyond the cap, or a side wall,
+        // the outlet or the inlet within reach; per candidate, over its
+        // whole step and over its finest sub-level's.
+        let forced_at = |h: f64| -> Vec<bool> {
+            (0..n)
                 .into_par_iter()
                 .with_min_len(4096)
                 .map(|i| {
-                    self::forced(
+                    forced(
                         &p.pos[i],
                         &p.vel[i],
                         acc_bound[i],
-                        hm,
+                        h,
                         f,
                         mean,
                         cap,
                         &lengths,
                     )
                 })
-                .collect(),
-            None => Vec::new(),
+                .collect()
         };
-        let mut min_flag = forced_min.clone();
+        let forced: Vec<Vec<bool>> = cands.iter().map(|c| forced_at(c.h)).collect();
+        let forced_min: Vec<Option<Vec<bool>>> =
+            cands.iter().map(|c| c.h_min.map(forced_at)).collect();
         let mut fine_flag = forced.clone();
+        let mut min_flag: Vec<Vec<bool>> = forced_min
+            .iter()
+            .map(|m| m.clone().unwrap_or_default())
+            .collect();
+        let mut grid = CellGrid::new(lengths, sigma + 2.0 * cap);
+        grid.fill(&p.pos, None);
+        // The pairs within 2r + 2 caps (rho_ij <= 2 caps when neither is
+        // forced), cell by cell with the half stencil of forward cells, so
+        // that each pair is tested once, for every candidate in one pass; a
+        // pair with a forced particle is the promotions' to watch. The test
+        // over the finest sub-level's step says what the classification at
+        // the start would leave on dt, from the start states alone, so that
+        // a candidate where too many would be left is passed over before
+        // the compact set is built.
         if contacts {
             let mut test = |i: usize, j: usize| {
                 let d = p.pos[i] - p.pos[j];
-                let touching = d.dot(&d) < sigma * sigma;
-                if let Some(hm) = h_min {
-                    if touching
-                        || (!(forced_min[i] || forced_min[j])
-                            && within_reach(
-                                (&p.pos[i], &p.vel[i], acc_bound[i]),
-                                (&p.pos[j], &p.vel[j], acc_bound[j]),
-                                hm,
-                                f,
-                                sigma,
-                                cap,
-                            ))
-                    {
-                        min_flag[i] = true;
-                        min_flag[j] = true;
-                    }
-                }
-                if forced[i] || forced[j] {
-                    // (A contact already under way puts both on dt: a free
-                    // particle promoted at the next step would miss its
-                    // half kick of this step's contact force.)
-                    if touching {
-                        fine_flag[i] = true;
-                        fine_flag[j] = true;
-                    }
+                let d2 = d.dot(&d);
+                let near = sigma + 2.0 * cap;
+                if d2 >= near * near {
                     return;
                 }
-                let within = within_reach(
+                let touching = d2 < sigma * sigma;
+                let (pi, pj) = (
                     (&p.pos[i], &p.vel[i], acc_bound[i]),
                     (&p.pos[j], &p.vel[j], acc_bound[j]),
-                    h,
-                    f,
-                    sigma,
-                    cap,
                 );
-                if within {
-                    fine_flag[i] = true;
-                    fine_flag[j] = true;
+                for (k, c) in cands.iter().enumerate() {
+                    if let (Some(hm), Some(fm)) = (c.h_min, &forced_min[k]) {
+                        if touching
+                            || (!(fm[i] || fm[j]) && within_reach(pi, pj, hm, f, sigma, cap))
+                        {
+                            min_flag[k][i] = true;
+                            min_flag[k][j] = true;
+                        }
+                    }
+                    let fk = &forced[k];
+                    if fk[i] || fk[j] {
+                        // (A contact already under way puts both on dt: a
+                        // free particle promoted at the next step would
+                        // miss its half kick of this step's contact force.)
+                        if touching {
+                            fine_flag[k][i] = true;
+                            fine_flag[k][j] = true;
+                        }
+                        continue;
+                    }
+                    if within_reach(pi, pj, c.h, f, sigma, cap) {
+                        fine_flag[k][i] = true;
+                        fine_flag[k][j] = true;
+                    }
                 }
             };
             grid.for_each_pair(|i, j| test(i as usize, j as usize));
         }
-        let fine_count = fine_flag.iter().filter(|&&b| b).count();
-        let boundary = forced.iter().filter(|&&b| b).count() as u64;
-        let all_fine = |work: &mut Work<D>| {
+        // The longest candidate that splits well: few enough within reach
+        // at its start (with sub-levels: not most of them, as they would
+        // not leave few enough on dt), and few enough left on dt by the
+        // start's test over its finest sub-level; or, with none, the
+        // longest taken with the fixed step.
+        let count = |v: &[bool]| v.iter().filter(|&&b| b).count();
+        let chosen = cands.iter().enumerate().position(|(k, c)| {
+            let top = if c.levels.is_empty() {
+                ms.all_fine[0]
+            } else {
+                ms.all_fine[1]
+            };
+            let at_start = count(&fine_flag[k]) as f64;
+            let at_min = if c.h_min.is_some() {
+                count(&min_flag[k]) as f64
+            } else {
+                0.0
+            };
+            at_start <= top * n as f64 && at_min <= ms.all_fine[0] * n as f64
+        });
+        let all_fine = |work: &mut Work<D>, k: usize, end: u64| {
             let st = &mut work.ms_stats;
             st.coarse_steps += 1;
             st.all_fine += 1;
             st.particles += n as u64;
             st.fine_at_start += n as u64;
-            st.fine_for_boundary += boundary;
+            st.fine_for_boundary += count(&forced[k]) as u64;
             work.all_fine_until = Some(end);
         };
-        // (With sub-levels, what counts is the share left on dt after
-        // them, see below; but when most particles are within reach, the
-        // sub-levels would not leave few enough, and building the compact
-        // set would be wasted.)
-        let top = if ms.levels.is_empty() {
-            ms.all_fine[0]
-        } else {
-            ms.all_fine[1]
-        };
-        let min_count = min_flag.iter().filter(|&&b| b).count();
-        if fine_count as f64 > top * n as f64 || min_count as f64 > ms.all_fine[0] * n as f64 {
-            all_fine(&mut self.work);
+        let Some(k) = chosen else {
+            all_fine(&mut self.work, 0, cands[0].end);
             return;
+        };
+        if k > 0 {
+            self.work.ms_stats.shortened += 1;
         }
+        let Candidate { end, levels, .. } = cands[k].clone();
+        let fine_flag = std::mem::take(&mut fine_flag[k]);
+        let boundary = count(&forced[k]) as u64;
         let list = FineList::new(lengths, sigma, cap, mean);
         let mut c = Coarse {
             start: step,
@@ -1077,7 +1167,8 @@ impl<const D: usize> Simulation<D> {
             active: Vec::new(),
             dense: Dense::default(),
             dslot: Vec::new(),
-            sleepers: vec![Vec::new(); ms.levels.len()],
+            sleepers: vec![Vec::new(); levels.len()],
+            levels,
             list,
             pairs: Vec::new(),
             pairs_dirty: true,
@@ -1113,10 +1204,10 @@ impl<const D: usize> Simulation<D> {
             c.near_free.push(Vec::new());
             c.find_free_near(k, x, sigma + 4.0 * cap, &p.pos);
         }
-        if !ms.levels.is_empty() {
+        if !c.levels.is_empty() {
             self.classify_levels(&mut c, 0);
             if c.active.len() as f64 > ms.all_fine[0] * n as f64 {
-                all_fine(&mut self.work);
+                all_fine(&mut self.work, k, end);
                 return;
             }
         } else {
@@ -1141,7 +1232,7 @@ impl<const D: usize> Simulation<D> {
     #[inline(never)]
     fn classify_levels(&mut self, c: &mut Coarse<D>, o: u64) {
         let ms = self.ms();
-        let levels = ms.levels.clone();
+        let levels = c.levels.clone();
         let f = ms.reach_factor;
         let s = &self.setup;
         let Some(first) = levels.iter().position(|&m| o.is_multiple_of(m)) else {
@@ -1852,10 +1943,15 @@ fn forced<const D: usize>(
     let mut rel = *v;
     rel[0] -= mean;
     let reach = f * (norm(&rel) * h + curve);
-    let disp = f * (norm(v) * h + curve);
-    let mut near = reach > cap || x[0] + disp > lengths[0] || x[0] - disp < 0.0;
-    for d in 1..D {
-        near |= x[d] - disp < 0.0 || x[d] + disp > lengths[d];
+    let mut near = reach > cap;
+    // Along each axis the path stays between x_d + min(0, v_d h) - a h^2/2
+    // and x_d + max(0, v_d h) + a h^2/2 (the straight line x + v t with
+    // t in [0, h], and the drag's bend): the walls and the outlet need only
+    // the velocity across them, not the mean flow along the channel.
+    for d in 0..D {
+        let lo = f * ((v[d] * h).min(0.0) - curve);
+        let hi = f * ((v[d] * h).max(0.0) + curve);
+        near |= x[d] + lo < 0.0 || x[d] + hi > lengths[d];
     }
     near
 }
@@ -2136,7 +2232,7 @@ mod tests {
 
     #[test]
     fn no_contact_is_missed_and_a_weaker_bound_would_miss_some() {
-        // One sub-level (8 steps), then the default's three (256, 64, 16).
+        // One sub-level (16 steps), then the default's three (256, 64, 16).
         for coarse in [32, 1024] {
             let (missed, st) = overlaps_missed(1.0, coarse);
             assert_eq!(
@@ -2152,6 +2248,84 @@ mod tests {
         assert!(
             missed > 0,
             "a quarter of the bound missed nothing: the test cannot tell"
+        );
+    }
+
+    /// Particles outside the box (across a side wall, past the outlet or
+    /// behind the inlet) at the synchronised steps of a run without
+    /// contacts whose particles move fast across the channel: a free flight
+    /// that crossed a boundary the bound should have seen.
+    fn escapes(reach_factor: f64) -> usize {
+        let cfg = config(
+            "quick-2d",
+            &[
+                "domain.lx=0.0008",
+                "domain.ly=0.0004",
+                "physics.contacts=false",
+                "numerics.coarse_steps=1024",
+            ],
+        );
+        let mut setup = Setup::<2>::new(&cfg);
+        let ms = setup.multistep.as_mut().unwrap();
+        ms.reach_factor = reach_factor;
+        let mut sim = Simulation::<2>::with_setup(&cfg, setup).unwrap();
+        let su = 0.05 * sim.setup.mean_velocity;
+        for (k, v) in sim.state.particles.vel.iter_mut().enumerate() {
+            let mut r = Stream::new(2, Purpose::BenchVelocity, k as u64, 0);
+            for d in 0..2 {
+                v[d] += su * r.normal();
+            }
+        }
+        sim.initialize_forces();
+        let l = sim.setup.lengths;
+        let mut out = 0;
+        for _ in 0..4096 {
+            sim.step().unwrap();
+            if sim.synchronised() {
+                out += sim
+                    .state
+                    .particles
+                    .pos
+                    .iter()
+                    .filter(|x| (0..2).any(|d| x[d] < 0.0 || x[d] > l[d]))
+                    .count();
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_default_coarse_step_follows_the_window_and_its_candidates_its_sub_levels() {
+        assert_eq!(sub_levels(1024), vec![256, 64, 16]);
+        assert_eq!(sub_levels(1000), vec![256, 64, 16]);
+        assert_eq!(sub_levels(64), vec![16]);
+        assert!(sub_levels(16).is_empty());
+        assert_eq!(
+            coarse_candidates(1000, &sub_levels(1000)),
+            vec![
+                (1000, vec![256, 64, 16]),
+                (256, vec![64, 16]),
+                (64, vec![16]),
+                (16, vec![])
+            ]
+        );
+        let ms = |set: &[&str]| config("paper-2d", set).coarse_steps();
+        assert_eq!(ms(&[]), 1000, "the presets' window");
+        assert_eq!(ms(&["record.slice_window=2000"]), 2000);
+        assert_eq!(ms(&["record.slice_window=100"]), 1024, "outside the range");
+        assert_eq!(ms(&["numerics.coarse_steps=512"]), 512, "as configured");
+    }
+
+    #[test]
+    fn no_free_flight_crosses_a_boundary_and_a_weaker_bound_would_let_some() {
+        assert_eq!(
+            escapes(1.0),
+            0,
+            "particles outside the box under the stated bound"
+        );
+        assert!(
+            escapes(0.25) > 0,
+            "a quarter of the bound let nothing out: the test cannot tell"
         );
     }
 
@@ -2207,13 +2381,16 @@ mod tests {
 
     #[test]
     fn the_same_bits_for_any_thread_count_and_across_a_resume() {
-        let straight = run_hash(1, None, 6144);
-        assert_eq!(run_hash(2, None, 6144), straight, "2 threads");
-        assert_eq!(run_hash(2, Some(2048), 6144), straight, "resumed at 2048");
+        // (The default coarse step: the /slices window; its multiples are
+        // synchronised steps.)
+        let m = config("quick-2d", &[]).coarse_steps();
+        let straight = run_hash(1, None, 6 * m);
+        assert_eq!(run_hash(2, None, 6 * m), straight, "2 threads");
+        assert_eq!(run_hash(2, Some(2 * m), 6 * m), straight, "resumed at 2 m");
         // And it is not the fixed step's run.
         let cfg = RunConfig::preset("quick-2d", &[]).unwrap();
         let mut fixed = Simulation::<2>::new(&cfg).unwrap();
-        fixed.run(6144).unwrap();
+        fixed.run(6 * m).unwrap();
         assert_ne!(fixed.state_hash(), straight);
     }
 }
