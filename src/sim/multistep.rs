@@ -154,13 +154,12 @@ pub fn sub_levels(coarse: u64) -> Vec<u64> {
 pub const MIN_COARSE_STEPS: u64 = 16;
 
 /// A coarse step that `begin_coarse` may take: its end, its sub-levels and
-/// the horizons [s] of the start's tests.
+/// its length [s], the horizon of the start's test.
 #[derive(Clone, Debug)]
 struct Candidate {
     end: u64,
     levels: Vec<u64>,
     h: f64,
-    h_min: Option<f64>,
 }
 
 /// The coarse steps tried at a coarse step's start, longest first: the
@@ -1000,21 +999,14 @@ impl<const D: usize> Simulation<D> {
             .map(|i| norm(&drag.accel(&fluid[i], &p.vel[i])))
             .collect();
         // The candidate coarse steps, longest first (see `coarse_candidates`):
-        // each with its end, its sub-levels and the horizons of the start's
-        // tests, the whole step's and its finest sub-level's.
+        // each with its end, its sub-levels and its length.
         let mut cands: Vec<Candidate> = coarse_candidates(ms.coarse, &ms.levels)
             .into_iter()
             .map(|(m, mut levels)| {
                 let end = ms.next_sync(step).min(step + m);
                 levels.retain(|&l| l < end - step);
                 let h = (end - step) as f64 * s.dt;
-                let h_min = levels.last().map(|&l| l.min(end - step) as f64 * s.dt);
-                Candidate {
-                    end,
-                    levels,
-                    h,
-                    h_min,
-                }
+                Candidate { end, levels, h }
             })
             .collect();
         // (A synchronised step cuts the longer candidates to the same end,
@@ -1032,9 +1024,8 @@ impl<const D: usize> Simulation<D> {
             self.work.all_fine_until = Some(cands[0].end);
             return;
         }
-        // Forced onto the fine step: a reach beyond the cap, or a side wall,
-        // the outlet or the inlet within reach; per candidate, over its
-        // whole step and over its finest sub-level's.
+        // Forced onto the fine step over h: a reach beyond the cap, or a
+        // side wall, the outlet or the inlet within reach.
         let forced_at = |h: f64| -> Vec<bool> {
             (0..n)
                 .into_par_iter()
@@ -1053,84 +1044,107 @@ impl<const D: usize> Simulation<D> {
                 })
                 .collect()
         };
-        let forced: Vec<Vec<bool>> = cands.iter().map(|c| forced_at(c.h)).collect();
-        let forced_min: Vec<Option<Vec<bool>>> =
-            cands.iter().map(|c| c.h_min.map(forced_at)).collect();
-        let mut fine_flag = forced.clone();
-        let mut min_flag: Vec<Vec<bool>> = forced_min
-            .iter()
-            .map(|m| m.clone().unwrap_or_default())
-            .collect();
+        let count = |v: &[bool]| v.iter().filter(|&&b| b).count();
         let mut grid = CellGrid::new(lengths, sigma + 2.0 * cap);
         grid.fill(&p.pos, None);
+        // First, the test every candidate must pass: over its finest
+        // sub-level's step (the shortest candidate's own step, or what a
+        // synchronised step leaves), the same horizon for all of them, at
+        // most `ALL_FINE_FRACTION` may be within reach. Where it fails
+        // (dense or fast flows, where every coarse step falls back) this
+        // one pass is all the coarse step's start costs.
+        let pre_steps = ms
+            .levels
+            .last()
+            .copied()
+            .unwrap_or(ms.coarse)
+            .min(cands[0].end - step);
+        let h_pre = pre_steps as f64 * s.dt;
+        let pre_forced = forced_at(h_pre);
+        let mut min_flag = pre_forced.clone();
         // The pairs within 2r + 2 caps (rho_ij <= 2 caps when neither is
         // forced), cell by cell with the half stencil of forward cells, so
-        // that each pair is tested once, for every candidate in one pass; a
-        // pair with a forced particle is the promotions' to watch. The test
-        // over the finest sub-level's step says what the classification at
-        // the start would leave on dt, from the start states alone, so that
-        // a candidate where too many would be left is passed over before
-        // the compact set is built.
+        // that each pair is tested once; a pair with a forced particle is
+        // the promotions' to watch, unless it touches now (a contact under
+        // way puts both on dt: a free particle promoted at the next step
+        // would miss its half kick of this step's contact force).
+        let near = sigma + 2.0 * cap;
+        let pair = |i: usize, j: usize| {
+            let d = p.pos[i] - p.pos[j];
+            let d2 = d.dot(&d);
+            (d2 < near * near).then_some(d2 < sigma * sigma)
+        };
         if contacts {
-            let mut test = |i: usize, j: usize| {
-                let d = p.pos[i] - p.pos[j];
-                let d2 = d.dot(&d);
-                let near = sigma + 2.0 * cap;
-                if d2 >= near * near {
-                    return;
+            grid.for_each_pair(|i, j| {
+                let (i, j) = (i as usize, j as usize);
+                let Some(touching) = pair(i, j) else { return };
+                if touching
+                    || (!(pre_forced[i] || pre_forced[j])
+                        && within_reach(
+                            (&p.pos[i], &p.vel[i], acc_bound[i]),
+                            (&p.pos[j], &p.vel[j], acc_bound[j]),
+                            h_pre,
+                            f,
+                            sigma,
+                            cap,
+                        ))
+                {
+                    min_flag[i] = true;
+                    min_flag[j] = true;
                 }
-                let touching = d2 < sigma * sigma;
+            });
+        }
+        if count(&min_flag) as f64 > ms.all_fine[0] * n as f64 {
+            let st = &mut self.work.ms_stats;
+            st.coarse_steps += 1;
+            st.all_fine += 1;
+            st.particles += n as u64;
+            st.fine_at_start += n as u64;
+            st.fine_for_boundary += count(&pre_forced) as u64;
+            self.work.all_fine_until = Some(cands[0].end);
+            return;
+        }
+        // Then each candidate over its whole step, in one pass.
+        let forced: Vec<Vec<bool>> = cands
+            .iter()
+            .map(|c| {
+                if c.h == h_pre {
+                    pre_forced.clone()
+                } else {
+                    forced_at(c.h)
+                }
+            })
+            .collect();
+        let mut fine_flag = forced.clone();
+        if contacts {
+            grid.for_each_pair(|i, j| {
+                let (i, j) = (i as usize, j as usize);
+                let Some(touching) = pair(i, j) else { return };
                 let (pi, pj) = (
                     (&p.pos[i], &p.vel[i], acc_bound[i]),
                     (&p.pos[j], &p.vel[j], acc_bound[j]),
                 );
                 for (k, c) in cands.iter().enumerate() {
-                    if let (Some(hm), Some(fm)) = (c.h_min, &forced_min[k]) {
-                        if touching
-                            || (!(fm[i] || fm[j]) && within_reach(pi, pj, hm, f, sigma, cap))
-                        {
-                            min_flag[k][i] = true;
-                            min_flag[k][j] = true;
-                        }
-                    }
                     let fk = &forced[k];
-                    if fk[i] || fk[j] {
-                        // (A contact already under way puts both on dt: a
-                        // free particle promoted at the next step would
-                        // miss its half kick of this step's contact force.)
-                        if touching {
-                            fine_flag[k][i] = true;
-                            fine_flag[k][j] = true;
-                        }
-                        continue;
-                    }
-                    if within_reach(pi, pj, c.h, f, sigma, cap) {
+                    if touching || (!(fk[i] || fk[j]) && within_reach(pi, pj, c.h, f, sigma, cap)) {
                         fine_flag[k][i] = true;
                         fine_flag[k][j] = true;
                     }
                 }
-            };
-            grid.for_each_pair(|i, j| test(i as usize, j as usize));
+            });
         }
         // The longest candidate that splits well: few enough within reach
         // at its start (with sub-levels: not most of them, as they would
-        // not leave few enough on dt), and few enough left on dt by the
-        // start's test over its finest sub-level; or, with none, the
-        // longest taken with the fixed step.
-        let count = |v: &[bool]| v.iter().filter(|&&b| b).count();
+        // not leave few enough on dt; without, at most `ALL_FINE_FRACTION`),
+        // the first test passed; or, with none, the longest taken with the
+        // fixed step.
         let chosen = cands.iter().enumerate().position(|(k, c)| {
             let top = if c.levels.is_empty() {
                 ms.all_fine[0]
             } else {
                 ms.all_fine[1]
             };
-            let at_start = count(&fine_flag[k]) as f64;
-            let at_min = if c.h_min.is_some() {
-                count(&min_flag[k]) as f64
-            } else {
-                0.0
-            };
-            at_start <= top * n as f64 && at_min <= ms.all_fine[0] * n as f64
+            count(&fine_flag[k]) as f64 <= top * n as f64
         });
         let all_fine = |work: &mut Work<D>, k: usize, end: u64| {
             let st = &mut work.ms_stats;
