@@ -286,6 +286,116 @@ pub fn bench(
     Ok(out)
 }
 
+/// Where the integrators are compared: the recording, the checkpoint step,
+/// and what the flow there is.
+#[derive(Clone, Debug)]
+pub struct FromRecording {
+    /// The checkpoint step the runs start from.
+    pub step: u64,
+    /// Its simulated time [s].
+    pub time: f64,
+    /// Particles in the box there.
+    pub particles: usize,
+    /// The recorded configuration (with `--set` applied).
+    pub cfg: RunConfig,
+}
+
+/// Both integrators from one recorded state, in turn: the fixed step, then
+/// the multistep integrator, each from the checkpoint at `from_step` (the
+/// last one by default) for `a.steps` timed steps, at each thread count,
+/// `a.repeats` rounds. Every run is returned (not the best), in the order
+/// run, so that each pair is a ratio measured in one spell.
+///
+/// Why from a recording: the cases' pre-filled boxes put every particle on
+/// its tracer's velocity, far from the channel's developed flow (under
+/// quadratic drag the particles follow the fluid only over 1/(beta
+/// sigma_u), longer than a transit above R ~ 100), and the multistep
+/// integrator's speed depends on exactly that: how close the particles come
+/// and how fast they close. A checkpoint of a real run is the flow itself.
+pub fn integrators_from(
+    path: &std::path::Path,
+    from_step: Option<u64>,
+    a: &BenchOptions,
+    mut progress: impl FnMut(&BenchResult, usize),
+) -> Result<(FromRecording, Vec<BenchResult>)> {
+    let s = crate::record::scan::scan(path)?;
+    let base = s.identity()?.cfg.clone();
+    let from = match from_step {
+        Some(f) => f,
+        None => *s.checkpoints.last().ok_or_else(|| {
+            crate::error::OutOfRange::new(
+                "--from",
+                path.display(),
+                "holds no checkpoint to start from",
+            )
+        })?,
+    };
+    if !s.checkpoints.contains(&from) {
+        return Err(crate::error::OutOfRange::new(
+            "--from-step",
+            from,
+            format!(
+                "no checkpoint at that step in {} (checkpoints: {} .. {})",
+                path.display(),
+                s.checkpoints.first().copied().unwrap_or(0),
+                s.checkpoints.last().copied().unwrap_or(0)
+            ),
+        )
+        .into());
+    }
+    let ck = s.read_checkpoint(from)?;
+    let user = RunConfig::from_toml_with(&base.to_toml(), &a.set)?;
+    let mut fixed = user.clone();
+    fixed.numerics.integrator = crate::config::Integrator::Fixed;
+    fixed.numerics.coarse_steps = None;
+    let mut multi = user.clone();
+    multi.numerics.integrator = crate::config::Integrator::Multistep;
+    fixed.validate(false)?;
+    multi.validate(false)?;
+    crate::with_dim!(user.dim(), D => {
+        let state = ck.to_state::<D>().map_err(crate::Error::from)?;
+        let info = FromRecording {
+            step: from,
+            time: from as f64 * user.numerics.dt,
+            particles: state.particles.len(),
+            cfg: user.clone(),
+        };
+        let setups = [Setup::<D>::new(&fixed), Setup::<D>::new(&multi)];
+        let mut out = Vec::new();
+        for rep in 0..a.repeats.max(1) {
+            for &t in &a.threads {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(t)
+                    .build()
+                    .map_err(|e| crate::Error::Thread {
+                        what: "a benchmark pool's",
+                        source: std::io::Error::other(e),
+                    })?;
+                for (setup, name) in setups.iter().zip(["fixed", "multistep"]) {
+                    let (ps, secs, rebuilds, phases, contacts, candidates, multistep) =
+                        pool.install(|| measure::<D>(setup, &state, a.steps))?;
+                    let r = BenchResult {
+                        case: name.to_string(),
+                        threads: t,
+                        particles: ps / a.steps as f64,
+                        steps: a.steps,
+                        seconds: secs,
+                        particle_steps_per_s: ps / secs,
+                        rebuilds,
+                        phases,
+                        contacts_per_particle: contacts,
+                        candidates_per_particle: candidates,
+                        multistep,
+                    };
+                    progress(&r, rep + 1);
+                    out.push(r);
+                }
+            }
+        }
+        Ok((info, out))
+    })
+}
+
 /// The one-thread full-model rates of a bench run, if it measured both.
 pub fn rate_of(results: &[BenchResult]) -> Option<Rate> {
     let find = |case: &str| {

@@ -61,6 +61,16 @@ pub struct BenchArgs {
     /// that fits in them, best of 5, in GB/s.
     #[arg(long)]
     pub roof: bool,
+    /// Instead of the cases: the fixed step against the multistep
+    /// integrator in the flow of a recording (a study point's run.mcap),
+    /// from its last checkpoint or `--from-step`, in turn, `--repeats`
+    /// rounds: the speed-up in the developed flow, which the pre-filled
+    /// cases do not reproduce. `--set` applies to both.
+    #[arg(long, value_name = "REC")]
+    pub from: Option<std::path::PathBuf>,
+    /// The checkpoint step of `--from` to start at (default: its last).
+    #[arg(long, value_name = "STEP", requires = "from")]
+    pub from_step: Option<u64>,
     /// Steps of each run of --record-overhead.
     #[arg(long, allow_hyphen_values = true, value_parser = super::count, default_value_t = 300_000)]
     pub record_steps: u64,
@@ -277,6 +287,9 @@ pub fn run(a: BenchArgs) -> Result<()> {
     if a.roof {
         return roof();
     }
+    if let Some(rec) = &a.from {
+        return integrators(&a, rec);
+    }
     eprintln!(
         "chanmix bench: R = {}, rho_v = 0.2, dt = 1e-7 s, {} timed steps per run, best of {}",
         a.reynolds,
@@ -324,10 +337,32 @@ pub fn run(a: BenchArgs) -> Result<()> {
             pct(p.forces)
         );
     }
+    multistep_table(&results);
+    for r in &results {
+        println!(
+            "bench case={} threads={} particle_steps_per_s={:.4e}",
+            r.case, r.threads, r.particle_steps_per_s
+        );
+    }
+    if a.reynolds == 300.0 && a.set.is_empty() {
+        if let Some(rate) = rate_of(&results) {
+            if let Some(p) = save_rate(&rate) {
+                eprintln!(
+                    "saved the one-thread full-model rates into {} (every cost estimate uses them)",
+                    p.display()
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+/// What the multistep integrator did in each run that used it.
+fn multistep_table(results: &[crate::bench::BenchResult]) {
     if results.iter().any(|r| r.multistep.is_some()) {
         println!("\n| case | threads | coarse steps (with the fixed step, shortened) | within reach of a contact at a coarse step's start | of which for a wall, the outlet or a fast reach | promoted per coarse step | woken per coarse step | sub-level classifications (of the fixed step's particle-steps) | particle-steps on dt (of the fixed step's) |");
         println!("|---|---|---|---|---|---|---|---|---|");
-        for r in &results {
+        for r in results {
             if let Some(m) = &r.multistep {
                 let per = |x: u64| x as f64 / (m.particles as f64).max(1.0);
                 let coarse = (m.coarse_steps as f64).max(1.0);
@@ -349,21 +384,62 @@ pub fn run(a: BenchArgs) -> Result<()> {
             }
         }
     }
-    for r in &results {
+}
+
+/// `bench --from`: the integrators in a recorded flow, pairs in turn.
+fn integrators(a: &BenchArgs, rec: &std::path::Path) -> Result<()> {
+    let opts = BenchOptions {
+        steps: a.steps,
+        repeats: a.repeats,
+        threads: a.threads.clone(),
+        cases: Vec::new(),
+        reynolds: a.reynolds,
+        set: a.set.clone(),
+        sort_x: false,
+    };
+    let rounds = a.repeats.max(1);
+    eprintln!(
+        "chanmix bench --from {}: the fixed step and the multistep integrator in turn, {} timed steps each, {rounds} round(s)",
+        rec.display(),
+        a.steps
+    );
+    let (info, runs) = crate::bench::integrators_from(rec, a.from_step, &opts, |r, rep| {
+        eprintln!(
+            "  {:<10} threads={} N={:.0} {:.3e} particle-steps/s (round {rep} of {rounds})",
+            r.case, r.threads, r.particles, r.particle_steps_per_s
+        )
+    })?;
+    let c = &info.cfg;
+    println!(
+        "{}D, R_lambda = {}, rho_v = {}, from the checkpoint at step {} (t = {:.4e} s, {:.2} transits, {} particles)\n",
+        c.dim().n(),
+        c.turbulence.reynolds,
+        c.particles.volume_fraction,
+        info.step,
+        info.time,
+        info.time / c.transit_time(),
+        info.particles
+    );
+    println!("| round | threads | fixed [particle-steps/s] | multistep [particle-steps/s] | multistep / fixed |");
+    println!("|---|---|---|---|---|");
+    for (k, pair) in runs.chunks(2).enumerate() {
+        if let [f, m] = pair {
+            println!(
+                "| {} | {} | {:.3e} | {:.3e} | {:.2} |",
+                k / a.threads.len().max(1) + 1,
+                f.threads,
+                f.particle_steps_per_s,
+                m.particle_steps_per_s,
+                m.particle_steps_per_s / f.particle_steps_per_s
+            );
+        }
+    }
+    multistep_table(&runs);
+    for r in &runs {
         println!(
-            "bench case={} threads={} particle_steps_per_s={:.4e}",
+            "bench integrator={} threads={} particle_steps_per_s={:.4e}",
             r.case, r.threads, r.particle_steps_per_s
         );
-    }
-    if a.reynolds == 300.0 && a.set.is_empty() {
-        if let Some(rate) = rate_of(&results) {
-            if let Some(p) = save_rate(&rate) {
-                eprintln!(
-                    "saved the one-thread full-model rates into {} (every cost estimate uses them)",
-                    p.display()
-                );
-            }
-        }
     }
     Ok(())
 }

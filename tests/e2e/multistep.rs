@@ -26,7 +26,7 @@ fn multistep() -> RunConfig {
         &[
             "numerics.integrator=\"multistep\"".to_string(),
             // (Not the default: a short coarse step puts several in a short
-            // run, with its sub-levels of 32 and 8 steps.)
+            // run, with its sub-level of 16 steps.)
             "numerics.coarse_steps=128".to_string(),
         ],
     )
@@ -131,4 +131,70 @@ fn a_multistep_recording_keeps_every_guarantee() {
     let hash = |p: &Path| info_json(p)["last_diagnostics"]["state_hash"].clone();
     assert!(hash(&out).is_string());
     assert_ne!(hash(&fixed), hash(&out));
+}
+
+/// `bench --from`: both integrators from a recording's checkpoint, in
+/// pairs, with the multistep integrator's figures; a step without a
+/// checkpoint is refused naming it.
+#[test]
+fn bench_from_a_recording_times_both_integrators_in_pairs() {
+    let t = TmpDir::new("bench-from");
+    let rec = crate::cli::repo().join("recordings/quick-2d.mcap");
+    let r = crate::cli::ok(
+        &t,
+        &[
+            "bench",
+            "--from",
+            crate::cli::s(&rec),
+            "--steps",
+            "300",
+            "--threads",
+            "1",
+            "--repeats",
+            "2",
+        ],
+    );
+    let rates: Vec<(String, f64)> = r
+        .stdout
+        .lines()
+        .filter_map(|l| l.strip_prefix("bench integrator="))
+        .map(|l| {
+            let name = l.split_whitespace().next().unwrap().to_string();
+            let v: f64 = l.rsplit('=').next().unwrap().parse().unwrap();
+            (name, v)
+        })
+        .collect();
+    let names: Vec<&str> = rates.iter().map(|r| r.0.as_str()).collect();
+    assert_eq!(
+        names,
+        ["fixed", "multistep", "fixed", "multistep"],
+        "{}",
+        r.stdout
+    );
+    assert!(rates.iter().all(|r| r.1 > 0.0 && r.1.is_finite()));
+    for l in [
+        "from the checkpoint at step 30000",
+        "| 2 | 1 |",
+        "| multistep | 1 |",
+    ] {
+        assert!(r.stdout.contains(l), "lacks {l:?}:\n{}", r.stdout);
+    }
+    let bad = crate::cli::cm(
+        &t,
+        &[
+            "bench",
+            "--from",
+            crate::cli::s(&rec),
+            "--from-step",
+            "7",
+            "--steps",
+            "10",
+        ],
+    );
+    assert_eq!(bad.code, Some(2), "{}", bad.stderr);
+    assert!(
+        bad.stderr.contains("--from-step = 7") && bad.stderr.contains("no checkpoint"),
+        "{}",
+        bad.stderr
+    );
 }
