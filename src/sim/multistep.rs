@@ -914,7 +914,9 @@ impl<const D: usize> Simulation<D> {
             st.steps += 1;
             st.fine_particle_steps += (self.state.particles.len() - self.work.dead) as u64;
             if self.state.step == end {
-                self.canonical();
+                // (Left as the fixed step leaves it, sorted by cell: the
+                // next coarse step's start tests it as it is, and an
+                // observer gets the canonical state from `state()`.)
                 self.work.all_fine_until = None;
             }
             return Ok(());
@@ -948,6 +950,79 @@ impl<const D: usize> Simulation<D> {
         u
     }
 
+    /// The start's test over `h` on the state as it is (any order, removed
+    /// particles flagged in `work.alive`, the fixed step's owed half kick
+    /// added as `canonical` would add it): the particles alive, those forced
+    /// onto dt or within reach of another over `h` (or touching it), and of
+    /// them those forced. The same numbers as on the canonical state: every
+    /// test is per particle or symmetric in the pair, on the same values.
+    fn raw_within_reach(&self, h: f64) -> (usize, usize, usize) {
+        let s = &self.setup;
+        let p = &self.state.particles;
+        let alive = &self.work.alive;
+        let (f, mean, lengths, drag) = (self.ms().reach_factor, s.mean_velocity, s.lengths, s.drag);
+        let cap = MAX_REACH_RADII * s.radius;
+        let sigma = 2.0 * s.radius;
+        let tvel = &self.state.tracers.vel;
+        let turbulent = s.turbulence.is_some() && !tvel.is_empty();
+        let kick = self.work.pending_kick.then_some(0.5 * s.dt);
+        let m = p.len();
+        let is_alive = |i: usize| self.work.dead == 0 || alive[i];
+        // (Velocity, drag-acceleration bound) of each particle.
+        let va: Vec<(Vector<D>, f64)> = (0..m)
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|i| {
+                let mut v = p.vel[i];
+                if let Some(h2) = kick {
+                    v += p.acc[i] * h2;
+                }
+                let mut u = Vector::<D>::zeros();
+                u[0] = mean;
+                if turbulent {
+                    u += tvel[p.tracer[i] as usize];
+                }
+                (v, norm(&drag.accel(&u, &v)))
+            })
+            .collect();
+        let mut flag: Vec<bool> = (0..m)
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|i| is_alive(i) && forced(&p.pos[i], &va[i].0, va[i].1, h, f, mean, cap, &lengths))
+            .collect();
+        let boundary = flag.iter().filter(|&&b| b).count();
+        if s.contact.is_some() {
+            let forced_now = flag.clone();
+            let mut grid = CellGrid::new(lengths, sigma + 2.0 * cap);
+            grid.fill(&p.pos, (self.work.dead > 0).then_some(alive.as_slice()));
+            let near = sigma + 2.0 * cap;
+            grid.for_each_pair(|i, j| {
+                let (i, j) = (i as usize, j as usize);
+                let d = p.pos[i] - p.pos[j];
+                let d2 = d.dot(&d);
+                if d2 >= near * near {
+                    return;
+                }
+                if d2 < sigma * sigma
+                    || (!(forced_now[i] || forced_now[j])
+                        && within_reach(
+                            (&p.pos[i], &va[i].0, va[i].1),
+                            (&p.pos[j], &va[j].0, va[j].1),
+                            h,
+                            f,
+                            sigma,
+                            cap,
+                        ))
+                {
+                    flag[i] = true;
+                    flag[j] = true;
+                }
+            });
+        }
+        let n = m - self.work.dead;
+        (n, flag.iter().filter(|&&b| b).count(), boundary)
+    }
+
     /// Steps 1-3 (at o = 0) of the module documentation.
     #[inline(never)]
     fn begin_coarse(&mut self) {
@@ -962,10 +1037,49 @@ impl<const D: usize> Simulation<D> {
                 self.work.fluid_ok = false;
             }
         }
-        // (Id order, velocities at the full step: the fixed step's
-        // initial forces may have sorted the particles by cell.)
-        self.canonical();
+        // A coarse step that falls back to the fixed step is found first,
+        // on the state as the fixed step leaves it (sorted by cell, with
+        // removed particles and the owed half kick): the test's outcome does
+        // not depend on the order, and sorting back to id order would make
+        // the fixed step rebuild its list at every coarse step.
         let ms = self.ms().clone();
+        let end0 = ms.next_sync(step).min(step + ms.coarse);
+        let fall_back = |work: &mut Work<D>, n: usize, boundary: usize| {
+            let st = &mut work.ms_stats;
+            st.coarse_steps += 1;
+            st.all_fine += 1;
+            st.particles += n as u64;
+            st.fine_at_start += n as u64;
+            st.fine_for_boundary += boundary as u64;
+            work.all_fine_until = Some(end0);
+        };
+        if end0 - step < MIN_LEVEL_STEPS {
+            // Too short to split: the passes at its start and end would
+            // cost more than the steps they could spare.
+            let n = self.state.particles.len() - self.work.dead;
+            fall_back(&mut self.work, n, 0);
+            return;
+        }
+        // The test that every candidate must pass: over its finest
+        // sub-level's step (the shortest candidate's own step, or what a
+        // synchronised step leaves), the same horizon for all of them, at
+        // most `ALL_FINE_FRACTION` may be within reach. Where it fails
+        // (dense or fast flows, where every coarse step falls back) this
+        // one pass is all the coarse step's start costs.
+        let pre_steps = ms
+            .levels
+            .last()
+            .copied()
+            .unwrap_or(ms.coarse)
+            .min(end0 - step);
+        let h_pre = pre_steps as f64 * self.setup.dt;
+        let (n, within, boundary) = self.raw_within_reach(h_pre);
+        if within as f64 > ms.all_fine[0] * n as f64 {
+            fall_back(&mut self.work, n, boundary);
+            return;
+        }
+        // (Id order, velocities at the full step.)
+        self.canonical();
         let s = &self.setup;
         let f = ms.reach_factor;
         let cap = MAX_REACH_RADII * s.radius;
@@ -1013,17 +1127,7 @@ impl<const D: usize> Simulation<D> {
         // and their sub-levels to those shorter than it: one test of each
         // end is enough.)
         cands.dedup_by(|b, a| a.end == b.end);
-        if cands[0].end - step < MIN_LEVEL_STEPS {
-            // Too short to split: the passes at its start and end would
-            // cost more than the steps they could spare.
-            let st = &mut self.work.ms_stats;
-            st.coarse_steps += 1;
-            st.all_fine += 1;
-            st.particles += n as u64;
-            st.fine_at_start += n as u64;
-            self.work.all_fine_until = Some(cands[0].end);
-            return;
-        }
+        debug_assert_eq!(cands[0].end, end0);
         // Forced onto the fine step over h: a reach beyond the cap, or a
         // side wall, the outlet or the inlet within reach.
         let forced_at = |h: f64| -> Vec<bool> {
@@ -1047,21 +1151,7 @@ impl<const D: usize> Simulation<D> {
         let count = |v: &[bool]| v.iter().filter(|&&b| b).count();
         let mut grid = CellGrid::new(lengths, sigma + 2.0 * cap);
         grid.fill(&p.pos, None);
-        // First, the test every candidate must pass: over its finest
-        // sub-level's step (the shortest candidate's own step, or what a
-        // synchronised step leaves), the same horizon for all of them, at
-        // most `ALL_FINE_FRACTION` may be within reach. Where it fails
-        // (dense or fast flows, where every coarse step falls back) this
-        // one pass is all the coarse step's start costs.
-        let pre_steps = ms
-            .levels
-            .last()
-            .copied()
-            .unwrap_or(ms.coarse)
-            .min(cands[0].end - step);
-        let h_pre = pre_steps as f64 * s.dt;
         let pre_forced = forced_at(h_pre);
-        let mut min_flag = pre_forced.clone();
         // The pairs within 2r + 2 caps (rho_ij <= 2 caps when neither is
         // forced), cell by cell with the half stencil of forward cells, so
         // that each pair is tested once; a pair with a forced particle is
@@ -1074,36 +1164,6 @@ impl<const D: usize> Simulation<D> {
             let d2 = d.dot(&d);
             (d2 < near * near).then_some(d2 < sigma * sigma)
         };
-        if contacts {
-            grid.for_each_pair(|i, j| {
-                let (i, j) = (i as usize, j as usize);
-                let Some(touching) = pair(i, j) else { return };
-                if touching
-                    || (!(pre_forced[i] || pre_forced[j])
-                        && within_reach(
-                            (&p.pos[i], &p.vel[i], acc_bound[i]),
-                            (&p.pos[j], &p.vel[j], acc_bound[j]),
-                            h_pre,
-                            f,
-                            sigma,
-                            cap,
-                        ))
-                {
-                    min_flag[i] = true;
-                    min_flag[j] = true;
-                }
-            });
-        }
-        if count(&min_flag) as f64 > ms.all_fine[0] * n as f64 {
-            let st = &mut self.work.ms_stats;
-            st.coarse_steps += 1;
-            st.all_fine += 1;
-            st.particles += n as u64;
-            st.fine_at_start += n as u64;
-            st.fine_for_boundary += count(&pre_forced) as u64;
-            self.work.all_fine_until = Some(cands[0].end);
-            return;
-        }
         // Then each candidate over its whole step, in one pass.
         let forced: Vec<Vec<bool>> = cands
             .iter()
