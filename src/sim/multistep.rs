@@ -2432,6 +2432,61 @@ mod tests {
         assert_eq!(st.all_fine, st.coarse_steps, "{st:?}");
     }
 
+    /// A dense packing (rho_v = 0.5, nearly every particle touching or
+    /// about to): under the stated bound and the default rules every
+    /// coarse step is taken with the fixed step after the one test at its
+    /// start, no compact set is built or classified, and the run is the
+    /// fixed integrator's bit for bit: the fixed step's work plus one pass
+    /// per coarse step (its cost against the fixed step's is in
+    /// BENCHMARKS.md "Dense packing"; timings are not unit tests).
+    #[test]
+    fn a_dense_packing_falls_back_to_the_fixed_step_bit_for_bit() {
+        let set = [
+            "particles.volume_fraction=0.5",
+            "turbulence.tracer_every=1000",
+        ];
+        let ms_cfg = config("quick-2d", &set);
+        let fixed_cfg = RunConfig::preset("quick-2d", &set.map(String::from)).unwrap();
+        // The packed box with velocities that bring neighbours together
+        // (at rest relative to each other, a packing is not near a contact).
+        let mut st = Simulation::<2>::new(&fixed_cfg).unwrap().into_state();
+        let su = 0.3 * Setup::<2>::new(&fixed_cfg).mean_velocity;
+        for (k, v) in st.particles.vel.iter_mut().enumerate() {
+            let mut r = Stream::new(3, Purpose::BenchVelocity, k as u64, 0);
+            for d in 0..2 {
+                v[d] += su * r.normal();
+            }
+        }
+        let mut ms = Simulation::from_state(Setup::<2>::new(&ms_cfg), st.clone());
+        let mut fixed = Simulation::from_state(Setup::<2>::new(&fixed_cfg), st);
+        ms.initialize_forces();
+        fixed.initialize_forces();
+        let m = ms_cfg.coarse_steps();
+        // (Two windows: the collisions then cool the packing, restitution
+        // 0.53, until some coarse steps split, as they should.)
+        for k in 1..=2 {
+            ms.run(2 * m).unwrap();
+            fixed.run(2 * m).unwrap();
+            let st = ms.multistep_stats();
+            assert_eq!(
+                ms.state_hash(),
+                fixed.state_hash(),
+                "after {} steps: {st:?}",
+                2 * m * k
+            );
+        }
+        let st = ms.multistep_stats();
+        assert!(st.coarse_steps >= 4, "{st:?}");
+        assert_eq!(
+            st.all_fine, st.coarse_steps,
+            "a coarse step was split: {st:?}"
+        );
+        assert_eq!(st.classified, 0, "{st:?}");
+        // (Every particle-step on dt: the share of the fixed step's work is
+        // 1 up to the inflow's change of N within a coarse step.)
+        assert!((st.fine_work_fraction() - 1.0).abs() < 0.01, "{st:?}");
+    }
+
     fn run_hash(threads: usize, cut: Option<u64>, steps: u64) -> String {
         let cfg = config("quick-2d", &[]);
         let pool = rayon::ThreadPoolBuilder::new()
