@@ -214,6 +214,39 @@ pub(crate) fn measure<const D: usize>(
     ))
 }
 
+/// One timed run of `measure` on `threads` threads, as a result named
+/// `case`.
+fn timed_run<const D: usize>(
+    case: &str,
+    threads: usize,
+    setup: &Setup<D>,
+    state: &State<D>,
+    steps: u64,
+) -> Result<BenchResult> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| crate::Error::Thread {
+            what: "a benchmark pool's",
+            source: std::io::Error::other(e),
+        })?;
+    let (ps, secs, rebuilds, phases, contacts, candidates, multistep) =
+        pool.install(|| measure::<D>(setup, state, steps))?;
+    Ok(BenchResult {
+        case: case.to_string(),
+        threads,
+        particles: ps / steps as f64,
+        steps,
+        seconds: secs,
+        particle_steps_per_s: ps / secs,
+        rebuilds,
+        phases,
+        contacts_per_particle: contacts,
+        candidates_per_particle: candidates,
+        multistep,
+    })
+}
+
 /// Measures one case at every thread count, `repeats` times, interleaving
 /// the thread counts (so that a slow spell of a shared machine hits all of
 /// them alike), and keeps the fastest run of each.
@@ -231,28 +264,7 @@ fn measure_case<const D: usize>(
     let mut best: Vec<Option<BenchResult>> = vec![None; a.threads.len()];
     for rep in 0..a.repeats.max(1) {
         for (k, &t) in a.threads.iter().enumerate() {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(t)
-                .build()
-                .map_err(|e| crate::Error::Thread {
-                    what: "a benchmark pool's",
-                    source: std::io::Error::other(e),
-                })?;
-            let (ps, secs, rebuilds, phases, contacts, candidates, multistep) =
-                pool.install(|| measure::<D>(&setup, &state, a.steps))?;
-            let r = BenchResult {
-                case: case.to_string(),
-                threads: t,
-                particles: ps / a.steps as f64,
-                steps: a.steps,
-                seconds: secs,
-                particle_steps_per_s: ps / secs,
-                rebuilds,
-                phases,
-                contacts_per_particle: contacts,
-                candidates_per_particle: candidates,
-                multistep,
-            };
+            let r = timed_run::<D>(case, t, &setup, &state, a.steps)?;
             progress(&r, rep + 1);
             if best[k]
                 .as_ref()
@@ -364,29 +376,8 @@ pub fn integrators_from(
         let mut out = Vec::new();
         for rep in 0..a.repeats.max(1) {
             for &t in &a.threads {
-                let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(t)
-                    .build()
-                    .map_err(|e| crate::Error::Thread {
-                        what: "a benchmark pool's",
-                        source: std::io::Error::other(e),
-                    })?;
                 for (setup, name) in setups.iter().zip(["fixed", "multistep"]) {
-                    let (ps, secs, rebuilds, phases, contacts, candidates, multistep) =
-                        pool.install(|| measure::<D>(setup, &state, a.steps))?;
-                    let r = BenchResult {
-                        case: name.to_string(),
-                        threads: t,
-                        particles: ps / a.steps as f64,
-                        steps: a.steps,
-                        seconds: secs,
-                        particle_steps_per_s: ps / secs,
-                        rebuilds,
-                        phases,
-                        contacts_per_particle: contacts,
-                        candidates_per_particle: candidates,
-                        multistep,
-                    };
+                    let r = timed_run::<D>(name, t, setup, &state, a.steps)?;
                     progress(&r, rep + 1);
                     out.push(r);
                 }
