@@ -7,14 +7,20 @@
 //! run-point`); it re-runs nothing. Points are grouped by dimension, R,
 //! density and *condition* (the values of every other axis that differ from
 //! the study's base: a control such as contacts off). Within a group the
-//! seeds give the error bar (standard error of the mean over seeds); a
-//! group of one seed takes the within-run block error of `analysis::Blocks`
-//! instead, which is a lower bound (see there). Each number says which.
+//! seeds give the error bar (standard error of the mean over seeds, n - 1
+//! degrees of freedom); a group of one seed shows the within-run block
+//! error of `analysis::Blocks` instead, a diagnostic that no test uses (a
+//! lower bound, see there). Each number says which.
 //!
-//! The verdicts use two-standard-error tests throughout ("differs" means
-//! by more than 2 combined standard errors); a test that lacks the points
-//! or the error bars it needs makes the claim inconclusive and says what is
-//! missing, with the core-hours the missing points would cost.
+//! Each claim is a set of tests ([`model::SubTest`]): one-sided t tests for
+//! a direction, two one-sided t tests for an equivalence within a stated
+//! margin, each with the Welch-Satterthwaite degrees of freedom of what it
+//! tests. A claim is reproduced when every test supports it (an
+//! intersection-union test, each at level [`stats::ALPHA`]), contradicted
+//! when any test is against it after Holm's correction over the claim's
+//! tests, and inconclusive otherwise; a test that lacks the points or the
+//! seeds it needs says what is missing, with the core-hours the missing
+//! points would cost.
 //!
 //! Layers, each importing only those below it: [`stats`] and [`model`]
 //! (the numbers), [`claims`] (the criteria and verdicts), [`build`] (from

@@ -176,10 +176,106 @@ pub struct ClaimResult {
     pub why: String,
     /// The measured numbers, one line each.
     pub evidence: Vec<String>,
+    /// The tests the verdict rests on, each with its margin and p-values.
+    pub tests: Vec<SubTest>,
     /// A table: header and rows.
     pub table: Option<(Vec<String>, Vec<Vec<String>>)>,
     /// Figure names (files `NAME.svg`).
     pub figures: Vec<String>,
+}
+
+/// One test of a claim: what it asks, how, and its two p-values. A claim
+/// is reproduced when every one of its tests supports it (an
+/// intersection-union test: each at level ALPHA, no correction needed),
+/// contradicted when any test is against it after Holm's correction over
+/// the claim's tests (the family whose any rejection would contradict).
+#[derive(Clone, Debug, Serialize)]
+pub struct SubTest {
+    /// What is tested, in words ("2D ρ_v = 0.2: dΛ/dx rises over R <= 300").
+    pub what: String,
+    /// The test ("one-sided t on the weighted slope", "equivalence, TOST").
+    pub test: String,
+    /// The margin, in words ("0", "±5 % of the mean").
+    pub margin: String,
+    /// The estimate tested, with its error and degrees of freedom.
+    pub estimate: Option<Est>,
+    /// The p-value of the test for the claim (its null: the claim's
+    /// statement fails here); `None` where it cannot be run.
+    pub p_for: Option<f64>,
+    /// The p-value of the test against the claim (null: the statement
+    /// holds), before correction.
+    pub p_against: Option<f64>,
+    /// `p_against` after Holm's correction over the claim's tests.
+    pub p_against_holm: Option<f64>,
+    /// supports (p_for < ALPHA), against (p_against_holm < ALPHA), or
+    /// neither.
+    pub outcome: Verdict,
+    /// Why it could not be run, or a remark.
+    pub note: String,
+}
+
+impl SubTest {
+    /// An equivalence test of `est`: it supports the claim when the
+    /// estimate is shown inside [lo, hi] (two one-sided t tests) and is
+    /// against it when shown outside; without a seed error it cannot be
+    /// run, and says `why_not`.
+    pub fn equivalence(
+        what: String,
+        test: &str,
+        margin: &str,
+        est: Option<Est>,
+        (lo, hi): (f64, f64),
+        why_not: String,
+    ) -> SubTest {
+        match est.filter(|e| e.testable().is_some()) {
+            Some(e) => SubTest {
+                p_for: e.p_inside(lo, hi),
+                p_against: e.p_outside(lo, hi),
+                estimate: Some(e),
+                ..SubTest::untestable(what, test, margin, String::new())
+            },
+            None => SubTest::untestable(what, test, margin, why_not),
+        }
+    }
+
+    /// A direction test of `est` against 0: it supports the claim when the
+    /// estimate is shown above 0 (`above`) or below it, and is against it
+    /// when shown the other way (one-sided t each).
+    pub fn direction(
+        what: String,
+        test: &str,
+        est: Option<Est>,
+        above: bool,
+        why_not: String,
+    ) -> SubTest {
+        match est.filter(|e| e.testable().is_some()) {
+            Some(e) => {
+                let (up, down) = (e.p_above(0.0), e.p_below(0.0));
+                SubTest {
+                    p_for: if above { up } else { down },
+                    p_against: if above { down } else { up },
+                    estimate: Some(e),
+                    ..SubTest::untestable(what, test, "0", String::new())
+                }
+            }
+            None => SubTest::untestable(what, test, "0", why_not),
+        }
+    }
+
+    /// A test that could not be run, and why: it counts as inconclusive.
+    pub fn untestable(what: String, test: &str, margin: &str, note: String) -> SubTest {
+        SubTest {
+            what,
+            test: test.into(),
+            margin: margin.into(),
+            estimate: None,
+            p_for: None,
+            p_against: None,
+            p_against_holm: None,
+            outcome: Verdict::Inconclusive,
+            note,
+        }
+    }
 }
 
 /// A control compared with the base at the same (dim, R, rho).

@@ -3,10 +3,11 @@
 //! self-contained page, figures inline) from the same blocks, so that the
 //! two pages cannot drift apart.
 
+use super::claims::common::show_with_dof;
 use super::figures::Figure;
-use super::model::{condition_label, StudyReport};
+use super::model::{condition_label, StudyReport, SubTest, Verdict};
 use super::stats::sig3 as s3;
-use super::stats::Est;
+use super::stats::{show_p, Est};
 use std::fmt::Write as _;
 
 fn esc(s: &str) -> String {
@@ -75,7 +76,34 @@ fn show(e: &Option<Est>) -> String {
     e.as_ref().map(|q| q.show()).unwrap_or_else(|| "-".into())
 }
 
-const ERROR_BARS: &str = "Error bars: the standard error of the mean over seeds where a point has two or more seeds; for one seed, the standard error over 4 time blocks of the analysed window, a lower bound (the tracer pool's velocities stay correlated over T_L, about three transits, longer than a block). Each table says which.";
+/// One row of a claim's tests table.
+fn test_row(t: &SubTest) -> Vec<String> {
+    let p = |v: Option<f64>| v.map(show_p).unwrap_or_else(|| "-".into());
+    vec![
+        t.what.clone(),
+        t.test.clone(),
+        t.margin.clone(),
+        t.estimate
+            .as_ref()
+            .map(show_with_dof)
+            .unwrap_or_else(|| "-".into()),
+        t.estimate
+            .as_ref()
+            .and_then(|e| e.interval())
+            .map(|(a, b)| format!("{} .. {}", s3(a), s3(b)))
+            .unwrap_or_else(|| "-".into()),
+        p(t.p_for),
+        p(t.p_against_holm),
+        match t.outcome {
+            Verdict::Reproduced => "reproduced".into(),
+            Verdict::Contradicted => "contradicted".into(),
+            Verdict::Inconclusive if t.note.is_empty() => "inconclusive".into(),
+            Verdict::Inconclusive => format!("inconclusive: {}", t.note),
+        },
+    ]
+}
+
+const ERROR_BARS: &str = "Error bars and tests: the standard error of the mean over seeds (independent runs) with n - 1 degrees of freedom, and t quantiles and p-values for those degrees of freedom (Welch-Satterthwaite for differences, ratios and fitted slopes). Only seed errors enter a test. A group of one seed shows the standard error over 4 time blocks of its analysed window instead, a diagnostic only (a lower bound: the tracer pool's velocities stay correlated over T_L, about three transits, longer than a block); where there are seeds, the block error of their mean is shown beside the seed error as a ratio. Each claim's tests are listed with their margin and p-values at level 0.05: a claim is reproduced when every test supports it, contradicted when any is against it after Holm's correction over the claim's tests. Each table says where its error comes from.";
 
 /// The report as blocks: the claims table first, one section per claim,
 /// the controls, the points, the missing points, the study file.
@@ -131,6 +159,25 @@ fn blocks(r: &StudyReport, study_toml: &str) -> Vec<Block> {
             text: c.why.clone(),
             class: Some(c.verdict.word().to_string()),
         });
+        if !c.tests.is_empty() {
+            b.push(Block::Table {
+                id: None,
+                head: [
+                    "test of",
+                    "test",
+                    "margin",
+                    "estimate (dof)",
+                    "95 % interval",
+                    "p for",
+                    "p against (Holm)",
+                    "outcome",
+                ]
+                .map(String::from)
+                .to_vec(),
+                rows: c.tests.iter().map(test_row).collect(),
+                verdict_col: Some(7),
+            });
+        }
         if !c.evidence.is_empty() {
             b.push(Block::List(c.evidence.clone()));
         }
@@ -368,7 +415,11 @@ pub fn html(r: &StudyReport, figs: &[Figure], study_toml: &str) -> String {
                     s.push_str("<tr>");
                     for (k, x) in row.iter().enumerate() {
                         if Some(k) == verdict_col {
-                            let _ = write!(s, "<td class=\"{}\"><b>{}</b></td>", esc(x), esc(x));
+                            // The class is the verdict word (a test's cell
+                            // may add ": why" after it).
+                            let class = x.split(':').next().unwrap_or("");
+                            let _ =
+                                write!(s, "<td class=\"{}\"><b>{}</b></td>", esc(class), esc(x));
                         } else {
                             let _ = write!(s, "<td>{}</td>", esc(x));
                         }

@@ -1,4 +1,4 @@
-//! The report's numbers as CSV tables (`claims`, `groups`, `points`,
+//! The report's numbers as CSV tables (`claims`, `tests`, `groups`, `points`,
 //! `controls`, `missing`), for a reader who wants the numbers rather than
 //! the page; every value as computed, in full precision.
 
@@ -29,7 +29,31 @@ pub fn csv(r: &StudyReport) -> Vec<(String, String)> {
             csv_field(&c.why)
         );
     }
-    let mut groups = String::from("dim,reynolds,volume_fraction,condition,seeds,slope_per_m,slope_se,rate,rate_se,d_ref_m2_s,d_ref_se,msd_exponent,msd_exponent_se,error_from,r2_min\n");
+    let mut tests = String::from(
+        "claim,test_of,test,margin,estimate,se,dof,p_for,p_against,p_against_holm,outcome,note\n",
+    );
+    for c in &r.claims {
+        for t in &c.tests {
+            let e = t.estimate.as_ref();
+            let _ = writeln!(
+                tests,
+                "{},{},{},{},{},{},{},{},{},{},{},{}",
+                c.number,
+                csv_field(&t.what),
+                csv_field(&t.test),
+                csv_field(&t.margin),
+                opt(e.map(|e| e.value)),
+                opt(e.and_then(|e| e.se)),
+                opt(e.and_then(|e| e.dof)),
+                opt(t.p_for),
+                opt(t.p_against),
+                opt(t.p_against_holm),
+                t.outcome.word(),
+                csv_field(&t.note)
+            );
+        }
+    }
+    let mut groups = String::from("dim,reynolds,volume_fraction,condition,seeds,slope_per_m,slope_se,rate,rate_se,d_ref_m2_s,d_ref_se,msd_exponent,msd_exponent_se,error_from,r2_min,slope_dof,slope_block_se\n");
     for g in &r.groups {
         let e = |x: &Option<Est>| {
             (
@@ -43,7 +67,7 @@ pub fn csv(r: &StudyReport) -> Vec<(String, String)> {
         let (i, j) = e(&g.msd_exponent);
         let _ = writeln!(
             groups,
-            "{},{},{},{},{},{a},{b},{c},{d},{f},{h},{i},{j},{},{}",
+            "{},{},{},{},{},{a},{b},{c},{d},{f},{h},{i},{j},{},{},{},{}",
             g.dim,
             g.reynolds,
             g.volume_fraction,
@@ -55,7 +79,9 @@ pub fn csv(r: &StudyReport) -> Vec<(String, String)> {
                     .map(|s| s.error_from.clone())
                     .unwrap_or_default()
             ),
-            opt(g.r2_min)
+            opt(g.r2_min),
+            opt(g.slope.as_ref().and_then(|e| e.dof)),
+            opt(g.slope.as_ref().and_then(|e| e.block_se))
         );
     }
     let mut points = String::from("id,label,dim,reynolds,volume_fraction,seed,condition,state,slope_per_m,slope_fit_se,slope_block_mean,slope_block_se,r2,entrance_length_m,d_ref_m2_s,d_ref_block_se,msd_exponent,msd_exponent_se,core_hours_left,excluded\n");
@@ -116,6 +142,7 @@ pub fn csv(r: &StudyReport) -> Vec<(String, String)> {
     }
     vec![
         ("claims.csv".into(), claims),
+        ("tests.csv".into(), tests),
         ("groups.csv".into(), groups),
         ("points.csv".into(), points),
         ("controls.csv".into(), controls),

@@ -26,15 +26,86 @@ fn point(dim: usize, reynolds: f64, rho: f64) -> PointRow {
     }
 }
 
-/// A point with dLambda/dx = `slope` and its block error `se` (one seed, so
-/// the group's error is the block error; with interval width 1 the
-/// box-independent rate equals the slope).
-fn sloped(dim: usize, reynolds: f64, rho: f64, slope: f64, se: f64) -> PointRow {
+/// The seeds 1, 2, 3 of a point, with `v(k)` for k = -1, 0, 1 applied to
+/// each: the claims test seed errors only, so a group needs seeds.
+fn seeds(p: PointRow, v: impl Fn(f64, PointRow) -> PointRow) -> Vec<PointRow> {
+    (1..=3)
+        .map(|seed| {
+            let mut q = v(seed as f64 - 2.0, p.clone());
+            q.seed = seed;
+            q.id = format!("{}-s{seed}", q.id);
+            q
+        })
+        .collect()
+}
+
+/// Three seeds with dLambda/dx = `slope` - d, `slope`, `slope` + d, so
+/// that the seeds' standard error is `se` (d = se sqrt 3), each with its
+/// block error `se` (with interval width 1 the box-independent rate
+/// equals the slope).
+fn sloped(dim: usize, reynolds: f64, rho: f64, slope: f64, se: f64) -> Vec<PointRow> {
+    let d = se * 3f64.sqrt();
+    seeds(point(dim, reynolds, rho), |k, p| PointRow {
+        slope: Some(slope + k * d),
+        slope_blocks: Some((slope + k * d, se)),
+        ..p
+    })
+}
+
+/// One seed only: a block error, no seed error.
+fn one_seed(dim: usize, reynolds: f64, rho: f64, slope: f64, se: f64) -> PointRow {
     PointRow {
         slope: Some(slope),
         slope_blocks: Some((slope, se)),
         ..point(dim, reynolds, rho)
     }
+}
+
+/// A point's analysis as claims 1, 4, 5 and 6 read it: Lambda(x) at the
+/// given slices, the dispersion rows (x, D, D/D_ref) and the MSD's local
+/// exponents (lag, exponent).
+fn analysis(
+    dim: usize,
+    lambda: &[(f64, f64)],
+    dispersion: &[(f64, f64, f64)],
+    local_exponents: &[(f64, f64)],
+) -> Box<crate::analysis::Report> {
+    let lam: Vec<serde_json::Value> = lambda
+        .iter()
+        .enumerate()
+        .map(|(k, &(x, l))| {
+            serde_json::json!({"slice": k, "x": x, "x_lo": x, "x_hi": x, "lambda": l,
+                "lambda_per_ns": l / 40.0, "empty": 0, "particles": 100.0, "in_fit": true,
+                "dispersion_index": null})
+        })
+        .collect();
+    let disp: Vec<serde_json::Value> = dispersion
+        .iter()
+        .enumerate()
+        .map(|(k, &(x, d, q))| {
+            serde_json::json!({"slice": k, "x": x, "slope": null, "d": d,
+                "d_se": 0.01 * d, "points": 10, "saturated": 0,
+                "d_over_ref": q, "d_over_ref_se": 0.05})
+        })
+        .collect();
+    let x_ref = dispersion.get(1).map(|d| d.0);
+    let d_ref = dispersion.get(1).map(|d| d.1);
+    let msd = serde_json::json!({"source": "test", "particles": 100, "reflected_particles": 0,
+        "rows": [], "reflected_rows": [], "distance_rows": [], "reflected_distance_rows": [],
+        "local_exponents": local_exponents, "saturation": 1.0, "transit_time": 1.0,
+        "fit": null, "exponent": null, "exponent_se": null, "fit_range": null, "fit_rule": "test"});
+    let a = serde_json::json!({
+        "file": "t.mcap", "dim": dim, "reynolds": 100.0, "volume_fraction": 0.1,
+        "lengths": [0.04, 0.002], "dt": 1e-6, "mean_velocity": 1.0,
+        "taylor_diffusivity": 1e-6, "radius": 1e-5, "source": "base grid",
+        "from_step": 0, "until_step": 1, "start_rule": "test", "samples": 1,
+        "geometry": {"dim": dim, "lengths": [0.04, 0.002], "width": 0.001,
+            "slices": [], "ny": 10, "nz": 1},
+        "measures": {"intervals": [], "lambda": lam, "lambda_fit": null,
+            "dispersion": disp, "x_ref": x_ref, "d_ref": d_ref},
+        "clustering": null, "msd": msd, "notes": []
+    });
+    Box::new(serde_json::from_value(a).expect("analysis"))
 }
 
 /// The report of these points, grouped and with the controls compared, as
@@ -69,14 +140,18 @@ fn claim(n: usize, points: Vec<PointRow>) -> ClaimResult {
 }
 
 fn assert_verdict(c: &ClaimResult, v: Verdict) {
-    assert_eq!(c.verdict, v, "claim {}: {}", c.number, c.why);
+    assert_eq!(
+        c.verdict, v,
+        "claim {}: {}\n{:#?}",
+        c.number, c.why, c.tests
+    );
 }
 
-/// A series of one dimension at rho = 0.1: (R, dLambda/dx), error 0.01.
+/// A series of one dimension at rho = 0.1: (R, dLambda/dx), seed error 0.01.
 fn series(dim: usize, values: &[(f64, f64)]) -> Vec<PointRow> {
     values
         .iter()
-        .map(|&(re, s)| sloped(dim, re, 0.1, s, 0.01))
+        .flat_map(|&(re, s)| sloped(dim, re, 0.1, s, 0.01))
         .collect()
 }
 
@@ -90,7 +165,8 @@ const EARLY: [(f64, f64); 6] = [
     (800.0, 2.0),
 ];
 
-/// Rises up to R = 400, then constant: still rising above R_c = 300.
+/// Rises up to R = 400, then constant: still rising above R_c = 300 (a
+/// plateau in 2D's sense fails; 3D's, from R = 600, holds).
 const LATE: [(f64, f64); 6] = [
     (100.0, 0.5),
     (200.0, 1.5),
@@ -127,18 +203,38 @@ fn every_claim_names_its_own_file_which_exists() {
 
 #[test]
 fn claim1_linear() {
-    let fitted = |r2: &[f64]| -> Vec<PointRow> {
-        r2.iter()
-            .enumerate()
-            .map(|(k, &q)| PointRow {
-                r2: Some(q),
-                ..sloped(2, 100.0 * (k + 1) as f64, 0.1, 1.0, 0.1)
+    // Lambda = a x + e x^2 over 10 slices of 4 cm; the seeds' curvature e
+    // scatters by `spread` around `curv`.
+    let curved = |curv: f64, spread: f64| -> Vec<PointRow> {
+        [100.0, 200.0]
+            .iter()
+            .flat_map(|&re| {
+                seeds(point(2, re, 0.1), move |k, p| {
+                    let e = curv + k * spread;
+                    let lam: Vec<(f64, f64)> = (1..=10)
+                        .map(|i| {
+                            let x = 0.004 * i as f64;
+                            (x, 500.0 * x + e * x * x)
+                        })
+                        .collect();
+                    PointRow {
+                        r2: Some(0.99),
+                        analysis: Some(analysis(2, &lam, &[], &[])),
+                        ..p
+                    }
+                })
             })
             .collect()
     };
-    assert_verdict(&claim(1, fitted(&[0.99, 0.97])), Verdict::Reproduced);
-    assert_verdict(&claim(1, fitted(&[0.99, 0.85])), Verdict::Contradicted);
-    assert_verdict(&claim(1, fitted(&[0.99, 0.92])), Verdict::Inconclusive);
+    // Straight, the seeds' curvature a few % of the slope either way.
+    assert_verdict(&claim(1, curved(0.0, 300.0)), Verdict::Reproduced);
+    // Convex: the second half's slope about 1.4 times the first's (R^2 of
+    // such a curve would pass the old R^2 >= 0.95 rule).
+    let c = claim(1, curved(3000.0, 100.0));
+    assert_verdict(&c, Verdict::Contradicted);
+    assert!(c.why.contains("convex"), "{}", c.why);
+    // The seeds disagree: neither shown.
+    assert_verdict(&claim(1, curved(0.0, 3000.0)), Verdict::Inconclusive);
     assert_verdict(&claim(1, vec![]), Verdict::Inconclusive);
 }
 
@@ -146,26 +242,59 @@ fn claim1_linear() {
 fn claim2_rise_and_plateau() {
     let both = |a: &[(f64, f64)], b: &[(f64, f64)]| [series(2, a), series(3, b)].concat();
     assert_verdict(&claim(2, both(&EARLY, &EARLY)), Verdict::Reproduced);
-    // Still rising above R_c in 3D.
-    assert_verdict(&claim(2, both(&EARLY, &LATE)), Verdict::Contradicted);
+    // 3D approaching its constant later (above 2D's R_c) is what the paper
+    // says for 3D: no R_c = 300 is imposed there.
+    assert_verdict(&claim(2, both(&EARLY, &LATE)), Verdict::Reproduced);
+    // Still rising above R_c = 300 in 2D: not nearly constant there.
+    assert_verdict(&claim(2, both(&LATE, &EARLY)), Verdict::Contradicted);
     // Falling below R_c.
     let falling = [(100.0, 3.0), (200.0, 2.0), (300.0, 1.0), (400.0, 1.0)];
     assert_verdict(&claim(2, both(&falling, &EARLY)), Verdict::Contradicted);
+    // A drift of 3 % over the plateau is within the margin, 12 % is not,
+    // however small the errors.
+    let drift = |d: f64| -> Vec<(f64, f64)> {
+        EARLY
+            .iter()
+            .map(|&(re, s)| {
+                (
+                    re,
+                    if re >= 300.0 {
+                        s * (1.0 + d * (re - 300.0) / 500.0)
+                    } else {
+                        s
+                    },
+                )
+            })
+            .collect()
+    };
+    assert_verdict(&claim(2, both(&drift(0.03), &EARLY)), Verdict::Reproduced);
+    assert_verdict(&claim(2, both(&drift(0.12), &EARLY)), Verdict::Contradicted);
     // 3D missing: that dimension cannot be decided.
     assert_verdict(&claim(2, series(2, &EARLY)), Verdict::Inconclusive);
-    // One R value on each side only.
+    // Two R values below R_c: a rise needs three.
     assert_verdict(
-        &claim(2, both(&EARLY[..2], &EARLY[..2])),
+        &claim(2, both(&EARLY[1..], &EARLY[1..])),
         Verdict::Inconclusive,
     );
+    // One seed per point: block errors are shown, never tested.
+    let single: Vec<PointRow> = [2, 3]
+        .iter()
+        .flat_map(|&d| {
+            EARLY
+                .iter()
+                .map(move |&(re, s)| one_seed(d, re, 0.1, s, 0.01))
+        })
+        .collect();
+    let c = claim(2, single);
+    assert_verdict(&c, Verdict::Inconclusive);
+    assert!(c.tests.iter().all(|t| t.p_for.is_none()), "{:#?}", c.tests);
 }
-
 #[test]
 fn claim3_density() {
     let at = |slopes: &[(f64, f64)]| -> Vec<PointRow> {
         slopes
             .iter()
-            .map(|&(rho, s)| sloped(2, 800.0, rho, s, 0.05))
+            .flat_map(|&(rho, s)| sloped(2, 800.0, rho, s, 0.05))
             .collect()
     };
     assert_verdict(
@@ -186,10 +315,12 @@ fn claim3_density() {
 
 #[test]
 fn claim4_dimensions() {
-    // 3D slower below R_c, faster above, and 2D saturating at R = 200
-    // against 3D at 400.
+    // 3D slower below R_c, faster above, and still changing over 2D's
+    // plateau.
     let study = |d2: &[(f64, f64)], d3: &[(f64, f64)]| [series(2, d2), series(3, d3)].concat();
-    assert_verdict(&claim(4, study(&EARLY, &LATE)), Verdict::Reproduced);
+    let c = claim(4, study(&EARLY, &LATE));
+    assert_verdict(&c, Verdict::Reproduced);
+    assert_eq!(c.tests.len(), 7, "{:#?}", c.tests);
     assert_verdict(&claim(4, study(&LATE, &EARLY)), Verdict::Contradicted);
     // 2D only.
     assert_verdict(&claim(4, series(2, &EARLY)), Verdict::Inconclusive);
@@ -197,49 +328,58 @@ fn claim4_dimensions() {
     assert_verdict(&claim(4, study(&EARLY, &EARLY)), Verdict::Inconclusive);
 }
 
-/// A 2D point with D(x_ref) = `d` (1 % block error) and the rescaled
-/// dispersion curve D/D_ref = 1, 1.5, 2 at three slices (error 0.05) in its
-/// analysis, as claim 5 reads them.
-fn dispersed(reynolds: f64, d: f64) -> PointRow {
-    let rows: Vec<serde_json::Value> = [(0.01, 1.0), (0.02, 1.5), (0.03, 2.0)]
-        .iter()
-        .enumerate()
-        .map(|(k, &(x, q))| {
-            serde_json::json!({"slice": k, "x": x, "slope": null, "d": d * q,
-                "d_se": 0.01 * d * q, "points": 10, "saturated": 0,
-                "d_over_ref": q, "d_over_ref_se": 0.05})
-        })
-        .collect();
-    let a = serde_json::json!({
-        "file": "t.mcap", "dim": 2, "reynolds": reynolds, "volume_fraction": 0.1,
-        "lengths": [0.04, 0.002], "dt": 1e-6, "mean_velocity": 1.0,
-        "taylor_diffusivity": 1e-6, "radius": 1e-5, "source": "base grid",
-        "from_step": 0, "until_step": 1, "start_rule": "test", "samples": 1,
-        "geometry": {"dim": 2, "lengths": [0.04, 0.002], "width": 0.001,
-            "slices": [], "ny": 10, "nz": 1},
-        "measures": {"intervals": [], "lambda": [], "lambda_fit": null,
-            "dispersion": rows, "x_ref": 0.02, "d_ref": d},
-        "clustering": null, "msd": null, "notes": []
-    });
-    PointRow {
-        d_ref: Some(d),
-        d_ref_block_se: Some(0.01 * d),
-        analysis: Some(Box::new(serde_json::from_value(a).expect("analysis"))),
-        ..point(2, reynolds, 0.1)
-    }
+/// Three seeds of a 2D point with D(x_ref) = `d` (times 1 + k `noise`) and
+/// the rescaled dispersion curve D/D_ref = 1, 1.5, 2 (times 1 + k
+/// `curve_noise` + `shift`) at three slices, as claim 5 reads them.
+fn dispersed(reynolds: f64, d: f64, shift: f64) -> Vec<PointRow> {
+    seeds(point(2, reynolds, 0.1), |k, p| {
+        let dk = d * (1.0 + 0.01 * k);
+        let q = |v: f64| {
+            if v == 1.0 {
+                1.0
+            } else {
+                v * (1.0 + 0.01 * k + shift)
+            }
+        };
+        let rows: Vec<(f64, f64, f64)> = [(0.01, 0.5), (0.02, 1.0), (0.03, 1.5)]
+            .iter()
+            .map(|&(x, v)| (x, dk * q(v), q(v)))
+            .collect();
+        PointRow {
+            d_ref: Some(dk),
+            d_ref_block_se: Some(0.01 * dk),
+            analysis: Some(analysis(2, &[], &rows, &[])),
+            ..p
+        }
+    })
 }
 
 #[test]
 fn claim5_dispersion() {
     let rs = [100.0, 200.0, 400.0];
-    let quadratic = rs.iter().map(|&r| dispersed(r, 1e-6 * (r / 100.0).powi(2)));
-    let c = claim(5, quadratic.collect());
+    let with = |f: &dyn Fn(f64) -> f64, shift: &dyn Fn(f64) -> f64| -> Vec<PointRow> {
+        rs.iter()
+            .flat_map(|&r| dispersed(r, f(r), shift(r)))
+            .collect()
+    };
+    let quadratic = |r: f64| 1e-6 * (r / 100.0).powi(2);
+    let c = claim(5, with(&quadratic, &|_| 0.0));
     assert_verdict(&c, Verdict::Reproduced);
-    let linear = rs.iter().map(|&r| dispersed(r, 1e-6 * r / 100.0));
-    assert_verdict(&claim(5, linear.collect()), Verdict::Contradicted);
-    // Two R values: neither the collapse nor the exponent can be judged.
-    let two = rs[..2].iter().map(|&r| dispersed(r, 1e-6 * r * r));
-    assert_verdict(&claim(5, two.collect()), Verdict::Inconclusive);
+    // D(x_ref) ∝ R: the exponent is shown outside 2 ± 0.1.
+    assert_verdict(
+        &claim(5, with(&|r| 1e-6 * r / 100.0, &|_| 0.0)),
+        Verdict::Contradicted,
+    );
+    // The curves do not collapse: 30 % higher at R = 400.
+    let c2 = claim(5, with(&quadratic, &|r| if r > 300.0 { 0.3 } else { 0.0 }));
+    assert_verdict(&c2, Verdict::Contradicted);
+    assert!(c2.why.contains("R = 400"), "{}", c2.why);
+    // Two R values: the exponent cannot be judged.
+    let two: Vec<PointRow> = rs[..2]
+        .iter()
+        .flat_map(|&r| dispersed(r, quadratic(r), 0.0))
+        .collect();
+    assert_verdict(&claim(5, two), Verdict::Inconclusive);
     // No 2D point: the early path, with the same claim as the full test.
     let none = claim(5, series(3, &EARLY));
     assert_verdict(&none, Verdict::Inconclusive);
@@ -252,56 +392,123 @@ fn claim5_dispersion() {
 #[test]
 fn claim6_anomalous() {
     // Scales all zero: the transit is not shorter than T_L, so the time
-    // scales predict alpha = 1 (diffusive).
-    let with_alpha = |alphas: &[f64]| -> Vec<PointRow> {
+    // scales predict alpha = 1 (diffusive); the late-time exponent is the
+    // mean local exponent over the last third of the lags.
+    let with_alpha = |alphas: &[f64], spread: f64, condition: &str| -> Vec<PointRow> {
+        let condition = condition.to_string();
         alphas
             .iter()
             .enumerate()
-            .map(|(k, &a)| PointRow {
-                msd_exponent: Some((a, Some(0.05))),
-                ..point(2, 100.0 * (k + 1) as f64, 0.1)
+            .flat_map(|(i, &a)| {
+                let condition = condition.clone();
+                seeds(point(2, 100.0 * (i + 1) as f64, 0.1), move |k, p| {
+                    let loc: Vec<(f64, f64)> = (0..9).map(|j| (j as f64, a + k * spread)).collect();
+                    PointRow {
+                        condition: condition.clone(),
+                        analysis: Some(analysis(2, &[], &[], &loc)),
+                        ..p
+                    }
+                })
             })
             .collect()
     };
-    assert_verdict(&claim(6, with_alpha(&[1.5, 1.5])), Verdict::Reproduced);
-    assert_verdict(&claim(6, with_alpha(&[1.0, 1.05])), Verdict::Contradicted);
-    assert_verdict(&claim(6, with_alpha(&[1.0, 2.0])), Verdict::Inconclusive);
+    assert_verdict(
+        &claim(6, with_alpha(&[1.5, 1.5], 0.02, "")),
+        Verdict::Reproduced,
+    );
+    assert_verdict(
+        &claim(6, with_alpha(&[1.0, 1.05], 0.02, "")),
+        Verdict::Contradicted,
+    );
+    assert_verdict(
+        &claim(6, with_alpha(&[1.0, 1.5], 0.5, "")),
+        Verdict::Inconclusive,
+    );
     assert_verdict(&claim(6, series(2, &EARLY)), Verdict::Inconclusive);
+    // Controls are reported, not counted: an anomalous control beside a
+    // predicted base does not change the verdict.
+    let mixed = [
+        with_alpha(&[1.0, 1.0], 0.02, ""),
+        with_alpha(&[1.5, 1.5], 0.02, "physics.contacts=false"),
+    ]
+    .concat();
+    assert_verdict(&claim(6, mixed), Verdict::Contradicted);
+    // A transit shorter than T_L and the drag response: not testable here.
+    let short: Vec<PointRow> = with_alpha(&[1.5], 0.02, "")
+        .into_iter()
+        .map(|p| PointRow {
+            scales: crate::report::model::Scales {
+                transit: 1.0,
+                t_lagrangian: 3.0,
+                tau_quadratic: 5.0,
+                ..Default::default()
+            },
+            ..p
+        })
+        .collect();
+    let c = claim(6, short);
+    assert_verdict(&c, Verdict::Inconclusive);
+    assert!(c.why.contains("not testable in this box"), "{}", c.why);
 }
 
 #[test]
 fn claim7_contacts() {
-    // The base and the contacts-off control at (R, slope on, slope off).
-    let study = |pairs: &[(f64, f64, f64)]| -> Vec<PointRow> {
+    // The base and a control at (R, slope of the base, slope of the control).
+    let study = |cond: &str, pairs: &[(f64, f64, f64)]| -> Vec<PointRow> {
         pairs
             .iter()
             .flat_map(|&(re, on, off)| {
-                [
-                    sloped(2, re, 0.1, on, 0.05),
-                    PointRow {
-                        condition: "physics.contacts=false".into(),
-                        ..sloped(2, re, 0.1, off, 0.05)
-                    },
-                ]
+                let mut v = sloped(2, re, 0.1, on, 0.005);
+                v.extend(
+                    sloped(2, re, 0.1, off, 0.005)
+                        .into_iter()
+                        .map(|p| PointRow {
+                            condition: cond.into(),
+                            ..p
+                        }),
+                );
+                v
             })
             .collect()
     };
+    let k = "material.stiffness=10";
+    // k hardly matters below R = 400; what it does above is reported only.
     assert_verdict(
-        &claim(7, study(&[(200.0, 1.0, 1.02), (600.0, 1.0, 2.0)])),
+        &claim(7, study(k, &[(200.0, 1.0, 1.01), (600.0, 1.0, 2.0)])),
         Verdict::Reproduced,
     );
     assert_verdict(
-        &claim(7, study(&[(200.0, 1.0, 2.0), (600.0, 1.0, 2.0)])),
+        &claim(7, study(k, &[(200.0, 1.0, 1.5), (600.0, 1.0, 2.0)])),
         Verdict::Contradicted,
     );
+    // Only above R = 400: nothing the claim predicts.
     assert_verdict(
-        &claim(7, study(&[(200.0, 1.0, 1.02), (600.0, 1.0, 1.02)])),
-        Verdict::Contradicted,
-    );
-    // Controls below R = 400 only.
-    assert_verdict(
-        &claim(7, study(&[(200.0, 1.0, 1.02)])),
+        &claim(7, study(k, &[(600.0, 1.0, 1.01)])),
         Verdict::Inconclusive,
     );
+    // Contacts off tests the premise, not the claim: reported, not counted.
+    let c = claim(7, study("physics.contacts=false", &[(200.0, 1.0, 2.0)]));
+    assert_verdict(&c, Verdict::Inconclusive);
+    assert!(
+        c.evidence.iter().any(|e| e.contains("premise")),
+        "{:?}",
+        c.evidence
+    );
     assert_verdict(&claim(7, series(2, &EARLY)), Verdict::Inconclusive);
+}
+
+#[test]
+fn holm_keeps_two_marginal_tests_from_contradicting_a_claim() {
+    use super::claims::common::decide;
+    use super::model::SubTest;
+    let t = |p_against: f64| SubTest {
+        p_against: Some(p_against),
+        ..SubTest::untestable("t".into(), "-", "-", String::new())
+    };
+    // Each at 0.03 alone would reject; Holm over the two gives 0.06.
+    let mut two = vec![t(0.03), t(0.03)];
+    assert_eq!(decide(&mut two), Verdict::Inconclusive);
+    assert_eq!(two[0].p_against_holm, Some(0.06));
+    let mut one = vec![t(0.03)];
+    assert_eq!(decide(&mut one), Verdict::Contradicted);
 }

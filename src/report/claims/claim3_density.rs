@@ -1,9 +1,8 @@
 //! Claim 3: lower density mixes faster (Fig. 3b).
 
-use super::common::combine_verdicts;
-use super::common::ClaimSpec;
-use crate::report::model::{ClaimResult, Group, StudyReport, Verdict};
-use crate::report::stats::{sig3 as fmt, trend, Z};
+use super::common::{verdict_of, ClaimSpec};
+use crate::report::model::{ClaimResult, Group, StudyReport, SubTest, Verdict};
+use crate::report::stats::{sig3 as fmt, slope_of, Est, ALPHA};
 
 /// Claim 3 as the paper states it, written once: every path of
 /// [`check`] reports this title, text and figure.
@@ -18,22 +17,20 @@ pub const SPEC: ClaimSpec = ClaimSpec {
 /// The criterion, fixed in the code before any result was looked at (it
 /// depends only on the report's constants, never on the study).
 pub fn criterion() -> String {
-    format!("At each R with two or more densities (base condition), the weighted slope of dΛ/dx against ρ_v must be negative by more than {Z} SE. Reproduced if it is at every such R, contradicted if it is positive by more than {Z} SE at any, else inconclusive.")
+    format!("At each (dimension, R) with two or more densities of the base condition with seed errors: the weighted least-squares slope of dΛ/dx against ρ_v is negative (one-sided t, Welch-Satterthwaite degrees of freedom; against: positive). Each test at level {ALPHA}; reproduced if every test supports the claim, contradicted if any is against it after Holm's correction.")
 }
 
 /// Claim 3 (lower density mixes faster) judged on the report: the verdict,
-/// its reason, the evidence and table, by [`criterion`].
+/// its reason, the tests, evidence and figure, by [`criterion`].
 pub fn check(r: &StudyReport) -> ClaimResult {
-    let mut parts = Vec::new();
+    let mut tests = Vec::new();
     let mut evidence = Vec::new();
-    let mut tested = 0;
     let mut rs: Vec<(usize, f64)> = r
         .groups
         .iter()
         .filter(|g| g.condition.is_empty())
         .map(|g| (g.dim, g.reynolds))
         .collect();
-    rs.dedup();
     rs.sort_by(|a, b| (a.0, a.1).partial_cmp(&(b.0, b.1)).unwrap());
     rs.dedup();
     for (dim, re) in rs {
@@ -46,58 +43,47 @@ pub fn check(r: &StudyReport) -> ClaimResult {
         if gs.len() < 2 {
             continue;
         }
-        let pts: Vec<(f64, f64, f64)> = gs
+        let pts: Vec<(f64, Est)> = gs
             .iter()
-            .filter_map(|g| {
-                let e = g.slope.as_ref()?;
-                Some((g.volume_fraction, e.value, e.se?))
-            })
+            .filter_map(|g| Some((g.volume_fraction, g.slope.clone()?)))
+            .filter(|p| p.1.dof.is_some())
             .collect();
-        let Some((b, s)) = trend(&pts) else {
-            parts.push((
-                Verdict::Inconclusive,
-                format!("{dim}D R = {re}: no error bars"),
-            ));
-            continue;
-        };
-        tested += 1;
-        evidence.push(format!(
-            "{dim}D, R_λ = {re}: d(dΛ/dx)/dρ_v = {} ± {} /m over ρ_v = {} ({:+.1} SE)",
-            fmt(b),
-            fmt(s),
+        let what = format!(
+            "{dim}D R = {}: dΛ/dx falls with ρ_v over {}",
+            fmt(re),
             gs.iter()
                 .map(|g| fmt(g.volume_fraction))
                 .collect::<Vec<_>>()
-                .join(", "),
-            b / s
+                .join(", ")
+        );
+        let test = "one-sided t on the weighted slope against ρ_v";
+        let b = slope_of(&pts);
+        if let Some(b) = b.as_ref().filter(|b| b.testable().is_some()) {
+            evidence.push(format!(
+                "{dim}D, R_λ = {}: d(dΛ/dx)/dρ_v = {} /m",
+                fmt(re),
+                b.show()
+            ));
+        }
+        tests.push(SubTest::direction(
+            what,
+            test,
+            b,
+            false,
+            format!("{} densities with seed errors, needs 2", pts.len()),
         ));
-        parts.push(if b < -Z * s {
-            (
-                Verdict::Reproduced,
-                format!("{dim}D R = {re}: falls with density"),
-            )
-        } else if b > Z * s {
-            (
-                Verdict::Contradicted,
-                format!("{dim}D R = {re}: rises with density ({:+.1} SE)", b / s),
-            )
-        } else {
-            (
-                Verdict::Inconclusive,
-                format!("{dim}D R = {re}: no significant trend ({:+.1} SE)", b / s),
-            )
-        });
     }
-    let (verdict, why) = if tested == 0 {
+    let (verdict, why) = if tests.is_empty() {
         (
             Verdict::Inconclusive,
             "needs two or more densities at the same R (the study has one)".to_string(),
         )
     } else {
-        combine_verdicts(&parts)
+        verdict_of(&mut tests)
     };
     ClaimResult {
         evidence,
+        tests,
         table: None,
         figures: vec!["fig3b_density".into()],
         ..SPEC.result(criterion(), verdict, why)

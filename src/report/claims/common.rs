@@ -2,8 +2,8 @@
 //! have in common and the way a claim's parts combine into one verdict,
 //! so that every claim words and decides these the same way.
 
-use crate::report::model::{condition_label, ClaimResult, Group, StudyReport, Verdict};
-use crate::report::stats::{sig3 as fmt, Est};
+use crate::report::model::{condition_label, ClaimResult, Group, StudyReport, SubTest, Verdict};
+use crate::report::stats::{holm, show_p, sig3 as fmt, Est, ALPHA};
 
 /// What a claim is, apart from any result: its number, title, the paper's
 /// text and figure, and the file that holds its criterion. Each claim file
@@ -39,6 +39,7 @@ impl ClaimSpec {
             verdict,
             why,
             evidence: Vec::new(),
+            tests: Vec::new(),
             table: None,
             figures: Vec::new(),
         }
@@ -74,6 +75,15 @@ pub fn missing_r(
     }
 }
 
+/// The two-regime fit of dLambda/dx against R of the base series of (dim,
+/// rho), over the groups with an error bar (reported by claims 2 and 4,
+/// never tested).
+pub fn hinge_of(r: &StudyReport, dim: usize, rho: f64) -> Option<crate::report::stats::Hinge> {
+    let gs = r.base_series(dim, rho);
+    let (pts, _) = points_of(&gs, |g| g.slope.clone());
+    crate::report::stats::hinge(&pts)
+}
+
 /// (R, value, se) of the groups with an error bar.
 pub fn points_of(
     gs: &[&Group],
@@ -92,20 +102,134 @@ pub fn points_of(
     (out, no_err)
 }
 
-/// The verdict of a claim made of parts: contradicted if any part is,
-/// reproduced only if every part is, else inconclusive; the reasons joined.
-pub fn combine_verdicts(parts: &[(Verdict, String)]) -> (Verdict, String) {
-    let why = parts
-        .iter()
-        .map(|p| p.1.clone())
-        .collect::<Vec<_>>()
-        .join("; ");
-    let v = if parts.iter().any(|p| p.0 == Verdict::Contradicted) {
+/// Sets each test's Holm-corrected p against the claim and its outcome,
+/// and returns the claim's verdict: contradicted if any test is against it
+/// (Holm over the tests with a p_against), reproduced if there are tests
+/// and every one supports it, else inconclusive.
+pub fn decide(tests: &mut [SubTest]) -> Verdict {
+    let idx: Vec<usize> = (0..tests.len())
+        .filter(|&i| tests[i].p_against.is_some_and(|p| p.is_finite()))
+        .collect();
+    let adj = holm(
+        &idx.iter()
+            .map(|&i| tests[i].p_against.unwrap())
+            .collect::<Vec<_>>(),
+    );
+    for (&i, a) in idx.iter().zip(adj) {
+        tests[i].p_against_holm = Some(a);
+    }
+    for t in tests.iter_mut() {
+        t.outcome = if t.p_against_holm.is_some_and(|p| p < ALPHA) {
+            Verdict::Contradicted
+        } else if t.p_for.is_some_and(|p| p < ALPHA) {
+            Verdict::Reproduced
+        } else {
+            Verdict::Inconclusive
+        };
+    }
+    if tests.iter().any(|t| t.outcome == Verdict::Contradicted) {
         Verdict::Contradicted
-    } else if !parts.is_empty() && parts.iter().all(|p| p.0 == Verdict::Reproduced) {
+    } else if !tests.is_empty() && tests.iter().all(|t| t.outcome == Verdict::Reproduced) {
         Verdict::Reproduced
     } else {
         Verdict::Inconclusive
+    }
+}
+
+/// A test's outcome in a reason's words, with its numbers.
+pub fn test_phrase(t: &SubTest) -> String {
+    let est = t
+        .estimate
+        .as_ref()
+        .map(|e| format!(" ({})", show_with_dof(e)))
+        .unwrap_or_default();
+    match t.outcome {
+        Verdict::Reproduced => format!(
+            "{}: shown{est}, p = {}",
+            t.what,
+            show_p(t.p_for.unwrap_or(f64::NAN))
+        ),
+        Verdict::Contradicted => format!(
+            "{}: the opposite is shown{est}, Holm p = {}",
+            t.what,
+            show_p(t.p_against_holm.unwrap_or(f64::NAN))
+        ),
+        Verdict::Inconclusive if t.p_for.is_none() && t.p_against.is_none() => {
+            format!("{}: not testable ({})", t.what, t.note)
+        }
+        Verdict::Inconclusive => format!(
+            "{}: neither shown{est}, p = {} for, {} against",
+            t.what,
+            t.p_for.map(show_p).unwrap_or("-".into()),
+            t.p_against_holm.map(show_p).unwrap_or("-".into())
+        ),
+    }
+}
+
+/// "v ± se (d dof)" or "v ± se (diagnostic)" for an estimate a test used.
+pub fn show_with_dof(e: &Est) -> String {
+    match e.dof {
+        Some(d) => format!("{}, {} dof", e.show(), fmt(d)),
+        None => e.show(),
+    }
+}
+
+/// The verdict and a short reason of a claim from its tests (after
+/// [`decide`]): the tests that decided it, or the tally of an undecided
+/// claim with its distinct reasons for not testing; every test's numbers
+/// are in the claim's tests table.
+pub fn verdict_of(tests: &mut [SubTest]) -> (Verdict, String) {
+    let v = decide(tests);
+    let n = tests.len();
+    let count = |o: Verdict| tests.iter().filter(|t| t.outcome == o).count();
+    let why = match v {
+        _ if n == 0 => "no test could be set up".to_string(),
+        Verdict::Contradicted => tests
+            .iter()
+            .filter(|t| t.outcome == v)
+            .map(test_phrase)
+            .collect::<Vec<_>>()
+            .join("; "),
+        Verdict::Reproduced if n <= 3 => {
+            tests.iter().map(test_phrase).collect::<Vec<_>>().join("; ")
+        }
+        Verdict::Reproduced => {
+            let worst = tests.iter().filter_map(|t| t.p_for).fold(0.0, f64::max);
+            format!("all {n} tests support it (largest p = {})", show_p(worst))
+        }
+        Verdict::Inconclusive => {
+            let untestable: Vec<&SubTest> = tests
+                .iter()
+                .filter(|t| t.p_for.is_none() && t.p_against.is_none())
+                .collect();
+            let neither = count(Verdict::Inconclusive) - untestable.len();
+            let mut notes: Vec<String> = Vec::new();
+            for t in &untestable {
+                let note = t.note.split(':').next().unwrap_or("").to_string();
+                if !notes.contains(&note) {
+                    notes.push(note);
+                }
+            }
+            let mut parts = vec![format!(
+                "{} of {n} tests support it, none is against it",
+                count(Verdict::Reproduced)
+            )];
+            if neither > 0 {
+                parts.push(format!("{neither} shown neither way"));
+            }
+            if !untestable.is_empty() {
+                parts.push(format!(
+                    "{} not testable ({})",
+                    untestable.len(),
+                    notes.join("; ")
+                ));
+            }
+            if n == 1 {
+                test_phrase(&tests[0])
+            } else {
+                parts.join(", ")
+            }
+        }
     };
     (v, why)
 }
