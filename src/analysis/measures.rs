@@ -40,6 +40,17 @@ pub struct IntervalRow {
     pub dispersion_index: Option<f64>,
 }
 
+/// The largest Lambda / n_s of a slice in the Lambda(x) fit. Lambda is
+/// bounded by n_s (every interval fully mixed), so its growth along x
+/// slows before it gets there: for a mixing zone of erf profile with width
+/// sigma between reflecting walls L_y apart, Lambda / n_s is about
+/// 1.6 sigma / L_y while the profile's tails are clear of the walls, and
+/// 0.5 means sigma about L_y / 3, where they reach them (1.5 sigma from the
+/// centre). Beyond it a straight line through Lambda(x) measures the walls
+/// as much as the mixing (with contacts off in the paper's box Lambda
+/// reaches 37 of 40).
+pub const LAMBDA_SATURATION: f64 = 0.5;
+
 /// One slice: Lambda.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct LambdaRow {
@@ -59,7 +70,8 @@ pub struct LambdaRow {
     pub empty: usize,
     /// Time-averaged particles in the slice.
     pub particles: f64,
-    /// Whether the slice enters the Lambda(x) fit (no empty interval).
+    /// Whether the slice enters the Lambda(x) fit: no empty interval, and
+    /// not saturated (Lambda/n_s at most [`LAMBDA_SATURATION`]).
     pub in_fit: bool,
     /// Variance over mean of the box counts, pooled over the slice's boxes.
     pub dispersion_index: Option<f64>,
@@ -109,7 +121,8 @@ pub struct Measures {
     pub intervals: Vec<IntervalRow>,
     /// Per slice.
     pub lambda: Vec<LambdaRow>,
-    /// Least-squares line Lambda(x) over the slices without empty intervals.
+    /// Least-squares line Lambda(x) over the slices in the fit (no empty
+    /// interval, not saturated: [`LambdaRow::in_fit`]).
     pub lambda_fit: Option<LineFit>,
     /// Per slice.
     pub dispersion: Vec<DispersionRow>,
@@ -120,6 +133,33 @@ pub struct Measures {
 }
 
 impl Measures {
+    /// The Lambda(x) fit's rule, in one place: a slice is in the fit when
+    /// it has no empty interval and is not saturated (Lambda/n_s at most
+    /// [`LAMBDA_SATURATION`]), and the line is the least-squares fit over
+    /// those. [`measure`] applies it; the report applies it again to an
+    /// analysis written before the saturation rule, so that old and new
+    /// analyses are judged by the same line (idempotent: a second pass
+    /// changes nothing).
+    pub fn apply_fit_rule(&mut self) {
+        for l in &mut self.lambda {
+            l.in_fit = l.in_fit && l.empty == 0 && l.lambda_per_ns <= LAMBDA_SATURATION;
+        }
+        let (fx, fy): (Vec<f64>, Vec<f64>) = self
+            .lambda
+            .iter()
+            .filter(|r| r.in_fit)
+            .map(|r| (r.x, r.lambda))
+            .unzip();
+        self.lambda_fit = fit_line(&fx, &fy);
+    }
+
+    /// The x range of the slices in the fit [m]: first and last.
+    pub fn fit_range(&self) -> Option<(f64, f64)> {
+        let mut xs = self.lambda.iter().filter(|l| l.in_fit).map(|l| l.x);
+        let a = xs.next()?;
+        Some((a, xs.next_back().unwrap_or(a)))
+    }
+
     /// The fitted line Lambda(x) as drawn: its two ends at the first and the
     /// last slice *in the fit*, (x [m], Lambda). The one rule of every
     /// figure that shows the fit (a single run's plot and the report's),
@@ -242,6 +282,7 @@ fn slice_rows(
         lambda_per_ns: lam / ny as f64,
         empty,
         particles,
+        // Saturation is added by `Measures::apply_fit_rule`.
         in_fit: empty == 0 && c.samples > 0,
         dispersion_index: di,
     };
@@ -319,21 +360,17 @@ pub fn measure(
         dispersion.push(dispersion_row(s, row.x, &prof, mean_velocity));
         lambda.push(row);
     }
-    let (fx, fy): (Vec<f64>, Vec<f64>) = lambda
-        .iter()
-        .filter(|r| r.in_fit)
-        .map(|r| (r.x, r.lambda))
-        .unzip();
-    let lambda_fit = fit_line(&fx, &fy);
     let reference = normalise_to_reference(&mut dispersion, x_ref);
-    Measures {
+    let mut m = Measures {
         intervals,
         lambda,
-        lambda_fit,
+        lambda_fit: None,
         dispersion,
         x_ref: reference.map(|r| r.0),
         d_ref: reference.and_then(|r| finite(r.1)),
-    }
+    };
+    m.apply_fit_rule();
+    m
 }
 
 /// The clustering measure over all boxes of a geometry.

@@ -420,10 +420,25 @@ fn clustering_of(
 
 /// Remarks on what the measures left undefined or how they were made.
 fn measure_notes(m: &Measures, dim: usize, notes: &mut Vec<String>) {
-    let left_out = m.lambda.iter().filter(|r| !r.in_fit).count();
-    if left_out > 0 {
+    let empty = m.lambda.iter().filter(|r| r.empty > 0).count();
+    if empty > 0 {
         notes.push(format!(
-            "{left_out} slice(s) with empty intervals (mu undefined, skipped) left out of the Lambda(x) fit"
+            "{empty} slice(s) with empty intervals (mu undefined, skipped) left out of the Lambda(x) fit"
+        ));
+    }
+    let saturated = m
+        .lambda
+        .iter()
+        .filter(|r| r.empty == 0 && r.lambda_per_ns > measures::LAMBDA_SATURATION)
+        .count();
+    if saturated > 0 {
+        let range = match m.fit_range() {
+            Some((a, b)) => format!("; fitted over x = {:.2} .. {:.2} mm", a * 1e3, b * 1e3),
+            None => "; no slice left to fit".into(),
+        };
+        notes.push(format!(
+            "{saturated} slice(s) with Lambda/n_s > {} (saturated: the mixing zone reaches the walls) left out of the Lambda(x) fit{range}",
+            measures::LAMBDA_SATURATION
         ));
     }
     let no_d = m.dispersion.iter().filter(|r| r.d.is_none()).count();

@@ -158,8 +158,12 @@ pub(super) fn read_analysis(path: &Path) -> Result<Analysis, AnalysisFileError> 
     serde_json::from_str(&text).map_err(AnalysisFileError::Parse)
 }
 
-fn fill(row: &mut PointRow, a: Analysis) {
+fn fill(row: &mut PointRow, mut a: Analysis) {
+    // An analysis written before the saturation rule is judged by the
+    // current one (a no-op on a new analysis).
+    a.measures.apply_fit_rule();
     let m = &a.measures;
+    row.fit_range = m.fit_range();
     if let Some(f) = &m.lambda_fit {
         row.slope = Some(f.slope);
         row.slope_fit_se = f.slope_se;

@@ -59,19 +59,30 @@ fn main_dim(r: &StudyReport) -> usize {
     }
 }
 
-fn fig3a(r: &StudyReport) -> Option<Figure> {
+/// Lambda(x) of each R of `condition` (the base for ""), like the paper's
+/// Fig. 3a, with each fit drawn over the slices it was fitted to.
+fn fig3a(r: &StudyReport, condition: &str, name: &str) -> Option<Figure> {
     let dim = main_dim(r);
     let rho = *r.densities(dim).first()?;
-    let gs = r.base_series(dim, rho);
+    let gs = r.series(dim, rho, condition);
+    let first = gs
+        .iter()
+        .find_map(|g| r.points[g.points[0]].analysis.as_ref())?;
+    let ns = first.geometry.ny;
     let max = gs
         .iter()
         .filter_map(|g| r.points[g.points[0]].analysis.as_ref())
         .flat_map(|a| a.measures.lambda.iter().map(|l| l.lambda))
         .fold(0.0f64, f64::max);
     let step = (0.25 * max).max(0.1);
+    let what = if condition.is_empty() {
+        String::new()
+    } else {
+        format!(", {condition}")
+    };
     let mut c = Chart {
         title: format!(
-            "Λ(x), {dim}D, ρ_v = {rho} (curves shifted by {} each)",
+            "Λ(x), {dim}D, ρ_v = {rho}{what} (curves shifted by {} each)",
             s3(step)
         ),
         xlabel: "x [mm]".into(),
@@ -105,9 +116,10 @@ fn fig3a(r: &StudyReport) -> Option<Figure> {
         colour: None,
         dashed: true,
     });
+    let sat = crate::analysis::measures::LAMBDA_SATURATION;
     Some(Figure {
-        name: "fig3a_lambda".into(),
-        caption: format!("Like the paper's Fig. 3a: the size Λ of the mixing zone along the channel at ρ_v = {rho} for each R_λ, with its linear fit (dashed); curves shifted vertically as in the paper."),
+        name: name.into(),
+        caption: format!("Like the paper's Fig. 3a: the size Λ of the mixing zone along the channel at ρ_v = {rho}{what} for each R_λ (first seed), n_s = {ns} intervals of {} mm, with its linear fit (dashed) drawn over the slices it was fitted to: those without an empty interval and with Λ <= {} n_s = {} (beyond, Λ saturates toward n_s as the mixing zone reaches the walls); curves shifted vertically as in the paper.", s3(first.geometry.lengths[1] / ns as f64 * 1e3), sat, s3(sat * ns as f64)),
         svg: svg(&c, size_of(&c)).ok()?,
     })
 }
@@ -555,10 +567,15 @@ fn fig7(r: &StudyReport) -> Option<Figure> {
     })
 }
 
+/// The contacts-off control's condition, whose Lambda(x) has a figure of
+/// its own (it saturates in the paper's box).
+pub const CONTACTS_OFF: &str = "physics.contacts=false";
+
 /// Every figure the report's data allow.
 pub fn figures(r: &StudyReport) -> Vec<Figure> {
     [
-        fig3a(r),
+        fig3a(r, "", "fig3a_lambda"),
+        fig3a(r, CONTACTS_OFF, "fig3a_lambda_contacts_off"),
         fig3b(r),
         fig4(r, false),
         fig4(r, true),

@@ -50,6 +50,9 @@ pub struct PointRow {
     pub slope_blocks: Option<(f64, f64)>,
     /// R^2 of the Lambda(x) line.
     pub r2: Option<f64>,
+    /// The x range of the slices the line is fitted to [m] (no empty
+    /// interval, not saturated).
+    pub fit_range: Option<(f64, f64)>,
     /// Where the fitted line crosses Lambda = 0 [m].
     pub entrance_length: Option<f64>,
     /// Sign runs of the fit residuals, the number expected at random and

@@ -75,7 +75,7 @@ fn analysis(
         .enumerate()
         .map(|(k, &(x, l))| {
             serde_json::json!({"slice": k, "x": x, "x_lo": x, "x_hi": x, "lambda": l,
-                "lambda_per_ns": l / 40.0, "empty": 0, "particles": 100.0, "in_fit": true,
+                "lambda_per_ns": l / 100.0, "empty": 0, "particles": 100.0, "in_fit": true,
                 "dispersion_index": null})
         })
         .collect();

@@ -653,3 +653,43 @@ fn three_d_geometry_averages_over_z_and_checks_nz() {
     assert_eq!(row.mu, Some(1.0));
     assert_eq!((row.n1, row.n2), (7.5, 7.5)); // 30 / (2 samples x 2 boxes)
 }
+
+#[test]
+fn a_saturated_slice_is_left_out_of_the_lambda_fit() {
+    // mu_i = 1 - |rho_1 - rho_2|: intervals of 50/50 count 1, pure ones 0.
+    let g = one_slice_geometry(0.01, 4);
+    let fill = |mixed: usize| {
+        let mut c = Counts::new(4, false);
+        c.samples = 10;
+        for i in 0..4 {
+            let (a, b) = if i < mixed {
+                (5, 5)
+            } else if i % 2 == 0 {
+                (10, 0)
+            } else {
+                (0, 10)
+            };
+            c.n1[i] = a;
+            c.n2[i] = b;
+        }
+        measure(&g, &c, None, 0.4, 0.01)
+    };
+    // Lambda / n_s = 2/4 is at the bound, in the fit; 3/4 is beyond it.
+    let half = fill(2);
+    assert_eq!(half.lambda[0].lambda_per_ns, 0.5);
+    assert!(half.lambda[0].in_fit);
+    let most = fill(3);
+    assert_eq!(most.lambda[0].lambda_per_ns, 0.75);
+    assert_eq!(most.lambda[0].empty, 0);
+    assert!(!most.lambda[0].in_fit);
+    // An analysis written before the rule (the slice in its fit) is
+    // brought under it by the one function that holds the rule.
+    let mut old = most.clone();
+    old.lambda[0].in_fit = true;
+    old.apply_fit_rule();
+    assert!(!old.lambda[0].in_fit);
+    assert_eq!(old.fit_range(), None);
+    let mut again = half.clone();
+    again.apply_fit_rule();
+    assert_eq!(again, half);
+}

@@ -2,6 +2,7 @@
 
 use super::common::verdict_of;
 use super::common::ClaimSpec;
+use crate::analysis::measures::LAMBDA_SATURATION;
 use crate::report::model::{ClaimResult, Group, PointRow, StudyReport, SubTest, Verdict};
 use crate::report::stats::{combine, sig3 as fmt, ALPHA};
 
@@ -23,10 +24,10 @@ pub const MARGIN: f64 = 0.10;
 /// The criterion, fixed in the code before any result was looked at (it
 /// depends only on the report's constants, never on the study).
 pub fn criterion() -> String {
-    format!("Per group of the base condition, from the slices without empty intervals: the local slope of Λ(x), a least-squares line through the slices of the channel's second half over one through its first half (each seed's ratio, then the seeds' mean and standard error); linear if the ratio lies within 1 ± {MARGIN} (equivalence, two one-sided t tests; against: outside 1 ± {MARGIN}, worded convex above and concave below). Each test at level {ALPHA}; reproduced if every group supports the claim, contradicted if any is against it after Holm's correction. Shown beside it, not tested: R² of the line (a power law x^1.2 gives R² > 0.99), the exponent p of a fit ln Λ = ln c + p ln x, where the line crosses Λ = 0 (the entrance length), and the sign runs of the residuals (far fewer runs than at random mean a systematic curvature).")
+    format!("Per group of the base condition, from the slices of its Λ(x) fit (no empty interval, and Λ/n_s <= {LAMBDA_SATURATION}: beyond it Λ, bounded by n_s, saturates as the mixing zone reaches the walls): the local slope of Λ(x), a least-squares line through the slices of the channel's second half over one through its first half (each seed's ratio, then the seeds' mean and standard error); linear if the ratio lies within 1 ± {MARGIN} (equivalence, two one-sided t tests; against: outside 1 ± {MARGIN}, worded convex above and concave below). Each test at level {ALPHA}; reproduced if every group supports the claim, contradicted if any is against it after Holm's correction. Shown beside it, not tested: R² of the line (a power law x^1.2 gives R² > 0.99), the exponent p of a fit ln Λ = ln c + p ln x, where the line crosses Λ = 0 (the entrance length), and the sign runs of the residuals (far fewer runs than at random mean a systematic curvature).")
 }
 
-/// One point's Lambda(x) on its usable slices: (x, Lambda).
+/// One point's Lambda(x) on the slices of its fit: (x, Lambda).
 fn lambda_of(p: &PointRow) -> Vec<(f64, f64)> {
     p.analysis
         .as_ref()
@@ -34,7 +35,7 @@ fn lambda_of(p: &PointRow) -> Vec<(f64, f64)> {
             a.measures
                 .lambda
                 .iter()
-                .filter(|l| l.empty == 0)
+                .filter(|l| l.in_fit)
                 .map(|l| (l.x, l.lambda))
                 .collect()
         })
@@ -93,6 +94,9 @@ pub fn check(r: &StudyReport) -> ClaimResult {
                 fmt(p.volume_fraction),
                 p.seed.to_string(),
                 p.r2.map(|v| format!("{v:.4}")).unwrap_or("-".into()),
+                p.fit_range
+                    .map(|(a, b)| format!("{} .. {}", fmt(a * 1e3), fmt(b * 1e3)))
+                    .unwrap_or("-".into()),
                 slope_ratio(p).map(fmt).unwrap_or("-".into()),
                 exponent(p).map(fmt).unwrap_or("-".into()),
                 p.slope.map(fmt).unwrap_or("-".into()),
@@ -202,7 +206,7 @@ pub fn check(r: &StudyReport) -> ClaimResult {
             .to_vec(),
             rows,
         )),
-        figures: vec!["fig3a_lambda".into()],
+        figures: vec!["fig3a_lambda".into(), "fig3a_lambda_contacts_off".into()],
         ..SPEC.result(criterion(), verdict, why)
     }
 }
