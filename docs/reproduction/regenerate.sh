@@ -7,7 +7,9 @@
 # It lays out the study's workspace under runs/ (or resumes it there: a
 # stopped run continues where it stopped), runs every point on this machine
 # (JOBS points at a time, default 2), and writes the report into
-# docs/reproduction/NAME/. The recordings stay in runs/NAME (not committed).
+# docs/reproduction/NAME/ from the points' small results, which it copies
+# into docs/reproduction/NAME/results/ (committed: the report regenerates
+# from them alone). The recordings stay in runs/NAME (not committed).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 name="${1:?usage: regenerate.sh quick|paper-high-R}"
@@ -21,4 +23,5 @@ mkdir -p runs
 "$bin" study run "$ws" --jobs "${JOBS:-2}"
 "$bin" study status "$ws"
 rm -rf "docs/reproduction/$name"
-"$bin" study report "$ws" -o "docs/reproduction/$name"
+"$bin" study results "$ws" -o "docs/reproduction/$name/results"
+"$bin" study report "docs/reproduction/$name/results" -o "docs/reproduction/$name"

@@ -40,6 +40,21 @@ pub enum StudyCommand {
     /// with its seed error under each value, z and agree/differ (the
     /// integrator convergence table: --by numerics.integrator).
     Compare(CompareArgs),
+    /// Copy every complete point's results (state point, status, log,
+    /// analysis; no recording) into DIR: a workspace that `study status`
+    /// and `study report` read, small enough to commit or send. Run again
+    /// to add the points completed since.
+    Results(ResultsArgs),
+}
+
+/// Options of `chanmix study results`.
+#[derive(Args, Debug)]
+pub struct ResultsArgs {
+    /// The workspace.
+    pub workspace: PathBuf,
+    /// The results directory (new, or one this command made).
+    #[arg(short = 'o', long = "out", value_name = "DIR")]
+    pub out: PathBuf,
 }
 
 /// Options of `chanmix study compare`.
@@ -165,7 +180,21 @@ pub fn run(a: StudyArgs) -> Result<()> {
         StudyCommand::Status(a) => status(a),
         StudyCommand::Report(a) => report(a),
         StudyCommand::Compare(a) => compare(a),
+        StudyCommand::Results(a) => results(a),
     }
+}
+
+fn results(a: ResultsArgs) -> Result<()> {
+    let ws = Workspace::open(&a.workspace)?;
+    let c = crate::study::results::copy_results(&ws, &a.out)?;
+    println!(
+        "copied the results of {} complete point(s) into {} ({:.1} MB, no recordings); {} point(s) not complete yet, for a later `chanmix study results`",
+        c.copied,
+        a.out.display(),
+        c.bytes as f64 / 1e6,
+        c.left
+    );
+    Ok(())
 }
 
 fn compare(a: CompareArgs) -> Result<()> {

@@ -41,6 +41,15 @@ pub enum StudyError {
         /// What is missing.
         why: String,
     },
+    /// An output directory that a command will not write into (it holds
+    /// files the command did not make).
+    #[error("{}: refused: {why}", path.display())]
+    RefusedOutput {
+        /// The directory.
+        path: std::path::PathBuf,
+        /// Why, and what to do.
+        why: String,
+    },
     /// The directory is not a point of a workspace.
     #[error("{}: not a point of a study workspace ({why})", path.display())]
     NotAPoint {

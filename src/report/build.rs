@@ -11,9 +11,8 @@ use crate::analysis::Report as Analysis;
 use crate::error::{AnalysisFileError, StudyError};
 use crate::study::cost::{point_cost, Rate};
 use crate::study::statepoint::Value;
-use crate::study::workspace::{point_state, PointState, Workspace, ANALYSIS_FILE};
+use crate::study::workspace::{point_state, PointState, Workspace};
 use std::collections::BTreeMap;
-use std::path::Path;
 
 /// Reads the workspace and builds the report, claims and all: the model
 /// every output is drawn from (the figures are drawn when it is written).
@@ -82,7 +81,7 @@ pub fn build(ws: &Workspace) -> Result<StudyReport, StudyError> {
             ..PointRow::default()
         };
         match &state {
-            PointState::Complete => match read_analysis(&p.file(ANALYSIS_FILE)) {
+            PointState::Complete => match read_analysis(p) {
                 Ok(a) => fill(&mut row, a),
                 Err(why) => row.excluded = Some(format!("its analysis.json cannot be used: {why}")),
             },
@@ -153,8 +152,19 @@ fn scales_of(cfg: &crate::config::RunConfig) -> Scales {
     }
 }
 
-pub(super) fn read_analysis(path: &Path) -> Result<Analysis, AnalysisFileError> {
-    let text = std::fs::read_to_string(path).map_err(AnalysisFileError::Read)?;
+/// A point's analysis (`analysis.json`, or the compressed copy of a
+/// results-only point).
+pub(super) fn read_analysis(
+    p: &crate::study::workspace::PointDir,
+) -> Result<Analysis, AnalysisFileError> {
+    let text = crate::study::workspace::analysis_text(p)
+        .map_err(|e| AnalysisFileError::Read(std::io::Error::other(e)))?
+        .ok_or_else(|| {
+            AnalysisFileError::Read(std::io::Error::new(
+                std::io::ErrorKind::NotFound,
+                "no analysis.json",
+            ))
+        })?;
     serde_json::from_str(&text).map_err(AnalysisFileError::Parse)
 }
 

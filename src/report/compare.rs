@@ -18,7 +18,7 @@ use crate::analysis::Report as Analysis;
 use crate::error::{OutOfRange, StudyError};
 use crate::study::statepoint::Value;
 use crate::study::workspace::{
-    point_state, read_status, PointDir, PointState, Workspace, ANALYSIS_FILE, RUN_FILE,
+    point_state, read_status, PointDir, PointState, Workspace, RUN_FILE,
 };
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -227,7 +227,7 @@ pub fn compare(
             ));
             continue;
         }
-        let a = match read_analysis(&p.file(ANALYSIS_FILE)) {
+        let a = match read_analysis(p) {
             Ok(a) => a,
             Err(e) => {
                 left_out.push((p.label(), format!("its analysis.json cannot be used: {e}")));

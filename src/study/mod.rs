@@ -11,6 +11,7 @@
 
 pub mod cost;
 pub mod point;
+pub mod results;
 pub mod runner;
 pub mod spec;
 pub mod statepoint;

@@ -42,12 +42,15 @@ pub const STATUS_FILE: &str = "status.json";
 pub const LOG_FILE: &str = "point.log";
 /// The lock a runner holds on a point.
 pub const LOCK_FILE: &str = ".lock";
+/// A point's analysis compressed (zstd), as `study results` copies it: read
+/// where `analysis.json` is absent.
+pub const ANALYSIS_ZST_FILE: &str = "analysis.json.zst";
 /// The key of `analysis.json` that records what it was computed from.
 pub const INPUTS_KEY: &str = "study_inputs";
 
 /// Every file name a point's directory holds or a runner writes in it
 /// (checked not to be a symbolic link: a point's files must be its own).
-pub const POINT_FILES: [&str; 10] = [
+pub const POINT_FILES: [&str; 11] = [
     STATEPOINT_FILE,
     CONFIG_FILE,
     RUN_FILE,
@@ -55,6 +58,7 @@ pub const POINT_FILES: [&str; 10] = [
     "run.mcap.resume.partial",
     "recovered.mcap",
     ANALYSIS_FILE,
+    ANALYSIS_ZST_FILE,
     STATUS_FILE,
     LOG_FILE,
     LOCK_FILE,
@@ -922,6 +926,39 @@ pub fn analysis_inputs(p: &PointDir) -> serde_json::Value {
     k
 }
 
+/// The text of a point's analysis: `analysis.json`, or where it is absent
+/// the compressed `analysis.json.zst` of a results-only point; `Ok(None)`
+/// when there is neither.
+pub fn analysis_text(p: &PointDir) -> Result<Option<String>, String> {
+    let plain = p.file(ANALYSIS_FILE);
+    if std::fs::symlink_metadata(&plain).is_ok() {
+        return std::fs::read_to_string(&plain)
+            .map(Some)
+            .map_err(|e| format!("{ANALYSIS_FILE} cannot be read: {e}"));
+    }
+    let zst = p.file(ANALYSIS_ZST_FILE);
+    if std::fs::symlink_metadata(&zst).is_err() {
+        return Ok(None);
+    }
+    let bytes =
+        std::fs::read(&zst).map_err(|e| format!("{ANALYSIS_ZST_FILE} cannot be read: {e}"))?;
+    let raw = zstd::stream::decode_all(&bytes[..])
+        .map_err(|e| format!("{ANALYSIS_ZST_FILE} cannot be decompressed: {e}"))?;
+    String::from_utf8(raw)
+        .map(Some)
+        .map_err(|e| format!("{ANALYSIS_ZST_FILE} is not text: {e}"))
+}
+
+/// Whether a point holds its results only: no recording (complete or
+/// partial), a status that says complete, and an analysis. `study
+/// results` makes such points; the report reads them as complete.
+pub fn results_only(p: &PointDir) -> bool {
+    !p.file(RUN_FILE).exists()
+        && !p.file(&format!("{RUN_FILE}.partial")).exists()
+        && read_status(p).is_some_and(|r| r.state == "complete")
+        && (p.file(ANALYSIS_FILE).exists() || p.file(ANALYSIS_ZST_FILE).exists())
+}
+
 /// Whether a point's `analysis.json` can be used.
 #[derive(Clone, Debug, PartialEq)]
 pub enum AnalysisCheck {
@@ -940,13 +977,10 @@ pub enum AnalysisCheck {
 /// (otherwise the report would show an analysis of another geometry, start
 /// or recording beside the study file).
 pub fn check_analysis(p: &PointDir) -> AnalysisCheck {
-    let path = p.file(ANALYSIS_FILE);
-    if std::fs::symlink_metadata(&path).is_err() {
-        return AnalysisCheck::Missing;
-    }
-    let text = match std::fs::read_to_string(&path) {
-        Ok(t) => t,
-        Err(e) => return AnalysisCheck::Unusable(format!("{ANALYSIS_FILE} cannot be read: {e}")),
+    let text = match analysis_text(p) {
+        Ok(Some(t)) => t,
+        Ok(None) => return AnalysisCheck::Missing,
+        Err(e) => return AnalysisCheck::Unusable(e),
     };
     let v: serde_json::Value = match serde_json::from_str(&text) {
         Ok(v) => v,
@@ -966,7 +1000,11 @@ pub fn check_analysis(p: &PointDir) -> AnalysisCheck {
             "{ANALYSIS_FILE} does not say what it was computed from (made by an older chanmix)"
         ));
     };
-    let want = analysis_inputs(p);
+    let mut want = analysis_inputs(p);
+    if results_only(p) {
+        // The recording is gone: its length cannot be checked, the rest can.
+        want["recording_bytes"] = had.get("recording_bytes").cloned().unwrap_or_default();
+    }
     if *had == want {
         return AnalysisCheck::Current;
     }
@@ -1072,6 +1110,15 @@ pub fn point_state(p: &PointDir) -> PointState {
             AnalysisCheck::Unusable(why) | AnalysisCheck::Stale(why) => {
                 PointState::Recorded { note: Some(why) }
             }
+        };
+    }
+    if results_only(p) && failed.is_none() {
+        return match check_analysis(p) {
+            AnalysisCheck::Current => PointState::Complete,
+            AnalysisCheck::Missing => PointState::NotStarted,
+            AnalysisCheck::Unusable(why) | AnalysisCheck::Stale(why) => PointState::Inconsistent {
+                error: format!("results only (no recording), and {why}"),
+            },
         };
     }
     let partial = p.file(&format!("{RUN_FILE}.partial"));

@@ -71,6 +71,59 @@ fn verdicts(v: &serde_json::Value) -> Vec<String> {
         .collect()
 }
 
+/// `study results` copies the points' small files without recordings; the
+/// report of the copy is the report of the workspace, number for number;
+/// it refuses a directory it did not make.
+fn results_copy_gives_the_same_report(t: &TmpDir, ws: &Path, full: &serde_json::Value) {
+    let res = t.join("results");
+    let r = ok(t, &["study", "results", s(ws), "-o", s(&res)]);
+    assert!(r.stdout.contains("4 complete point(s)"), "{}", r.stdout);
+    let mcaps = walk(&res)
+        .into_iter()
+        .filter(|p| p.to_string_lossy().contains(".mcap"))
+        .count();
+    assert_eq!(mcaps, 0, "no recording is copied");
+    let st = ok(t, &["study", "status", s(&res)]);
+    assert!(st.stdout.contains("4 complete"), "{}", st.stdout);
+    let out2 = t.join("out-results");
+    ok(t, &["study", "report", s(&res), "-o", s(&out2)]);
+    let strip = |v: &serde_json::Value| {
+        let mut v = v.clone();
+        for k in ["made", "workspace"] {
+            v.as_object_mut().unwrap().remove(k);
+        }
+        v
+    };
+    assert_eq!(strip(&report_json(&out2)), strip(full));
+    // Again: refreshes its own copy.
+    ok(t, &["study", "results", s(ws), "-o", s(&res)]);
+    // Never into a directory it did not make.
+    let other = t.join("other");
+    std::fs::create_dir_all(&other).unwrap();
+    std::fs::write(other.join("notes.txt"), "mine").unwrap();
+    let e = cm(t, &["study", "results", s(ws), "-o", s(&other)]);
+    assert_eq!(e.code, Some(2), "{}", e.stderr);
+    assert!(e.stderr.contains("not a results copy"), "{}", e.stderr);
+    assert_eq!(
+        std::fs::read_to_string(other.join("notes.txt")).unwrap(),
+        "mine"
+    );
+}
+
+/// Every file under `d`.
+fn walk(d: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(d).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
+}
+
 #[test]
 fn report_of_a_tiny_study_in_a_real_browser() {
     let t = TmpDir::new("report-browser");
@@ -83,6 +136,7 @@ fn report_of_a_tiny_study_in_a_real_browser() {
         "report.md",
         "report.json",
         "claims.csv",
+        "tests.csv",
         "groups.csv",
         "points.csv",
         "controls.csv",
@@ -98,6 +152,7 @@ fn report_of_a_tiny_study_in_a_real_browser() {
     let v = report_json(&out);
     assert_eq!(v["claims"].as_array().unwrap().len(), 7);
     assert_eq!(v["points"].as_array().unwrap().len(), 4);
+    results_copy_gives_the_same_report(&t, &ws, &v);
     assert!(v["points"]
         .as_array()
         .unwrap()
@@ -195,8 +250,11 @@ fn bad_inputs_give_inconclusive_claims_listed_points_and_clear_errors() {
         .map(|e| e.unwrap().path())
         .collect();
     std::fs::write(points[0].join("analysis.json"), "{ not json").unwrap();
-    // And one that has not run yet: its recording gone (moved aside).
+    // And one that has not run yet: its recording gone (moved aside) and its
+    // status with it (a complete status and an analysis without a recording
+    // are a results-only point, `study results`' kind, which is complete).
     std::fs::rename(points[1].join("run.mcap"), t.join("aside.mcap")).unwrap();
+    std::fs::remove_file(points[1].join("status.json")).unwrap();
     let r = ok(&t, &["study", "report", s(&ws), "-o", s(&out)]);
     assert!(r.stdout.contains("2 point(s) left out"), "{}", r.stdout);
     let v = report_json(&out);
@@ -230,4 +288,33 @@ fn bad_inputs_give_inconclusive_claims_listed_points_and_clear_errors() {
     );
     assert_eq!(r.code, Some(2), "{}", r.stderr);
     assert!(r.stderr.contains("not a study workspace"), "{}", r.stderr);
+}
+
+/// The committed quick report is what the committed results give with the
+/// code as it is: its claims, tests, groups and controls regenerate from
+/// `docs/reproduction/quick/results` (no recording needed). A change to a
+/// criterion must regenerate the report
+/// (`chanmix study report docs/reproduction/quick/results -o docs/reproduction/quick`).
+#[test]
+fn the_committed_quick_report_regenerates_from_its_committed_results() {
+    let t = TmpDir::new("report-committed");
+    let out = t.join("out");
+    let res = repo().join("docs/reproduction/quick/results");
+    ok(&t, &["study", "report", s(&res), "-o", s(&out)]);
+    let got = report_json(&out);
+    let want = report_json(&repo().join("docs/reproduction/quick"));
+    for k in ["groups", "controls"] {
+        assert_eq!(got[k], want[k], "{k} differs from the committed report");
+    }
+    // The claims' verdicts, reasons and tests (their evidence also prices
+    // the missing points at this machine's rate, which differs).
+    let claims = |v: &serde_json::Value| -> Vec<serde_json::Value> {
+        v["claims"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| serde_json::json!([c["number"], c["verdict"], c["why"], c["tests"]]))
+            .collect()
+    };
+    assert_eq!(claims(&got), claims(&want));
 }
