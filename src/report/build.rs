@@ -348,7 +348,13 @@ fn dt_note(controls: &[ControlRow]) -> Option<String> {
         .collect();
     let list = tested
         .iter()
-        .map(|(c, z)| format!("{} at R = {}: {z:+.1} SE", c.condition, c.reynolds))
+        .map(|(c, z)| {
+            format!(
+                "{} at R = {}: {z:+.1} SE",
+                super::model::condition_label(&c.condition),
+                c.reynolds
+            )
+        })
         .collect::<Vec<_>>()
         .join(", ");
     Some(if tested.is_empty() {

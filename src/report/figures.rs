@@ -78,7 +78,7 @@ fn fig3a(r: &StudyReport, condition: &str, name: &str) -> Option<Figure> {
     let what = if condition.is_empty() {
         String::new()
     } else {
-        format!(", {condition}")
+        format!(", {}", super::model::condition_label(condition))
     };
     let mut c = Chart {
         title: format!(

@@ -97,13 +97,24 @@ pub struct Scales {
 }
 
 /// How a table names a condition: "base" for the study's base (the empty
-/// condition string), else the condition itself (e.g. "contacts=false").
+/// condition string), else the condition with its numbers at 3 significant
+/// digits ("material.damping=3.16e-6, material.stiffness=10"), for a reader;
+/// the condition itself, in full, stays the key (and the CSV's value).
 pub fn condition_label(condition: &str) -> String {
     if condition.is_empty() {
-        "base".into()
-    } else {
-        condition.to_string()
+        return "base".into();
     }
+    condition
+        .split(", ")
+        .map(|kv| match kv.split_once('=') {
+            Some((k, v)) => match v.parse::<f64>() {
+                Ok(x) if x.is_finite() => format!("{k}={}", crate::text::sig(x, 3)),
+                _ => kv.to_string(),
+            },
+            None => kv.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// The points of one (dim, R, rho, condition), over seeds.

@@ -202,7 +202,7 @@ fn blocks(r: &StudyReport, study_toml: &str) -> Vec<Block> {
             .iter()
             .map(|c| {
                 vec![
-                    c.condition.clone(),
+                    condition_label(&c.condition),
                     format!("{}D", c.dim),
                     c.reynolds.to_string(),
                     c.volume_fraction.to_string(),

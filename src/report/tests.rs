@@ -498,6 +498,28 @@ fn claim7_contacts() {
 }
 
 #[test]
+fn a_condition_is_shown_with_three_digits_and_kept_in_full() {
+    use super::model::condition_label;
+    assert_eq!(condition_label(""), "base");
+    assert_eq!(
+        condition_label("material.damping=3.1622776601683796e-06, material.stiffness=10.0"),
+        format!(
+            "material.damping={}, material.stiffness={}",
+            crate::text::sig(3.1622776601683796e-06, 3),
+            crate::text::sig(10.0, 3)
+        )
+    );
+    assert_eq!(
+        condition_label("physics.drag=\"stokes\""),
+        "physics.drag=\"stokes\""
+    );
+    assert_eq!(
+        condition_label("physics.contacts=false"),
+        "physics.contacts=false"
+    );
+}
+
+#[test]
 fn holm_keeps_two_marginal_tests_from_contradicting_a_claim() {
     use super::claims::common::decide;
     use super::model::SubTest;

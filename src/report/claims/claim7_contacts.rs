@@ -2,7 +2,9 @@
 //! stiffness k and damping γ0 hardly matter (argued in the text, l. 305).
 
 use super::common::{verdict_of, ClaimSpec};
-use crate::report::model::{ClaimResult, ControlRow, StudyReport, SubTest, Verdict, CONTACT_R};
+use crate::report::model::{
+    condition_label, ClaimResult, ControlRow, StudyReport, SubTest, Verdict, CONTACT_R,
+};
 use crate::report::stats::{sig3 as fmt, ALPHA};
 
 /// Claim 7 as the paper states it, written once: every path of
@@ -55,7 +57,7 @@ pub fn check(r: &StudyReport) -> ClaimResult {
         let counted = material && c.reynolds < CONTACT_R;
         let q = c.slope_ratio.as_ref();
         rows.push(vec![
-            c.condition.clone(),
+            condition_label(&c.condition),
             format!("{}D", c.dim),
             fmt(c.reynolds),
             fmt(c.volume_fraction),
@@ -94,7 +96,7 @@ pub fn check(r: &StudyReport) -> ClaimResult {
             c.dim,
             fmt(c.reynolds),
             fmt(c.volume_fraction),
-            c.condition
+            condition_label(&c.condition)
         );
         tests.push(SubTest::equivalence(
             what,
