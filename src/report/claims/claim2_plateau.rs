@@ -34,11 +34,18 @@ pub fn criterion() -> String {
     format!("At the base condition, per dimension and density, from the groups with seed errors (2 or more seeds): (rise) the weighted least-squares slope of dΛ/dx against R over R <= {PAPER_RC}, from at least {MIN_RISE_R} R values, is positive (one-sided t, Welch-Satterthwaite degrees of freedom; against: negative); (plateau) the change of dΛ/dx across the plateau's R range that the weighted line through it gives, as a fraction of the plateau's mean, lies within ±{pm} % (equivalence: two one-sided t tests; against: outside ±{pm} %), from at least 2 R values; the plateau is R >= {PAPER_RC} in 2D (R_c ≈ {PAPER_RC}, tex l. 222) and R >= {PLATEAU_3D_FROM} in 3D (the paper gives no R_c for 3D and says it is approached more slowly, l. 325). Each test at level {ALPHA}; reproduced if every test supports the claim, contradicted if any is against it after Holm's correction over the claim's tests. A two-regime fit (a line up to R_c, a constant above, R_c scanned, its interval where χ² is within 1 of the minimum) estimates R_c; it is reported, not tested.", pm = PLATEAU_MARGIN * 100.0)
 }
 
-/// The (R, dLambda/dx) of the groups of one series that have an estimate.
-fn slopes(gs: &[&crate::report::model::Group], pred: impl Fn(f64) -> bool) -> Vec<(f64, Est)> {
-    gs.iter()
+/// The (R, dLambda/dx) of the base series of (dim, rho) at the R that pass
+/// `pred`, from the groups with seed errors only (what a test may use).
+pub fn tested_slopes(
+    r: &StudyReport,
+    dim: usize,
+    rho: f64,
+    pred: impl Fn(f64) -> bool,
+) -> Vec<(f64, Est)> {
+    r.base_series(dim, rho)
+        .iter()
         .filter(|g| pred(g.reynolds))
-        .filter_map(|g| Some((g.reynolds, g.slope.clone()?)))
+        .filter_map(|g| Some((g.reynolds, g.slope.clone().filter(|e| e.dof.is_some())?)))
         .collect()
 }
 
@@ -86,16 +93,9 @@ fn rise_and_plateau(r: &StudyReport, dim: usize, rho: f64) -> (Vec<SubTest>, Vec
     if !missing.is_empty() {
         ev.push(missing);
     }
-    let tested = |e: &Est| e.dof.is_some();
-    let below: Vec<(f64, Est)> = slopes(&gs, |x| x <= PAPER_RC)
-        .into_iter()
-        .filter(|p| tested(&p.1))
-        .collect();
+    let below = tested_slopes(r, dim, rho, |x| x <= PAPER_RC);
     let from = if dim == 3 { PLATEAU_3D_FROM } else { PAPER_RC };
-    let above: Vec<(f64, Est)> = slopes(&gs, |x| x >= from)
-        .into_iter()
-        .filter(|p| tested(&p.1))
-        .collect();
+    let above = tested_slopes(r, dim, rho, |x| x >= from);
     let rise = slope_of(&below)
         .filter(|_| below.len() >= MIN_RISE_R)
         .map(|b| Est {

@@ -1,7 +1,7 @@
 //! Claim 4: 3D mixes slower than 2D at low R_λ, faster at high R_λ; 2D
 //! saturates sooner (Fig. 4).
 
-use super::claim2_plateau::relative_change;
+use super::claim2_plateau::{relative_change, tested_slopes};
 use super::common::{hinge_of, missing_r, verdict_of, ClaimSpec};
 use crate::report::model::{ClaimResult, StudyReport, SubTest, PAPER_RC};
 use crate::report::stats::{combine, sig3 as fmt, Est, ALPHA};
@@ -126,15 +126,8 @@ pub fn check(r: &StudyReport) -> ClaimResult {
         ));
     }
     // Saturation: over 2D's plateau, 3D still changes more.
-    let change = |dim: usize, rho: f64| {
-        let pts: Vec<(f64, Est)> = r
-            .base_series(dim, rho)
-            .iter()
-            .filter(|g| g.reynolds >= PAPER_RC)
-            .filter_map(|g| Some((g.reynolds, g.slope.clone().filter(|e| e.dof.is_some())?)))
-            .collect();
-        relative_change(&pts)
-    };
+    let change =
+        |dim: usize, rho: f64| relative_change(&tested_slopes(r, dim, rho, |x| x >= PAPER_RC));
     let what = format!("2D saturates sooner: over R >= {PAPER_RC}, dΛ/dx changes more in 3D");
     let test = "one-sided Welch t on the relative change, 3D − 2D";
     tests.push(SubTest::direction(
