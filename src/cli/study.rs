@@ -45,6 +45,22 @@ pub enum StudyCommand {
     /// and `study report` read, small enough to commit or send. Run again
     /// to add the points completed since.
     Results(ResultsArgs),
+    /// Fill this workspace's points that have not started with the results
+    /// of another workspace's (or results copy's) complete points of the
+    /// same inputs: the same configuration, run length and analysis, as a
+    /// point's analysis records them, whatever the two studies' state
+    /// points. No recording is copied; nothing of a run is replaced.
+    Import(ImportArgs),
+}
+
+/// Options of `chanmix study import`.
+#[derive(Args, Debug)]
+pub struct ImportArgs {
+    /// Where the results come from: a workspace or a `study results` copy.
+    pub from: PathBuf,
+    /// The workspace whose points take them.
+    #[arg(long = "into", value_name = "WORKSPACE")]
+    pub into: PathBuf,
 }
 
 /// Options of `chanmix study results`.
@@ -181,7 +197,35 @@ pub fn run(a: StudyArgs) -> Result<()> {
         StudyCommand::Report(a) => report(a),
         StudyCommand::Compare(a) => compare(a),
         StudyCommand::Results(a) => results(a),
+        StudyCommand::Import(a) => import(a),
     }
+}
+
+fn import(a: ImportArgs) -> Result<()> {
+    let src = Workspace::open(&a.from)?;
+    let into = Workspace::open(&a.into)?;
+    let r = crate::study::results::import_results(&src, &into)?;
+    for (to, from) in &r.imported {
+        println!(
+            "{}: the results of {} of {}",
+            &to[..8.min(to.len())],
+            &from[..8.min(from.len())],
+            a.from.display()
+        );
+    }
+    for line in &r.refused {
+        eprintln!("left alone: {line}");
+    }
+    println!(
+        "imported {} point(s) into {}; {} complete already, {} with no point of the same inputs in {}, {} left alone",
+        r.imported.len(),
+        a.into.display(),
+        r.complete,
+        r.unmatched,
+        a.from.display(),
+        r.refused.len()
+    );
+    Ok(())
 }
 
 fn results(a: ResultsArgs) -> Result<()> {

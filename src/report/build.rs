@@ -29,6 +29,7 @@ pub fn build(ws: &Workspace) -> Result<StudyReport, StudyError> {
     let other: Vec<String> = keys
         .iter()
         .filter(|k| !["dim", "reynolds", "volume_fraction", "seed"].contains(&k.as_str()))
+        .filter(|k| !NUMERICS_KEYS.contains(&k.as_str()))
         .cloned()
         .collect();
     let mut base_sp: BTreeMap<i64, Option<crate::study::StatePoint>> = BTreeMap::new();
@@ -74,6 +75,7 @@ pub fn build(ws: &Workspace) -> Result<StudyReport, StudyError> {
                 _ => p.point.cfg.seed as i64,
             },
             condition: condition.join(", "),
+            integrator: p.point.cfg.numerics.integrator.name().to_string(),
             state: state.word().to_string(),
             core_hours_left: cost.core_seconds * left_frac / 3600.0,
             scales: scales_of(&p.point.cfg),
@@ -102,6 +104,7 @@ pub fn build(ws: &Workspace) -> Result<StudyReport, StudyError> {
         }
         points.push(row);
     }
+    set_aside_duplicates(&mut points);
     let used = points.iter().filter(|p| p.excluded.is_none()).count();
     if used == 0 {
         notes.push("no point is complete yet: every claim is inconclusive".into());
@@ -129,12 +132,107 @@ pub fn build(ws: &Workspace) -> Result<StudyReport, StudyError> {
         rate: rate.source.clone(),
         notes,
     };
+    if let Some(n) = integrator_note(&r.points) {
+        r.notes.push(n);
+    }
     r.controls = controls(&r);
     if let Some(n) = dt_note(&r.controls) {
         r.notes.push(n);
     }
     r.claims = claims::all(&r);
     Ok(r)
+}
+
+/// State-point keys that choose how the model is integrated, not which
+/// model runs: points that differ only by them are the same state (one
+/// group, not a control). Only the integrator, whose two values the
+/// convergence study (`studies/integrator.toml`, docs/convergence) shows
+/// to agree on every measure; `numerics.dt` stays a control, since a
+/// coarser step is a coarser model of the contact.
+pub const NUMERICS_KEYS: [&str; 1] = ["numerics.integrator"];
+
+/// Where one seed of one state was run with both integrators (the
+/// convergence study's pairs), the fixed step's point is used and the
+/// other set aside, saying so: the two share their random streams, so
+/// they are not independent seeds, and pooling them would halve the error
+/// bar without cause.
+pub(super) fn set_aside_duplicates(points: &mut [PointRow]) {
+    let mut first: BTreeMap<(usize, u64, u64, String, i64), usize> = BTreeMap::new();
+    let mut order: Vec<usize> = (0..points.len())
+        .filter(|&i| points[i].excluded.is_none())
+        .collect();
+    // The fixed step first, then by id: the choice does not depend on
+    // the order of the directories.
+    order.sort_by(|&a, &b| {
+        let k = |p: &PointRow| (p.integrator != "fixed", p.id.clone());
+        k(&points[a]).cmp(&k(&points[b]))
+    });
+    for i in order {
+        let p = &points[i];
+        let k = (
+            p.dim,
+            p.reynolds.to_bits(),
+            p.volume_fraction.to_bits(),
+            p.condition.clone(),
+            p.seed,
+        );
+        match first.get(&k) {
+            Some(&j) => {
+                let why = format!(
+                    "the same state and seed was run with the {} integrator (point {}), which is used; this {} point is its convergence check (`chanmix study compare --by numerics.integrator`)",
+                    points[j].integrator,
+                    &points[j].id[..8.min(points[j].id.len())],
+                    points[i].integrator
+                );
+                points[i].excluded = Some(why);
+            }
+            None => {
+                first.insert(k, i);
+            }
+        }
+    }
+}
+
+/// Which integrator the points used, when any used the multistep one: a
+/// reader must know which numbers rest on the convergence table.
+pub(super) fn integrator_note(points: &[PointRow]) -> Option<String> {
+    let used: Vec<&PointRow> = points.iter().filter(|p| p.excluded.is_none()).collect();
+    let multi: Vec<&&PointRow> = used.iter().filter(|p| p.integrator != "fixed").collect();
+    if multi.is_empty() {
+        return None;
+    }
+    let mut states: BTreeMap<(usize, String, u64, u64), usize> = BTreeMap::new();
+    for p in &multi {
+        *states
+            .entry((
+                p.dim,
+                p.condition.clone(),
+                p.volume_fraction.to_bits(),
+                p.reynolds.to_bits(),
+            ))
+            .or_default() += 1;
+    }
+    let list: Vec<String> = states
+        .iter()
+        .map(|((dim, cond, rho, r), n)| {
+            let c = if cond.is_empty() {
+                String::new()
+            } else {
+                format!(", {}", super::model::condition_label(cond))
+            };
+            format!(
+                "{dim}D R = {} (rho_v {}{c}; {n} seed(s))",
+                f64::from_bits(*r),
+                f64::from_bits(*rho)
+            )
+        })
+        .collect();
+    Some(format!(
+        "Integrator: {} of the {} points used are run with the individual-time-step integrator (numerics.integrator = \"multistep\"; the convergence study, docs/convergence, shows it the same model as the fixed step), the others with the fixed step: {}",
+        multi.len(),
+        used.len(),
+        list.join("; ")
+    ))
 }
 
 fn scales_of(cfg: &crate::config::RunConfig) -> Scales {

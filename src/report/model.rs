@@ -38,6 +38,11 @@ pub struct PointRow {
     /// The condition: the other axes' values that differ from the base
     /// ("key=value" joined by ", "; empty for the base itself).
     pub condition: String,
+    /// How the model was integrated (`numerics.integrator`: "fixed" or
+    /// "multistep"): not part of the condition, since the convergence
+    /// study shows the two are the same model (docs/convergence), but
+    /// said for every point.
+    pub integrator: String,
     /// complete, running, stopped, failed, ...
     pub state: String,
     /// Why the point is not used, if it is not.

@@ -84,11 +84,11 @@ pub fn csv(r: &StudyReport) -> Vec<(String, String)> {
             opt(g.slope.as_ref().and_then(|e| e.block_se))
         );
     }
-    let mut points = String::from("id,label,dim,reynolds,volume_fraction,seed,condition,state,slope_per_m,slope_fit_se,slope_block_mean,slope_block_se,r2,entrance_length_m,d_ref_m2_s,d_ref_block_se,msd_exponent,msd_exponent_se,core_hours_left,excluded\n");
+    let mut points = String::from("id,label,dim,reynolds,volume_fraction,seed,condition,integrator,state,slope_per_m,slope_fit_se,slope_block_mean,slope_block_se,r2,entrance_length_m,d_ref_m2_s,d_ref_block_se,msd_exponent,msd_exponent_se,core_hours_left,excluded\n");
     for p in &r.points {
         let _ = writeln!(
             points,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             p.id,
             csv_field(&p.label),
             p.dim,
@@ -96,6 +96,7 @@ pub fn csv(r: &StudyReport) -> Vec<(String, String)> {
             p.volume_fraction,
             p.seed,
             csv_field(&p.condition),
+            p.integrator,
             p.state,
             opt(p.slope),
             opt(p.slope_fit_se),

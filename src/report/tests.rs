@@ -534,3 +534,57 @@ fn holm_keeps_two_marginal_tests_from_contradicting_a_claim() {
     let mut one = vec![t(0.03)];
     assert_eq!(decide(&mut one), Verdict::Contradicted);
 }
+
+/// A seed run with both integrators counts once, with the fixed step's
+/// numbers (the two share their random streams), whatever the order of
+/// the points; a multistep point with no fixed twin is used, and the
+/// report says which points used which integrator.
+#[test]
+fn a_seed_run_with_both_integrators_counts_once_with_the_fixed_step() {
+    use super::build::{integrator_note, set_aside_duplicates};
+    let with = |p: PointRow, integrator: &str, slope: f64| PointRow {
+        id: format!("{}-{integrator}", p.id),
+        integrator: integrator.into(),
+        slope: Some(slope),
+        ..p
+    };
+    for flip in [false, true] {
+        let mut ps = vec![
+            with(one_seed(2, 300.0, 0.2, 0.0, 1.0), "multistep", 10.0),
+            with(one_seed(2, 300.0, 0.2, 0.0, 1.0), "fixed", 20.0),
+            with(one_seed(2, 100.0, 0.2, 0.0, 1.0), "multistep", 30.0),
+        ];
+        if flip {
+            ps.reverse();
+        }
+        assert_eq!(
+            integrator_note(&ps).map(|n| n.contains("2 of the 3")),
+            Some(true)
+        );
+        set_aside_duplicates(&mut ps);
+        let used: Vec<(f64, &str)> = ps
+            .iter()
+            .filter(|p| p.excluded.is_none())
+            .map(|p| (p.slope.unwrap(), p.integrator.as_str()))
+            .collect();
+        assert_eq!(used.len(), 2, "{used:?}");
+        assert!(used.contains(&(20.0, "fixed")) && used.contains(&(30.0, "multistep")));
+        let set_aside = ps.iter().find(|p| p.excluded.is_some()).unwrap();
+        assert_eq!(set_aside.slope, Some(10.0));
+        assert!(set_aside
+            .excluded
+            .as_ref()
+            .unwrap()
+            .contains("convergence check"));
+        let note = integrator_note(&ps).unwrap();
+        assert!(
+            note.contains("1 of the 2") && note.contains("2D R = 100"),
+            "{note}"
+        );
+        let g = group(&ps);
+        assert_eq!(g.len(), 2);
+    }
+    // With the fixed step only, nothing to say.
+    let fixed = vec![with(one_seed(2, 300.0, 0.2, 0.0, 1.0), "fixed", 1.0)];
+    assert_eq!(integrator_note(&fixed), None);
+}

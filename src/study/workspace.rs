@@ -1071,12 +1071,19 @@ fn first_line(s: &str) -> String {
 
 /// Where a point stands, from its files.
 pub fn point_state(p: &PointDir) -> PointState {
-    let rec = read_status(p);
     if is_locked(p) {
         return PointState::Running {
-            step: rec.as_ref().map_or(0, |r| r.step),
+            step: read_status(p).as_ref().map_or(0, |r| r.step),
         };
     }
+    state_of_files(p)
+}
+
+/// Where a point stands from its files alone, whoever holds its lock: what
+/// the holder of the lock reads (to [`point_state`] the holder's own lock
+/// says running).
+pub fn state_of_files(p: &PointDir) -> PointState {
+    let rec = read_status(p);
     if !p.problems.is_empty() {
         return PointState::Inconsistent {
             error: p.problems.join("; "),

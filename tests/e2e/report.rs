@@ -110,6 +110,96 @@ fn results_copy_gives_the_same_report(t: &TmpDir, ws: &Path, full: &serde_json::
     );
 }
 
+/// `study import`: a study with other axes (hence other state points and
+/// ids) takes the results of the points it shares with `ws` (the same
+/// configuration, run length and analysis), refuses a point that holds a
+/// run of its own (and keeps its file), leaves the point with no twin to
+/// run, and reports the shared points with the same numbers.
+fn import_fills_the_shared_points(t: &TmpDir, ws: &Path, full: &serde_json::Value) {
+    let text = std::fs::read_to_string(tiny(t, "tiny", "[300.0, 500.0, 1000.0]"))
+        .unwrap()
+        .replace("name = \"tiny\"", "name = \"other\"")
+        .replace(
+            "reynolds = [300.0, 500.0, 1000.0]\nvolume_fraction = [0.2]\n",
+            "reynolds = [300.0, 500.0, 1000.0]\nvolume_fraction = [0.2]\n\"numerics.integrator\" = [\"fixed\"]\n",
+        )
+        + "[[axes]]\nreynolds = [300.0]\nvolume_fraction = [0.2]\n\"physics.drag\" = [\"stokes\"]\nseeds = [1]\n";
+    let file = t.join("other.toml");
+    std::fs::write(&file, text).unwrap();
+    let other = t.join("shared");
+    ok(t, &["study", "init", s(&file), "-w", s(&other)]);
+    // One shared point holds a (damaged) run of its own: left alone.
+    let dirs: Vec<PathBuf> = std::fs::read_dir(other.join("workspace"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    let busy = dirs
+        .iter()
+        .find(|d| {
+            let sp = std::fs::read_to_string(d.join("signac_statepoint.json")).unwrap();
+            sp.contains("500.0")
+        })
+        .unwrap();
+    std::fs::write(busy.join("run.mcap.partial"), b"mine").unwrap();
+    let r = ok(t, &["study", "import", s(ws), "--into", s(&other)]);
+    assert!(
+        r.stdout.contains("imported 3 point(s)") && r.stdout.contains("1 with no point"),
+        "{}",
+        r.stdout
+    );
+    assert!(r.stdout.contains("1 left alone"), "{}", r.stdout);
+    assert!(r.stderr.contains("left alone"), "{}", r.stderr);
+    assert_eq!(
+        std::fs::read(busy.join("run.mcap.partial")).unwrap(),
+        b"mine"
+    );
+    // Again: nothing new, nothing replaced.
+    let r = ok(t, &["study", "import", s(ws), "--into", s(&other)]);
+    assert!(
+        r.stdout.contains("imported 0 point(s)") && r.stdout.contains("3 complete already"),
+        "{}",
+        r.stdout
+    );
+    let st = ok(t, &["study", "status", s(&other)]);
+    assert!(st.stdout.contains("3 complete"), "{}", st.stdout);
+    // The imported points' numbers are the source's.
+    std::fs::remove_file(busy.join("run.mcap.partial")).unwrap();
+    let out = t.join("out-other");
+    ok(t, &["study", "report", s(&other), "-o", s(&out)]);
+    let o = report_json(&out);
+    let slopes = |v: &serde_json::Value| -> Vec<(f64, String, f64)> {
+        let mut x: Vec<(f64, String, f64)> = v["points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|p| p["excluded"].is_null())
+            .map(|p| {
+                (
+                    p["reynolds"].as_f64().unwrap(),
+                    p["condition"].as_str().unwrap().to_string(),
+                    p["slope"].as_f64().unwrap(),
+                )
+            })
+            .collect();
+        x.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        x
+    };
+    let mine = slopes(&o);
+    assert_eq!(mine.len(), 3, "{mine:?}");
+    let theirs = slopes(full);
+    for m in &mine {
+        assert!(theirs.contains(m), "{m:?} not in {theirs:?}");
+    }
+    let log = std::fs::read_dir(other.join("workspace"))
+        .unwrap()
+        .map(|e| e.unwrap().path().join("point.log"))
+        .filter(|p| p.is_file())
+        .map(|p| std::fs::read_to_string(p).unwrap())
+        .collect::<Vec<_>>()
+        .join("");
+    assert!(log.contains("imported: the results of point"), "{log}");
+}
+
 /// Every file under `d`.
 fn walk(d: &Path) -> Vec<PathBuf> {
     let mut out = Vec::new();
@@ -153,6 +243,7 @@ fn report_of_a_tiny_study_in_a_real_browser() {
     assert_eq!(v["claims"].as_array().unwrap().len(), 7);
     assert_eq!(v["points"].as_array().unwrap().len(), 4);
     results_copy_gives_the_same_report(&t, &ws, &v);
+    import_fills_the_shared_points(&t, &ws, &v);
     assert!(v["points"]
         .as_array()
         .unwrap()
