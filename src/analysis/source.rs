@@ -336,6 +336,10 @@ pub struct Snapshot {
     pub y: Vec<f64>,
     /// Species (1 or 2).
     pub species: Vec<u8>,
+    /// The x range drawn [m] (None: the whole box): a figure of a long
+    /// box shows a section of it, as the paper's Fig. 1 does.
+    #[serde(default)]
+    pub x_window: Option<(f64, f64)>,
 }
 
 /// What one pass over the frames gives.
@@ -403,6 +407,7 @@ pub fn frame_pass(
                 x: (0..n).map(|i| m.pos[i * dim]).collect(),
                 y: (0..n).map(|i| m.pos[i * dim + 1]).collect(),
                 species: m.species,
+                x_window: None,
             })
         }
         _ => None,

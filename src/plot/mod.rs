@@ -187,6 +187,23 @@ pub fn write_figures(r: &Report, dir: &Path) -> Result<Vec<PathBuf>, PlotError> 
     Ok(out)
 }
 
+/// The snapshot figure (the particles of the analysis' last frame, seen
+/// from above) as an SVG document, or `None` when the analysis kept no
+/// frame: the reproduction report's Fig. 1, drawn as `plot` draws it.
+pub fn snapshot_svg(r: &Report) -> Result<Option<String>, PlotError> {
+    if r.snapshot.is_none() {
+        return Ok(None);
+    }
+    init_font();
+    let mut text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut text, snapshot_size(r)).into_drawing_area();
+        fig_snapshot(&root, r)?;
+        root.present().map_err(e)?;
+    }
+    Ok(Some(text))
+}
+
 const SNAP_W: u32 = 1400;
 const SNAP_YLAB: u32 = 70;
 const SNAP_MARGIN: u32 = 15;
@@ -194,8 +211,17 @@ const SNAP_CAPTION: u32 = 40;
 const SNAP_XLAB: u32 = 50;
 const SNAP_LEGEND: u32 = 36;
 
+/// The x range of the snapshot figure [m]: its window, or the box.
+fn snapshot_x(r: &Report) -> (f64, f64) {
+    r.snapshot
+        .as_ref()
+        .and_then(|s| s.x_window)
+        .unwrap_or((0.0, r.lengths[0]))
+}
+
 fn snapshot_size(r: &Report) -> (u32, u32) {
-    let (lx, ly) = (r.lengths[0], r.lengths[1]);
+    let (x0, x1) = snapshot_x(r);
+    let (lx, ly) = (x1 - x0, r.lengths[1]);
     let pw = SNAP_W - SNAP_YLAB - 2 * SNAP_MARGIN;
     let ph = ((pw as f64 * ly / lx).round() as u32).clamp(120, 900);
     (
@@ -211,7 +237,9 @@ fn fig_snapshot<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -
     root.fill(&WHITE).map_err(e)?;
     let (_, h) = root.dim_in_pixel();
     let (main, legend) = root.split_vertically(h - SNAP_LEGEND);
-    let (lx, ly) = (r.lengths[0] * 1e3, r.lengths[1] * 1e3);
+    let (x0, x1) = snapshot_x(r);
+    let (x0, x1, ly) = (x0 * 1e3, x1 * 1e3, r.lengths[1] * 1e3);
+    let lx = x1 - x0;
     let mut chart = ChartBuilder::on(&main)
         .caption(
             format!(
@@ -227,7 +255,7 @@ fn fig_snapshot<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -
         .margin(SNAP_MARGIN)
         .x_label_area_size(SNAP_XLAB)
         .y_label_area_size(SNAP_YLAB)
-        .build_cartesian_2d(0.0..lx, 0.0..ly)
+        .build_cartesian_2d(x0..x1, 0.0..ly)
         .map_err(e)?;
     chart
         .configure_mesh()
@@ -249,6 +277,7 @@ fn fig_snapshot<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, r: &Report) -
             .draw_series(
                 (0..snap.x.len())
                     .filter(|&i| snap.species[i] == sp)
+                    .filter(|&i| (x0..=x1).contains(&(snap.x[i] * 1e3)))
                     .map(|i| {
                         Circle::new(
                             (snap.x[i] * 1e3, snap.y[i] * 1e3),

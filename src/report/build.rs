@@ -139,8 +139,64 @@ pub fn build(ws: &Workspace) -> Result<StudyReport, StudyError> {
     if let Some(n) = dt_note(&r.controls) {
         r.notes.push(n);
     }
+    attach_snapshot(&mut r, &dirs);
     r.claims = claims::all(&r);
     Ok(r)
+}
+
+/// Reads the last frame of Fig. 1's point from its recording into its
+/// analysis (kept in memory only), when the point has one; a results copy
+/// has none, and the figure is then left out.
+fn attach_snapshot(r: &mut StudyReport, dirs: &[crate::study::workspace::PointDir]) {
+    let Some(i) = super::figures::fig1_point(r) else {
+        return;
+    };
+    let Some(dir) = dirs.iter().find(|d| d.point.id == r.points[i].id) else {
+        return;
+    };
+    let run = dir.file(crate::study::workspace::RUN_FILE);
+    if !run.is_file() {
+        return;
+    }
+    let Some(a) = r.points[i].analysis.as_mut() else {
+        return;
+    };
+    let dim = a.dim;
+    let mut last = None;
+    let read = crate::export::recorded_frames(&run, 0, u64::MAX, 1, &mut |m| {
+        last = Some(crate::analysis::source::Snapshot {
+            step: m.step,
+            time: m.time,
+            x: (0..m.id.len()).map(|k| m.pos[k * dim]).collect(),
+            y: (0..m.id.len()).map(|k| m.pos[k * dim + 1]).collect(),
+            species: m.species.clone(),
+            x_window: None,
+        });
+        Ok(())
+    });
+    // The end of the channel, as the paper shows it: the last tenth of
+    // the box (a figure of every particle of the paper's 2D box would be
+    // megabytes of SVG).
+    let lx = a.lengths[0];
+    let window = (0.9 * lx, lx);
+    match read {
+        Ok(()) => {
+            a.snapshot = last.map(|mut s| {
+                let keep: Vec<usize> = (0..s.x.len())
+                    .filter(|&k| s.x[k] >= window.0 && s.x[k] <= window.1)
+                    .collect();
+                s.x = keep.iter().map(|&k| s.x[k]).collect();
+                s.y = keep.iter().map(|&k| s.y[k]).collect();
+                s.species = keep.iter().map(|&k| s.species[k]).collect();
+                s.x_window = Some(window);
+                s
+            })
+        }
+        Err(e) => r.notes.push(format!(
+            "Fig. 1 is left out: the last frame of {} cannot be read: {e}",
+            run.display()
+        )),
+    }
 }
 
 /// State-point keys that choose how the model is integrated, not which

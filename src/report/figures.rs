@@ -5,6 +5,7 @@
 use super::model::{Group, StudyReport};
 use super::stats::hinge;
 use super::stats::sig3 as s3;
+use crate::analysis::measures::IntervalRow;
 use crate::plot::chart::{svg, Chart, Line, Series};
 
 /// A figure: its file name (without .svg), caption and SVG text.
@@ -57,6 +58,148 @@ fn main_dim(r: &StudyReport) -> usize {
     } else {
         2
     }
+}
+
+/// The point of Fig. 1 (the paper's snapshot is at R = 1000, rho_v = 0.5,
+/// its densest and most turbulent run): of the base condition in the main
+/// dimension, the densest group, at its highest R; its first seed. The
+/// report's build reads this point's last frame from its recording, when
+/// the workspace holds it.
+pub fn fig1_point(r: &StudyReport) -> Option<usize> {
+    let dim = main_dim(r);
+    r.groups
+        .iter()
+        .filter(|g| g.dim == dim && g.condition.is_empty())
+        .max_by(|a, b| {
+            (a.volume_fraction, a.reynolds)
+                .partial_cmp(&(b.volume_fraction, b.reynolds))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        })
+        .and_then(|g| g.points.first().copied())
+}
+
+/// Like the paper's Fig. 1: the particles of one run seen from above, the
+/// two species in their colours, from the point of [`fig1_point`] (drawn
+/// only when its recording was there when the report was built: a results
+/// copy keeps no frame).
+fn fig1(r: &StudyReport) -> Option<Figure> {
+    let p = &r.points[fig1_point(r)?];
+    let a = p.analysis.as_ref()?;
+    let snap = a.snapshot.as_ref()?;
+    Some(Figure {
+        name: "fig1_snapshot".into(),
+        caption: format!(
+            "Like the paper's Fig. 1 (upper part, a section at the end of the channel): the {} particles with {} of seed {} at R_λ = {}, ρ_v = {}, at step {} (t = {} s), species 1 (blue) entering in the lower half of the inlet, species 2 (orange) in the upper; the flow runs left to right.",
+            snap.x.len(),
+            snap.x_window
+                .map(|(a, b)| format!("{} mm < x < {} mm", s3(a * 1e3), s3(b * 1e3)))
+                .unwrap_or_else(|| "any x".into()),
+            p.seed,
+            p.reynolds,
+            p.volume_fraction,
+            snap.step,
+            s3(snap.time)
+        ),
+        svg: crate::plot::snapshot_svg(a).ok()??,
+    })
+}
+
+/// The paper's x_s of its Fig. 2 inset [m] (tex l. 205), in its 25 mm box.
+const FIG2_X: f64 = 0.007625;
+
+/// Like the paper's Fig. 2: mu_i across y along two slices (the one
+/// nearest the paper's x_s = 7.625 mm, or the same fraction of a shorter
+/// box, and the last), and in the side panel the relative densities
+/// rho_{i,1}, rho_{i,2} along the first, of one seed of the base condition
+/// at the highest R at the paper's density 0.2 (else the lowest density).
+fn fig2(r: &StudyReport) -> Option<Figure> {
+    let dim = main_dim(r);
+    let rhos = r.densities(dim);
+    let rho = rhos
+        .iter()
+        .copied()
+        .find(|&x| x == 0.2)
+        .or(rhos.first().copied())?;
+    let g = r
+        .base_series(dim, rho)
+        .into_iter()
+        .filter(|g| r.points[g.points[0]].analysis.is_some())
+        .max_by(|a, b| a.reynolds.total_cmp(&b.reynolds))?;
+    let p = &r.points[g.points[0]];
+    let a = p.analysis.as_ref()?;
+    let (lx, ly) = (*a.lengths.first()?, *a.lengths.get(1)?);
+    let rows = &a.measures.intervals;
+    let mut xs: Vec<f64> = rows.iter().map(|i| i.x).collect();
+    xs.sort_by(f64::total_cmp);
+    xs.dedup();
+    let want = if lx >= 0.02 {
+        FIG2_X
+    } else {
+        FIG2_X / 0.025 * lx
+    };
+    let near = |x: f64| {
+        xs.iter()
+            .copied()
+            .min_by(|p, q| (p - x).abs().total_cmp(&(q - x).abs()))
+    };
+    let (x1, x2) = (near(want)?, *xs.last()?);
+    let across = |x: f64, f: &dyn Fn(&IntervalRow) -> Option<f64>| -> Points {
+        rows.iter()
+            .filter(|i| i.x == x)
+            .filter_map(|i| Some(((i.y + 0.5 * ly) * 1e3, f(i)?, None)))
+            .collect()
+    };
+    let mm = |x: f64| s3(x * 1e3);
+    let mut c = Chart {
+        title: format!(
+            "μ_i across the channel, {dim}D, R_λ = {}, ρ_v = {rho} (seed {})",
+            g.reynolds, p.seed
+        ),
+        xlabel: "y [mm]".into(),
+        ylabel: "μ_i".into(),
+        ..Default::default()
+    };
+    for (k, x) in [x1, x2].into_iter().enumerate() {
+        c.series.push(Series {
+            label: format!("x_s = {} mm", mm(x)),
+            points: across(x, &|i| i.mu),
+            joined: true,
+            filled: k == 0,
+            colour: k + 2,
+        });
+    }
+    let mut inset = Chart {
+        xlabel: "y [mm]".into(),
+        ylabel: format!("ρ_i,1 (blue), ρ_i,2 (orange) at x_s = {} mm", mm(x1)),
+        ..Default::default()
+    };
+    for (k, label) in ["species 1", "species 2"].into_iter().enumerate() {
+        let rho = move |i: &IntervalRow| if k == 0 { i.rho1 } else { i.rho2 };
+        inset.series.push(Series {
+            label: label.into(),
+            points: across(x1, &rho),
+            joined: true,
+            filled: true,
+            // The species' colours of the snapshots (blue 1, orange 2).
+            colour: k,
+        });
+    }
+    c.inset = Some(Box::new(inset));
+    Some(Figure {
+        name: "fig2_mu".into(),
+        caption: format!(
+            "Like the paper's Fig. 2: μ_i across y along two slices (x_s = {} and {} mm; the paper's inset is at 7.625 mm of its 25 mm box) of seed {} at R_λ = {}, ρ_v = {rho}, n_s = {} intervals of {} mm, averaged over the analysed window (steps {} to {}); right panel (the paper's inset): the two species' relative densities ρ_i,1 and ρ_i,2 along the first slice.",
+            mm(x1),
+            mm(x2),
+            p.seed,
+            g.reynolds,
+            a.geometry.ny,
+            s3(ly / a.geometry.ny as f64 * 1e3),
+            a.from_step,
+            a.until_step,
+        ),
+        svg: svg(&c, size_of(&c)).ok()?,
+    })
 }
 
 /// Lambda(x) of each R of `condition` (the base for ""), like the paper's
@@ -574,6 +717,8 @@ pub const CONTACTS_OFF: &str = "physics.contacts=false";
 /// Every figure the report's data allow.
 pub fn figures(r: &StudyReport) -> Vec<Figure> {
     [
+        fig1(r),
+        fig2(r),
         fig3a(r, "", "fig3a_lambda"),
         fig3a(r, CONTACTS_OFF, "fig3a_lambda_contacts_off"),
         fig3b(r),

@@ -103,6 +103,67 @@ fn test_row(t: &SubTest) -> Vec<String> {
     ]
 }
 
+/// The analysis geometry of each box in the study (n_s, the interval
+/// width, the slices, x_ref, the analysed window), from its first analysed
+/// point: every number of a claim is measured on these.
+fn measured(r: &StudyReport) -> Vec<String> {
+    let mut seen: Vec<(usize, Vec<u64>)> = Vec::new();
+    let mut out = Vec::new();
+    for p in r.points.iter().filter(|p| p.excluded.is_none()) {
+        let Some(a) = p.analysis.as_ref() else {
+            continue;
+        };
+        let key = (p.dim, a.lengths.iter().map(|l| l.to_bits()).collect());
+        if seen.contains(&key) {
+            continue;
+        }
+        seen.push(key);
+        let g = &a.geometry;
+        let mm = |x: f64| s3(x * 1e3);
+        let box_mm: Vec<String> = a.lengths.iter().map(|&l| mm(l)).collect();
+        let ly = a.lengths.get(1).copied().unwrap_or(f64::NAN);
+        let spacing = match g.slices.as_slice() {
+            [first, second, ..] => format!(", every {} mm", mm(second.x_lo - first.x_lo)),
+            _ => String::new(),
+        };
+        let transit = p.scales.transit;
+        let window = if transit > 0.0 && a.dt > 0.0 {
+            let t = |step: u64| s3(step as f64 * a.dt / transit);
+            format!(
+                "{} to {} transits L_x/<u_s> (at R = {}, steps {} to {} of dt = {} s)",
+                t(a.from_step),
+                t(a.until_step),
+                s3(p.reynolds),
+                a.from_step,
+                a.until_step,
+                s3(a.dt)
+            )
+        } else {
+            format!("steps {} to {}", a.from_step, a.until_step)
+        };
+        out.push(format!(
+            "{}D box {} mm: n_s = {} intervals across y of {} mm{}; {} slices of width {} mm{spacing}; D(x) relative to x_ref = {} mm; averaged over {window}. Λ is fitted over the slices with no empty interval and Λ/n_s at most {} (a saturated slice is left out).",
+            p.dim,
+            box_mm.join(" x "),
+            g.ny,
+            mm(ly / g.ny as f64),
+            if p.dim == 3 {
+                format!(" (and {} across z, averaged)", g.nz)
+            } else {
+                String::new()
+            },
+            g.slices.len(),
+            mm(g.width),
+            a.measures.x_ref.map(mm).unwrap_or("-".into()),
+            crate::analysis::measures::LAMBDA_SATURATION,
+        ));
+    }
+    if out.is_empty() {
+        out.push("no point is analysed yet".into());
+    }
+    out
+}
+
 const ERROR_BARS: &str = "Error bars and tests: the standard error of the mean over seeds (independent runs) with n - 1 degrees of freedom, and t quantiles and p-values for those degrees of freedom (Welch-Satterthwaite for differences, ratios and fitted slopes). Only seed errors enter a test. A group of one seed shows the standard error over 4 time blocks of its analysed window instead, a diagnostic only (a lower bound: the tracer pool's velocities stay correlated over T_L, about three transits, longer than a block); where there are seeds, the block error of their mean is shown beside the seed error as a ratio. Each claim's tests are listed with their margin and p-values at level 0.05: a claim is reproduced when every test supports it, contradicted when any is against it after Holm's correction over the claim's tests. Each table says where its error comes from.";
 
 /// The report as blocks: the claims table first, one section per claim,
@@ -142,6 +203,10 @@ fn blocks(r: &StudyReport, study_toml: &str) -> Vec<Block> {
             verdict_col: Some(2),
         },
         para(ERROR_BARS),
+        Block::Heading(2, "What is measured".into(), Some("measured".into())),
+        Block::List(measured(r)),
+        Block::Fig("fig1_snapshot".into()),
+        Block::Fig("fig2_mu".into()),
     ];
     for c in &r.claims {
         b.push(Block::Heading(

@@ -326,6 +326,35 @@ fn claim4_dimensions() {
     assert_verdict(&claim(4, series(2, &EARLY)), Verdict::Inconclusive);
     // 3D equal to 2D: within the errors.
     assert_verdict(&claim(4, study(&EARLY, &EARLY)), Verdict::Inconclusive);
+    // The box control (2D in the 3D box's section) at R = 300: its
+    // columns are filled there and only there, and the verdict is the
+    // same (reported, not tested).
+    let mut with_box = study(&EARLY, &LATE);
+    with_box.extend(
+        sloped(2, 300.0, 0.1, 4.0, 0.01)
+            .into_iter()
+            .map(|p| PointRow {
+                condition: "domain.lx=0.01, domain.ly=0.001".into(),
+                ..p
+            }),
+    );
+    let c = claim(4, with_box);
+    assert_verdict(&c, Verdict::Reproduced);
+    assert_eq!(c.tests.len(), 7);
+    let (head, rows) = c.table.as_ref().unwrap();
+    let col = head
+        .iter()
+        .position(|h| h.starts_with("2D in the 3D box"))
+        .unwrap();
+    let filled: Vec<&str> = rows
+        .iter()
+        .filter(|row| row[col] != "-")
+        .map(|row| row[0].as_str())
+        .collect();
+    assert_eq!(filled, ["300"], "{rows:?}");
+    let at300 = rows.iter().find(|row| row[0] == "300").unwrap();
+    assert!(at300[col].starts_with('2'), "4 / 2 = 2: {at300:?}");
+    assert!(c.evidence.iter().any(|e| e.contains("separates the two")));
 }
 
 /// Three seeds of a 2D point with D(x_ref) = `d` (times 1 + k `noise`) and

@@ -95,6 +95,11 @@ fn results_copy_gives_the_same_report(t: &TmpDir, ws: &Path, full: &serde_json::
         v
     };
     assert_eq!(strip(&report_json(&out2)), strip(full));
+    assert!(out2.join("fig2_mu.svg").is_file());
+    assert!(
+        !out2.join("fig1_snapshot.svg").exists(),
+        "no frame in a results copy"
+    );
     // Again: refreshes its own copy.
     ok(t, &["study", "results", s(ws), "-o", s(&res)]);
     // Never into a directory it did not make.
@@ -231,6 +236,8 @@ fn report_of_a_tiny_study_in_a_real_browser() {
         "points.csv",
         "controls.csv",
         "missing.csv",
+        "fig1_snapshot.svg",
+        "fig2_mu.svg",
         "fig3a_lambda.svg",
         "fig4_slope.svg",
         "fig5_dispersion.svg",
@@ -240,6 +247,10 @@ fn report_of_a_tiny_study_in_a_real_browser() {
         assert!(out.join(f).is_file(), "{f} missing");
     }
     let v = report_json(&out);
+    // Fig. 1 is drawn from a recording: a results copy has none, and its
+    // report leaves the figure out (checked below).
+    let snap = std::fs::read_to_string(out.join("fig1_snapshot.svg")).unwrap();
+    assert!(snap.matches("<circle").count() > 10, "particles drawn");
     assert_eq!(v["claims"].as_array().unwrap().len(), 7);
     assert_eq!(v["points"].as_array().unwrap().len(), 4);
     results_copy_gives_the_same_report(&t, &ws, &v);

@@ -43,6 +43,20 @@ fn d_at(r: &StudyReport, g: &crate::report::model::Group, x: f64) -> Option<(f64
     Some((at?, combine(&vals, "none")?))
 }
 
+/// The box control at (rho, R): the 2D group whose only condition is the
+/// 3D box's x-y section (`domain.lx` and `domain.ly` set, nothing else).
+fn box_control(r: &StudyReport, rho: f64, reynolds: f64) -> Option<&crate::report::model::Group> {
+    r.groups.iter().find(|g| {
+        g.dim == 2
+            && g.volume_fraction == rho
+            && g.reynolds == reynolds
+            && !g.condition.is_empty()
+            && g.condition
+                .split(", ")
+                .all(|kv| kv.starts_with("domain.lx=") || kv.starts_with("domain.ly="))
+    })
+}
+
 /// Claim 4 (3D slower than 2D at low R, faster at high R; 2D saturates
 /// sooner) judged on the report: the verdict, its reason, the tests,
 /// evidence and table, by [`criterion`].
@@ -53,6 +67,7 @@ pub fn check(r: &StudyReport) -> ClaimResult {
     let mut rows = Vec::new();
     let mut tests = Vec::new();
     let diff_test = "one-sided Welch t on 3D − 2D";
+    let mut with_box = false;
     if let Some(&rho) = common.first() {
         for g3 in r.base_series(3, rho) {
             let Some(g2) = r
@@ -77,11 +92,18 @@ pub fn check(r: &StudyReport) -> ClaimResult {
             let d_same_x = lx3
                 .and_then(|lx| d_at(r, g3, 0.5 * lx))
                 .and_then(|(x, d3)| Some((x, d3, d_at(r, g2, x)?.1)));
+            // The box control: 2D in the 3D box's x-y section, same R.
+            let small = box_control(r, rho, g3.reynolds).and_then(|g| g.slope.clone());
+            if small.is_some() {
+                with_box = true;
+            }
             rows.push(vec![
                 fmt(g3.reynolds),
                 a.show(),
                 b.show(),
                 a.ratio(b).map(|q| q.show()).unwrap_or("-".into()),
+                show_ratio(&g3.slope, &small),
+                show_ratio(&small, &g2.slope),
                 show_ratio(&g3.rate, &g2.rate),
                 d_same_x
                     .as_ref()
@@ -153,7 +175,11 @@ pub fn check(r: &StudyReport) -> ClaimResult {
         ));
     }
     let (verdict, why) = verdict_of(&mut tests);
-    evidence.push("three readings of \"faster\": dΛ/dx as the paper plots it (tested); the box-independent rate (L_y/n_s) dΛ/dx, growth in interval widths per unit length (with the same n_s in both boxes the raw slope favours the narrower box by L_y(2D)/L_y(3D) = 2); and D(x) at the same x in m²/s, which needs no n_s at all. The 3D box is also shorter (10 mm) and narrower, with walls 0.3 mm apart in z: dimension and box are not separated by these points (a 2D run in the 3D box's x-y section would)".into());
+    evidence.push(format!("three readings of \"faster\": dΛ/dx as the paper plots it (tested); the box-independent rate (L_y/n_s) dΛ/dx, growth in interval widths per unit length (with the same n_s in both boxes the raw slope favours the narrower box by L_y(2D)/L_y(3D) = 2); and D(x) at the same x in m²/s, which needs no n_s at all. The 3D box is also shorter (10 mm) and narrower, with walls 0.3 mm apart in z: {}", if with_box {
+        "the box control (2D in the 3D box's x-y section, 10 x 1 mm, the same grid cells; columns 5 and 6, reported, not tested) separates the two: 3D against 2D in the same section is the dimension alone, the small 2D box against the paper's 2D box the box alone"
+    } else {
+        "dimension and box are not separated by these points (a 2D run in the 3D box's x-y section would: `domain.lx`/`domain.ly` as in studies/paper.toml)"
+    }));
     if let Some(&rho) = common.first() {
         let m = missing_r(r, 3, rho, "", |_| true);
         if !m.is_empty() {
@@ -169,6 +195,8 @@ pub fn check(r: &StudyReport) -> ClaimResult {
                 "3D dΛ/dx [1/m]",
                 "2D dΛ/dx [1/m]",
                 "3D / 2D (dΛ/dx)",
+                "3D / 2D in the 3D box's section (dΛ/dx)",
+                "2D in the 3D box's section / 2D (dΛ/dx)",
                 "3D / 2D ((L_y/n_s) dΛ/dx)",
                 "3D / 2D (D at the same x)",
             ]
