@@ -291,7 +291,7 @@ pub(super) fn integrator_note(points: &[PointRow]) -> Option<String> {
     ))
 }
 
-fn scales_of(cfg: &crate::config::RunConfig) -> Scales {
+pub(super) fn scales_of(cfg: &crate::config::RunConfig) -> Scales {
     let d = cfg.derived();
     let m = &cfg.material;
     let beta = 0.375 * m.fluid_density * m.drag_coefficient / (m.density * m.radius);
@@ -303,6 +303,11 @@ fn scales_of(cfg: &crate::config::RunConfig) -> Scales {
         tau_stokes: d.stokes * d.tau_eta,
         tau_quadratic: 1.0 / (beta * d.sigma_u2.sqrt()),
         stokes: d.stokes,
+        sigma_u: d.sigma_u2.sqrt(),
+        mean_velocity: d.mean_velocity,
+        beta,
+        lx: cfg.domain.lx,
+        ly: cfg.domain.ly,
     }
 }
 

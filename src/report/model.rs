@@ -99,6 +99,17 @@ pub struct Scales {
     pub tau_quadratic: f64,
     /// Stokes number St = tau_i / tau_eta.
     pub stokes: f64,
+    /// The tracers' velocity standard deviation sigma_u [m/s].
+    pub sigma_u: f64,
+    /// The mean flow <u_s> [m/s].
+    pub mean_velocity: f64,
+    /// The quadratic drag's coefficient beta = 3 rho_f C_d / (8 rho_i r)
+    /// [1/m]: dv/dt = beta |u - v| (u - v).
+    pub beta: f64,
+    /// The channel's length and width L_x, L_y [m].
+    pub lx: f64,
+    /// See `lx`.
+    pub ly: f64,
 }
 
 /// How a table names a condition: "base" for the study's base (the empty

@@ -164,6 +164,94 @@ fn measured(r: &StudyReport) -> Vec<String> {
     out
 }
 
+const MECHANISM: &str = "Quadratic drag turns a particle toward the fluid velocity it sees at the rate β|w| (w the slip, β = 3 ρ_f C_d / (8 ρ_i r)), and that velocity changes on the Lagrangian time T_L. Where the drag's response time 1/(β σ_u) and T_L are both longer than the transit L_x/<u_s>, a particle crosses the channel under a nearly frozen fluid velocity: its lateral velocity grows linearly and its displacement quadratically in time, y ~ ½ β σ_u² t² at x = <u_s> t, that is y ~ ½ β (σ_u/<u_s>)² x², and its MSD grows as t⁴ (claim 6's late-time exponent). That spread does not depend on R where σ_u/<u_s> does not. Each scale below is derived from the points' configuration (as `chanmix params` derives it), beside the measured dΛ/dx and MSD exponent of the base condition; \"frozen\" marks the R where both times exceed the transit. The linear Stokes-drag control responds on τ_i = St τ_η instead (its column), far sooner at every R: where the study holds it, the Controls table gives its slope against the quadratic law's.";
+
+/// The mechanism table: for each base group (every dimension, its lowest
+/// density unless 0.2 is there), the model's scales against the transit
+/// and the spread they predict, beside what was measured.
+pub(super) fn mechanism_rows(r: &StudyReport) -> (Vec<&'static str>, Vec<Vec<String>>) {
+    let head = vec![
+        "dim",
+        "R_λ",
+        "σ_u/<u_s>",
+        "T_L / transit",
+        "τ_η / transit",
+        "1/(β σ_u) / transit",
+        "1/(β σ_u) / τ_η",
+        "St = τ_i / τ_η (Stokes drag)",
+        "½ β (σ_u/<u_s>)² L_x² / L_y",
+        "regime",
+        "dΛ/dx [1/m]",
+        "MSD exponent",
+    ];
+    let mut rows = Vec::new();
+    for dim in [2, 3] {
+        let rhos = r.densities(dim);
+        let Some(rho) = rhos
+            .iter()
+            .copied()
+            .find(|&x| x == 0.2)
+            .or(rhos.first().copied())
+        else {
+            continue;
+        };
+        for g in r.base_series(dim, rho) {
+            let sc = &r.points[g.points[0]].scales;
+            if sc.transit <= 0.0 || sc.mean_velocity <= 0.0 {
+                continue;
+            }
+            let ratio = sc.sigma_u / sc.mean_velocity;
+            let frozen = sc.t_lagrangian > sc.transit && sc.tau_quadratic > sc.transit;
+            rows.push(vec![
+                dim.to_string(),
+                s3(g.reynolds),
+                s3(ratio),
+                s3(sc.t_lagrangian / sc.transit),
+                s3(sc.tau_eta / sc.transit),
+                s3(sc.tau_quadratic / sc.transit),
+                s3(sc.tau_quadratic / sc.tau_eta),
+                s3(sc.stokes),
+                s3(0.5 * sc.beta * ratio * ratio * sc.lx * sc.lx / sc.ly),
+                if frozen { "frozen" } else { "fluctuating" }.to_string(),
+                show(&g.slope),
+                show(&g.msd_exponent),
+            ]);
+        }
+    }
+    (head, rows)
+}
+
+/// Whether the scales that set the spread (sigma_u/<u_s>, T_L and the
+/// drag response against the transit; columns 2, 3 and 5) are the same at
+/// every R of a dimension (within 1 %): then R only rescales time for
+/// them, and says so, with what does change.
+pub(super) fn self_similar(rows: &[Vec<String>]) -> Option<String> {
+    let mut out = Vec::new();
+    for dim in ["2", "3"] {
+        let of: Vec<&Vec<String>> = rows.iter().filter(|r| r[0] == dim).collect();
+        if of.len() < 2 {
+            continue;
+        }
+        let same = [2usize, 3, 5].iter().all(|&c| {
+            let v: Vec<f64> = of.iter().filter_map(|r| r[c].parse().ok()).collect();
+            v.len() == of.len() && {
+                let (lo, hi) = v
+                    .iter()
+                    .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+                lo > 0.0 && hi / lo < 1.01
+            }
+        });
+        if same {
+            out.push(format!(
+                "In {dim}D, across R = {} .. {}, σ_u/<u_s>, T_L / transit and 1/(β σ_u) / transit are the same at every R (within 1 %): with Table I's parameters, R rescales the fluid's velocities and times together, and what sets the spread against x does not change with R; only τ_η / transit, the Stokes time and the contact's duration (fixed k, γ0 and m) change against the transit.",
+                of[0][1],
+                of[of.len() - 1][1]
+            ));
+        }
+    }
+    (!out.is_empty()).then(|| out.join(" "))
+}
+
 const ERROR_BARS: &str = "Error bars and tests: the standard error of the mean over seeds (independent runs) with n - 1 degrees of freedom, and t quantiles and p-values for those degrees of freedom (Welch-Satterthwaite for differences, ratios and fitted slopes). Only seed errors enter a test. A group of one seed shows the standard error over 4 time blocks of its analysed window instead, a diagnostic only (a lower bound: the tracer pool's velocities stay correlated over T_L, about three transits, longer than a block); where there are seeds, the block error of their mean is shown beside the seed error as a ratio. Each claim's tests are listed with their margin and p-values at level 0.05: a claim is reproduced when every test supports it, contradicted when any is against it after Holm's correction over the claim's tests. Each table says where its error comes from.";
 
 /// The report as blocks: the claims table first, one section per claim,
@@ -257,6 +345,21 @@ fn blocks(r: &StudyReport, study_toml: &str) -> Vec<Block> {
         for f in &c.figures {
             b.push(Block::Fig(f.clone()));
         }
+    }
+    b.push(Block::Heading(
+        2,
+        "Mechanism: what changes with R in this model".into(),
+        Some("mechanism".into()),
+    ));
+    b.push(para(MECHANISM));
+    let (head, rows) = mechanism_rows(r);
+    if rows.is_empty() {
+        b.push(para("No base point is analysed yet."));
+    } else {
+        if let Some(t) = self_similar(&rows) {
+            b.push(para(t));
+        }
+        b.push(table(&head, rows));
     }
     b.push(Block::Heading(2, "Controls".into(), None));
     if r.controls.is_empty() {

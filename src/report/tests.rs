@@ -617,3 +617,57 @@ fn a_seed_run_with_both_integrators_counts_once_with_the_fixed_step() {
     let fixed = vec![with(one_seed(2, 300.0, 0.2, 0.0, 1.0), "fixed", 1.0)];
     assert_eq!(integrator_note(&fixed), None);
 }
+
+/// The mechanism table derives each scale from the points' configuration
+/// and says "R only rescales time" only when the ratios that set the
+/// spread are the same at every R (here: Table I's parameters at three R,
+/// then one R given another drag coefficient).
+#[test]
+fn the_mechanism_table_says_self_similar_only_when_it_is() {
+    use super::page::{mechanism_rows, self_similar};
+    let scales = |reynolds: f64, cd: f64| {
+        let mut cfg = crate::config::RunConfig::preset("paper-2d", &[]).unwrap();
+        cfg.turbulence.reynolds = reynolds;
+        cfg.material.drag_coefficient = cd;
+        super::build::scales_of(&cfg)
+    };
+    let study = |cd_at_1000: f64| {
+        let ps: Vec<PointRow> = [200.0, 500.0, 1000.0]
+            .iter()
+            .flat_map(|&re| {
+                let cd = if re == 1000.0 { cd_at_1000 } else { 0.45 };
+                sloped(2, re, 0.2, 500.0, 1.0)
+                    .into_iter()
+                    .map(move |p| PointRow {
+                        scales: scales(re, cd),
+                        ..p
+                    })
+            })
+            .collect();
+        report(ps)
+    };
+    let (head, rows) = mechanism_rows(&study(0.45));
+    assert_eq!(rows.len(), 3);
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    // sigma_u = <u_s> in Table I; T_L / transit the same at every R; the
+    // Kolmogorov time against the transit falls with R.
+    assert!(
+        rows.iter().all(|r| r[col("σ_u/<u_s>")] == "1.00"),
+        "{rows:?}"
+    );
+    let tl: Vec<&str> = rows
+        .iter()
+        .map(|r| r[col("T_L / transit")].as_str())
+        .collect();
+    assert!(tl.iter().all(|t| *t == tl[0]), "{tl:?}");
+    let eta: Vec<f64> = rows
+        .iter()
+        .map(|r| r[col("τ_η / transit")].parse().unwrap())
+        .collect();
+    assert!(eta[0] > eta[1] && eta[1] > eta[2], "{eta:?}");
+    assert!(rows.iter().all(|r| r[col("regime")] == "frozen"));
+    assert!(self_similar(&rows).unwrap().contains("R = 200 .. 1000"));
+    // Another drag coefficient at one R: the drag's response time differs.
+    let (_, rows) = mechanism_rows(&study(4.5));
+    assert_eq!(self_similar(&rows), None);
+}
