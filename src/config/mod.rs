@@ -297,21 +297,34 @@ impl Integrator {
 }
 
 /// The multistep integrator's speed against the fixed step (dimension,
-/// R_lambda, ratio of particle-steps per second), measured on this 2-core VM
-/// with `chanmix bench --threads 1` in the paper's boxes at the default
-/// coarse step, pairs of equal length run in turn, the lower of the pairs
-/// and never below 1 (a coarse step where splitting does not pay is taken
-/// with the fixed step; the pairs below 1 were within the machine's noise,
-/// see BENCHMARKS.md "Individual time steps"). Only the cost estimates read
-/// it.
-pub const MULTISTEP_SPEEDUP: [(Dim, f64, f64); 6] = [
+/// R_lambda, ratio of particle-steps per second) with contacts on, measured
+/// on this 2-core VM with one thread, pairs of equal length run in turn, the
+/// lower of the pairs and never below 1 (a coarse step where splitting does
+/// not pay is taken with the fixed step; the pairs below 1 are listed in
+/// BENCHMARKS.md "Individual time steps"). Where the convergence study has
+/// a developed flow (2D R = 200, 300, 500, 1000; 3D R = 500), the pairs are
+/// `chanmix bench --from` its fixed-step recordings (`benches/integrators.sh`,
+/// the machine otherwise quiet); at R = 50 and 3D R = 200, the bench's
+/// pre-filled box. Only the cost estimates read it.
+pub const MULTISTEP_SPEEDUP: [(Dim, f64, f64); 9] = [
     (Dim::Two, 50.0, 9.06),
-    (Dim::Two, 200.0, 1.0),
+    (Dim::Two, 200.0, 4.44),
+    (Dim::Two, 300.0, 2.60),
+    (Dim::Two, 500.0, 1.39),
     (Dim::Two, 1000.0, 1.0),
     (Dim::Three, 50.0, 1.70),
     (Dim::Three, 200.0, 1.0),
+    (Dim::Three, 500.0, 1.0),
     (Dim::Three, 1000.0, 1.0),
 ];
+
+/// The multistep integrator's speed against the fixed step without
+/// contacts (`physics.contacts = false`: every particle flies freely
+/// between wall hits), by dimension: 2D R = 300 from the developed flow
+/// (`bench --from`, pairs 23.0 and 20.6, the lower), applied at every R
+/// (the free flight's cost does not depend on R); 3D unmeasured, priced
+/// as with contacts. Only the cost estimates read it.
+pub const MULTISTEP_SPEEDUP_NO_CONTACTS: [(Dim, f64); 1] = [(Dim::Two, 20.6)];
 
 /// The multistep integrator's default coarse step [DEM steps] when the
 /// `/slices` window is outside [`DEFAULT_COARSE_RANGE`] (see BENCHMARKS.md
@@ -841,6 +854,14 @@ impl RunConfig {
     pub fn integrator_speedup(&self) -> f64 {
         if self.numerics.integrator.is_fixed() {
             return 1.0;
+        }
+        if !self.physics.contacts {
+            if let Some(&(_, x)) = MULTISTEP_SPEEDUP_NO_CONTACTS
+                .iter()
+                .find(|(d, _)| *d == self.dim())
+            {
+                return x;
+            }
         }
         let table: Vec<(f64, f64)> = MULTISTEP_SPEEDUP
             .iter()

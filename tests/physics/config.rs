@@ -749,4 +749,19 @@ fn the_cost_estimates_price_the_multistep_integrator_by_its_measured_speed_up() 
         assert_eq!(ms(first.0 / 2.0), first.1);
         assert_eq!(ms(last.0 * 2.0), last.1);
     }
+    // Without contacts, its own measured speed-up at every R in 2D.
+    let off = |r: f64| {
+        preset(
+            "paper-2d",
+            &[
+                "numerics.integrator=\"multistep\"",
+                "physics.contacts=false",
+                &format!("turbulence.reynolds={r}"),
+            ],
+        )
+        .integrator_speedup()
+    };
+    let want = chanmix::config::MULTISTEP_SPEEDUP_NO_CONTACTS[0].1;
+    assert!(want > 1.0);
+    assert_eq!((off(50.0), off(1000.0)), (want, want));
 }
