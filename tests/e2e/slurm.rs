@@ -258,7 +258,7 @@ fn row_runs_a_study_locally_with_cluster_none() {
         &home,
         &["show", "status", "--cluster=none"],
     ));
-    assert_eq!(row_column(&st, "record", 3), 180, "{st}");
+    assert_eq!(row_column(&st, "record", 3), 159, "{st}");
     let dry = sh(&mut row(
         &rowbin,
         &paper,
@@ -267,7 +267,7 @@ fn row_runs_a_study_locally_with_cluster_none() {
     ));
     let scripts = dry.matches("directories=(").count();
     assert!(
-        scripts > 1 && scripts < 180,
+        scripts > 1 && scripts < 159,
         "short points are grouped: {scripts} jobs"
     );
     assert!(dry.contains("ACTION_WALLTIME_IN_MINUTES"), "{dry}");

@@ -141,22 +141,45 @@ fn the_dry_run_prices_every_point_at_the_measured_rate() {
     );
     let d: serde_json::Value = serde_json::from_str(&r.stdout).unwrap();
     let pts = d["points"].as_array().unwrap();
-    // 2D: 12 R x 4 densities x 3 seeds; 3D: 12 R x 3 seeds.
-    assert_eq!(pts.len(), 144 + 36);
+    // 2D and 3D rho_v 0.2 at Table I's 12 R (24), 2D contacts off (12),
+    // the density at R = 800 (3 in 2D, 1 in 3D), the contact's parameters
+    // (2 x 2), the drag law (4), the box (5): 53 states, 3 seeds each.
+    assert_eq!(pts.len(), 53 * 3);
     let mut total = 0.0;
+    let mut multistep = 0;
     for p in pts {
-        let dim = p["statepoint"]["dim"].as_u64().unwrap();
+        let sp = &p["statepoint"];
+        let dim = sp["dim"].as_u64().unwrap();
         let rate = if dim == 2 { 1.0e7 } else { 5.0e6 };
-        let ps = p["particle_steps"].as_f64().unwrap();
-        let ch = p["core_hours"].as_f64().unwrap();
-        assert!((ch - ps / rate / 3600.0).abs() <= 1e-12 * ch, "{p}");
-        // Three transits of L_x / <u_s> at dt = 1e-7 s.
-        let r = p["statepoint"]["reynolds"].as_f64().unwrap();
+        // The point's configuration: the preset with every state-point
+        // value applied (as `study init` makes it).
+        let mut set = vec![
+            format!("turbulence.reynolds={:?}", sp["reynolds"].as_f64().unwrap()),
+            format!(
+                "particles.volume_fraction={:?}",
+                sp["volume_fraction"].as_f64().unwrap()
+            ),
+        ];
+        for (table, keys) in sp.as_object().unwrap() {
+            if let Some(keys) = keys.as_object() {
+                for (k, v) in keys {
+                    set.push(format!("{table}.{k}={v}"));
+                }
+            }
+        }
         let cfg = chanmix::config::RunConfig::preset(
             if dim == 2 { "paper-2d" } else { "paper-3d" },
-            &[format!("turbulence.reynolds={r:?}")],
+            &set,
         )
         .unwrap();
+        if !cfg.numerics.integrator.is_fixed() {
+            multistep += 1;
+        }
+        let ps = p["particle_steps"].as_f64().unwrap();
+        let ch = p["core_hours"].as_f64().unwrap();
+        let speed = rate * cfg.integrator_speedup();
+        assert!((ch - ps / speed / 3600.0).abs() <= 1e-12 * ch, "{p}");
+        // Three transits of L_x / <u_s> at dt = 1e-7 s.
         let steps = (3.0 * cfg.transit_time() / 1e-7).ceil() as u64;
         assert_eq!(p["steps"].as_u64().unwrap(), steps, "{p}");
         // The empty channel fills during the first transit.
@@ -164,6 +187,9 @@ fn the_dry_run_prices_every_point_at_the_measured_rate() {
         assert!(ps < n * steps as f64 && ps > n * steps as f64 * 0.8, "{p}");
         total += ch;
     }
+    // 2D and 3D R < 200 (18) and 2D contacts off (36) on the multistep
+    // integrator, priced by its measured speed-up.
+    assert_eq!(multistep, 18 + 36);
     let t_all = d["total_core_hours"].as_f64().unwrap();
     assert!((t_all - total).abs() <= 1e-9 * total);
     // The text form has one row per point and the per-dimension totals.
@@ -178,10 +204,10 @@ fn the_dry_run_prices_every_point_at_the_measured_rate() {
     );
     assert_eq!(
         txt.stdout.lines().filter(|l| l.starts_with("| ")).count(),
-        181
+        159 + 1
     );
-    assert!(txt.stdout.contains("2D: 144 points"), "{}", txt.stdout);
-    assert!(txt.stdout.contains("3D: 36 points"), "{}", txt.stdout);
+    assert!(txt.stdout.contains("2D: 120 points"), "{}", txt.stdout);
+    assert!(txt.stdout.contains("3D: 39 points"), "{}", txt.stdout);
     assert!(txt.stdout.contains("test rates"), "{}", txt.stdout);
 }
 
